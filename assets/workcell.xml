@@ -1,0 +1,309 @@
+<!--
+  teleservo workcell: a ROTEX-like cell of 80 x 50 x 110 cm (x, y, z), world z up, floor at z = 0.
+
+  Everything that moves with the kinematics lives under the single root body "cell" at the identity
+  pose: pinocchio's MJCF parser reads only the first body under <worldbody> and drops its pose, so an
+  identity root keeps both parsers in agreement (sim/kinematics.py still re-applies it, and the tests
+  compare against mj_jacSite). The disk is the one free body; it is held by one of two welds (gripper
+  or stowage rack), chosen per scenario.
+
+  The pan-tilt heads aim their cameras at the workspace centre (0, -0.03, 0.2) at pan = tilt = 0.
+  Colours are matte, lights cast no shadows: trackable contrast edges and fast CPU rendering.
+-->
+<mujoco model="teleservo_workcell">
+  <compiler angle="degree" autolimits="true"/>
+  <option timestep="0.002" integrator="implicitfast"/>
+
+  <visual>
+    <global offwidth="1280" offheight="960" azimuth="120" elevation="-25"/>
+    <quality shadowsize="0" offsamples="4"/>
+    <headlight ambient="0.35 0.35 0.35" diffuse="0.35 0.35 0.35" specular="0 0 0"/>
+    <map znear="0.01" zfar="20"/>
+  </visual>
+
+  <default>
+    <geom contype="1" conaffinity="1" condim="3" friction="0.8 0.02 0.001" material="steel"/>
+    <joint damping="0.5" armature="0.01"/>
+    <default class="target">
+      <geom type="box" contype="0" conaffinity="0"/>
+    </default>
+    <default class="marking">
+      <geom type="box" contype="0" conaffinity="0" material="marking"/>
+    </default>
+    <default class="arm">
+      <joint damping="1.0" armature="0.02"/>
+      <!-- kv high enough that coupling torques barely disturb a commanded joint speed -->
+      <velocity kv="120" forcerange="-150 150"/>
+    </default>
+  </default>
+
+  <asset>
+    <material name="room" rgba="0.16 0.17 0.19 1" specular="0" shininess="0" reflectance="0"/>
+    <material name="floor" rgba="0.42 0.45 0.5 1" specular="0" shininess="0" reflectance="0"/>
+    <material name="frame" rgba="0.2 0.21 0.23 1" specular="0" shininess="0" reflectance="0"/>
+    <material name="panel" rgba="0.62 0.64 0.67 1" specular="0" shininess="0" reflectance="0"/>
+    <material name="steel" rgba="0.7 0.72 0.75 1" specular="0" shininess="0" reflectance="0"/>
+    <material name="arm" rgba="0.86 0.86 0.84 1" specular="0" shininess="0" reflectance="0"/>
+    <material name="joint" rgba="0.25 0.3 0.4 1" specular="0" shininess="0" reflectance="0"/>
+    <material name="palm" rgba="0.18 0.18 0.2 1" specular="0" shininess="0" reflectance="0"/>
+    <material name="finger" rgba="0.78 0.8 0.82 1" specular="0" shininess="0" reflectance="0"/>
+    <material name="lens" rgba="0.05 0.05 0.06 1" specular="0" shininess="0" reflectance="0"/>
+    <material name="drive" rgba="0.86 0.83 0.74 1" specular="0" shininess="0" reflectance="0"/>
+    <material name="slot" rgba="0.04 0.04 0.05 1" specular="0" shininess="0" reflectance="0"/>
+    <material name="disk" rgba="0.12 0.2 0.55 1" specular="0" shininess="0" reflectance="0"/>
+    <material name="shutter" rgba="0.75 0.76 0.78 1" specular="0" shininess="0" reflectance="0"/>
+    <material name="label" rgba="0.95 0.95 0.92 1" specular="0" shininess="0" reflectance="0"/>
+    <material name="oru" rgba="0.85 0.62 0.2 1" specular="0" shininess="0" reflectance="0"/>
+    <material name="handle" rgba="0.3 0.32 0.35 1" specular="0" shininess="0" reflectance="0"/>
+    <texture name="target_0" type="2d" file="textures/target_0.png"/>
+    <material name="target_0" texture="target_0" specular="0" shininess="0" reflectance="0"/>
+    <texture name="target_1" type="2d" file="textures/target_1.png"/>
+    <material name="target_1" texture="target_1" specular="0" shininess="0" reflectance="0"/>
+    <texture name="target_2" type="2d" file="textures/target_2.png"/>
+    <material name="target_2" texture="target_2" specular="0" shininess="0" reflectance="0"/>
+    <texture name="target_3" type="2d" file="textures/target_3.png"/>
+    <material name="target_3" texture="target_3" specular="0" shininess="0" reflectance="0"/>
+    <texture name="target_4" type="2d" file="textures/target_4.png"/>
+    <material name="target_4" texture="target_4" specular="0" shininess="0" reflectance="0"/>
+    <texture name="target_5" type="2d" file="textures/target_5.png"/>
+    <material name="target_5" texture="target_5" specular="0" shininess="0" reflectance="0"/>
+    <texture name="target_6" type="2d" file="textures/target_6.png"/>
+    <material name="target_6" texture="target_6" specular="0" shininess="0" reflectance="0"/>
+    <texture name="target_7" type="2d" file="textures/target_7.png"/>
+    <material name="target_7" texture="target_7" specular="0" shininess="0" reflectance="0"/>
+    <texture name="target_8" type="2d" file="textures/target_8.png"/>
+    <material name="target_8" texture="target_8" specular="0" shininess="0" reflectance="0"/>
+    <texture name="target_9" type="2d" file="textures/target_9.png"/>
+    <material name="target_9" texture="target_9" specular="0" shininess="0" reflectance="0"/>
+    <material name="marking" rgba="0.05 0.05 0.05 1" specular="0" shininess="0" reflectance="0"/>
+    <material name="rack" rgba="0.35 0.38 0.35 1" specular="0" shininess="0" reflectance="0"/>
+  </asset>
+
+  <worldbody>
+    <light name="key" directional="true" pos="0 -0.5 1.5" dir="0.25 0.45 -1" diffuse="0.45 0.45 0.45"
+           specular="0 0 0" castshadow="false"/>
+    <light name="fill" directional="true" pos="0 0.5 1.5" dir="-0.3 -0.4 -1" diffuse="0.2 0.2 0.2"
+           specular="0 0 0" castshadow="false"/>
+
+    <body name="cell">
+      <!-- structure: floor plate, corner posts, top rails, back panel, camera crossbar -->
+      <geom name="room_floor" type="plane" pos="0 0 -0.021" size="3 3 0.1" material="room"/>
+      <geom name="floor" type="box" pos="0 0 -0.01" size="0.4 0.25 0.01" material="floor"/>
+      <geom name="post_fl" type="box" pos="-0.39 -0.24 0.55" size="0.01 0.01 0.55" material="frame"/>
+      <geom name="post_fr" type="box" pos="0.39 -0.24 0.55" size="0.01 0.01 0.55" material="frame"/>
+      <geom name="post_bl" type="box" pos="-0.39 0.24 0.55" size="0.01 0.01 0.55" material="frame"/>
+      <geom name="post_br" type="box" pos="0.39 0.24 0.55" size="0.01 0.01 0.55" material="frame"/>
+      <geom name="rail_f" type="box" pos="0 -0.24 1.09" size="0.38 0.01 0.01" material="frame"/>
+      <geom name="rail_b" type="box" pos="0 0.24 1.09" size="0.38 0.01 0.01" material="frame"/>
+      <geom name="rail_l" type="box" pos="-0.39 0 1.09" size="0.01 0.23 0.01" material="frame"/>
+      <geom name="rail_r" type="box" pos="0.39 0 1.09" size="0.01 0.23 0.01" material="frame"/>
+      <geom name="crossbar" type="box" pos="0 -0.42 0.48" size="0.4 0.01 0.01" material="frame"/>
+      <geom name="bracket_l" type="box" pos="-0.39 -0.33 0.48" size="0.01 0.08 0.01" material="frame"/>
+      <geom name="bracket_r" type="box" pos="0.39 -0.33 0.48" size="0.01 0.08 0.01" material="frame"/>
+      <geom name="back_panel" type="box" pos="0 0.246 0.25" size="0.38 0.004 0.25" material="panel"/>
+
+      <!-- artificial targets: ArUco 4x4_50 ids 0-9 as textures on 5 cm plates, black square 3.75 cm.
+           (Texture filtering antialiases the marker edges; geometry markers render aliased here.) -->
+      <body name="target_0" pos="-0.33 -0.18 0">
+        <geom name="target_0" class="target" pos="0 0 0.001" size="0.025 0.025 0.001" material="target_0"/>
+      </body>
+      <body name="target_1" pos="0.33 -0.18 0">
+        <geom name="target_1" class="target" pos="0 0 0.001" size="0.025 0.025 0.001" material="target_1"/>
+      </body>
+      <body name="target_2" pos="-0.33 0.08 0">
+        <geom name="target_2" class="target" pos="0 0 0.001" size="0.025 0.025 0.001" material="target_2"/>
+      </body>
+      <body name="target_3" pos="0.33 0.08 0">
+        <geom name="target_3" class="target" pos="0 0 0.001" size="0.025 0.025 0.001" material="target_3"/>
+      </body>
+      <body name="target_4" pos="-0.26 0.242 0.32" euler="90 0 0">
+        <geom name="target_4" class="target" pos="0 0 0.001" size="0.025 0.025 0.001" material="target_4"/>
+      </body>
+      <body name="target_5" pos="0.26 0.242 0.32" euler="90 0 0">
+        <geom name="target_5" class="target" pos="0 0 0.001" size="0.025 0.025 0.001" material="target_5"/>
+      </body>
+      <body name="target_8" pos="0 0.242 0.42" euler="90 0 0">
+        <geom name="target_8" class="target" pos="0 0 0.001" size="0.025 0.025 0.001" material="target_8"/>
+      </body>
+      <body name="pedestal" pos="0 -0.18 0">
+        <geom name="pedestal" type="box" pos="0 0 0.03" size="0.035 0.035 0.03" material="panel"/>
+        <body name="target_9" pos="0 0 0.06">
+          <geom name="target_9" class="target" pos="0 0 0.001" size="0.025 0.025 0.001" material="target_9"/>
+        </body>
+      </body>
+
+      <!-- floppy drive unit: a slot 96 x 6 mm, 70 mm deep, in the top face; vertical side edges
+           parallel to the disk plane (x-z) -->
+      <body name="drive" pos="0.13 -0.03 0">
+        <geom name="drive_base" type="box" pos="0 0 0.04" size="0.065 0.025 0.04" material="drive"/>
+        <geom name="drive_front" type="box" pos="0 -0.014 0.115" size="0.065 0.011 0.035" material="drive"/>
+        <geom name="drive_back" type="box" pos="0 0.014 0.115" size="0.065 0.011 0.035" material="drive"/>
+        <geom name="drive_end_l" type="box" pos="-0.0565 0 0.115" size="0.0085 0.003 0.035" material="drive"/>
+        <geom name="drive_end_r" type="box" pos="0.0565 0 0.115" size="0.0085 0.003 0.035" material="drive"/>
+        <geom name="slot_floor" type="box" pos="0 0 0.0805" size="0.048 0.003 0.0005" material="slot"/>
+        <geom name="slot_liner_f" class="marking" pos="0 -0.00295 0.115" size="0.048 0.00005 0.0349" material="slot"/>
+        <body name="target_6" pos="0 -0.025 0.045" euler="90 0 0">
+          <geom name="target_6" class="target" pos="0 0 0.001" size="0.025 0.025 0.001" material="target_6"/>
+        </body>
+        <geom name="slot_liner_b" class="marking" pos="0 0.00295 0.115" size="0.048 0.00005 0.0349" material="slot"/>
+      </body>
+
+      <!-- orbit replaceable unit with grasp handle and the line markings l1, l2 of the paper's fig. 5 -->
+      <body name="oru" pos="-0.14 -0.05 0">
+        <geom name="oru_box" type="box" pos="0 0 0.035" size="0.07 0.05 0.035" material="oru"/>
+        <geom name="handle_post_l" type="box" pos="-0.04 0 0.09" size="0.005 0.005 0.02" material="handle"/>
+        <geom name="handle_post_r" type="box" pos="0.04 0 0.09" size="0.005 0.005 0.02" material="handle"/>
+        <geom name="handle_bar" type="box" pos="0 0 0.11" size="0.045 0.005 0.005" material="handle"/>
+        <body name="target_7" pos="0 -0.05 0.035" euler="90 0 0">
+          <geom name="target_7" class="target" pos="0 0 0.001" size="0.025 0.025 0.001" material="target_7"/>
+        </body>
+        <geom name="marking_l1" class="marking" pos="0 0 0.0701" size="0.002 0.05 0.0001"/>
+        <geom name="marking_l2" class="marking" pos="0 -0.032 0.0701" size="0.07 0.002 0.0001"/>
+      </body>
+
+      <!-- stowage rack for the disk -->
+      <body name="rack" pos="0.3 0.14 0">
+        <geom name="rack_l" type="box" pos="-0.006 0 0.015" size="0.004 0.055 0.015" material="rack"/>
+        <geom name="rack_r" type="box" pos="0.006 0 0.015" size="0.004 0.055 0.015" material="rack"/>
+        <geom name="rack_base" type="box" pos="0 0 0.002" size="0.012 0.055 0.002" material="rack"/>
+      </body>
+
+      <!-- external stereo cameras on pan-tilt heads, baseline 0.4 m -->
+      <body name="head_l" pos="-0.2 -0.42 0.5" euler="0 0 -27.15">
+        <geom name="head_l_mount" type="cylinder" size="0.02 0.01" material="frame"/>
+        <body name="head_l_pan" pos="0 0 0.02">
+          <joint name="head_l_pan" axis="0 0 1" range="-60 60" damping="0.2"/>
+          <geom name="head_l_yoke" type="box" pos="0 0 0.015" size="0.025 0.012 0.015" material="frame"/>
+          <body name="head_l_tilt" pos="0 0 0.04" euler="-36.15 0 0">
+            <joint name="head_l_tilt" axis="1 0 0" range="-45 45" damping="0.2"/>
+            <geom name="head_l_body" type="box" size="0.02 0.03 0.018" material="palm"/>
+            <geom name="head_l_lens" type="cylinder" pos="0 0.032 0" euler="90 0 0" size="0.01 0.004" material="lens"/>
+            <camera name="ext_left" pos="0 0.036 0" xyaxes="1 0 0 0 0 1" fovy="50"/>
+          </body>
+        </body>
+      </body>
+      <body name="head_r" pos="0.2 -0.42 0.5" euler="0 0 27.15">
+        <geom name="head_r_mount" type="cylinder" size="0.02 0.01" material="frame"/>
+        <body name="head_r_pan" pos="0 0 0.02">
+          <joint name="head_r_pan" axis="0 0 1" range="-60 60" damping="0.2"/>
+          <geom name="head_r_yoke" type="box" pos="0 0 0.015" size="0.025 0.012 0.015" material="frame"/>
+          <body name="head_r_tilt" pos="0 0 0.04" euler="-36.15 0 0">
+            <joint name="head_r_tilt" axis="1 0 0" range="-45 45" damping="0.2"/>
+            <geom name="head_r_body" type="box" size="0.02 0.03 0.018" material="palm"/>
+            <geom name="head_r_lens" type="cylinder" pos="0 0.032 0" euler="90 0 0" size="0.01 0.004" material="lens"/>
+            <camera name="ext_right" pos="0 0.036 0" xyaxes="1 0 0 0 0 1" fovy="50"/>
+          </body>
+        </body>
+      </body>
+
+      <!-- the 6-DOF arm: shoulder at 0.2 m, upper arm 0.30, forearm 0.26 to the wrist centre -->
+      <body name="base" pos="0 0.14 0">
+        <geom name="base" type="cylinder" pos="0 0 0.04" size="0.07 0.04" material="joint"/>
+        <body name="link1" pos="0 0 0.08" gravcomp="1">
+          <joint name="j1" class="arm" axis="0 0 1" range="-170 170"/>
+          <geom name="link1" type="cylinder" pos="0 0 0.055" size="0.05 0.055" material="arm"/>
+          <body name="link2" pos="0 0 0.12" gravcomp="1">
+            <joint name="j2" class="arm" axis="0 1 0" range="-120 120"/>
+            <geom name="shoulder" type="cylinder" euler="90 0 0" size="0.048 0.05" material="joint"/>
+            <geom name="upper_arm" type="capsule" fromto="0 0 0.03 0 0 0.27" size="0.036" material="arm"/>
+            <body name="link3" pos="0 0 0.3" gravcomp="1">
+              <joint name="j3" class="arm" axis="0 1 0" range="-150 150"/>
+              <geom name="elbow" type="cylinder" euler="90 0 0" size="0.04 0.042" material="joint"/>
+              <geom name="forearm" type="capsule" fromto="0 0 0.03 0 0 0.15" size="0.03" material="arm"/>
+              <body name="link4" pos="0 0 0.16" gravcomp="1">
+                <joint name="j4" class="arm" axis="0 0 1" range="-170 170"/>
+                <geom name="wrist1" type="cylinder" pos="0 0 0.04" size="0.03 0.04" material="arm"/>
+                <body name="link5" pos="0 0 0.1" gravcomp="1">
+                  <joint name="j5" class="arm" axis="0 1 0" range="-120 120"/>
+                  <geom name="wrist2" type="cylinder" euler="90 0 0" size="0.03 0.034" material="joint"/>
+                  <body name="link6" pos="0 0 0.05" gravcomp="1">
+                    <joint name="j6" class="arm" axis="0 0 1" range="-180 180"/>
+                    <geom name="flange" type="cylinder" pos="0 0 0.015" size="0.032 0.015" material="joint"/>
+                    <!-- the palm carries the gripper; the wrist F/T sensor measures palm-to-flange load -->
+                    <body name="palm" pos="0 0 0.03" gravcomp="1">
+                      <site name="ft" pos="0 0 0"/>
+                      <site name="tool" pos="0 0 0.09"/>
+                      <geom name="palm" type="box" pos="0 0 0.015" size="0.045 0.03 0.015" material="palm"/>
+                      <geom name="palm_cam_l" type="box" pos="-0.03 -0.04 0.012" size="0.012 0.01 0.012" material="palm"/>
+                      <geom name="palm_cam_r" type="box" pos="0.03 -0.04 0.012" size="0.012 0.01 0.012" material="palm"/>
+                      <camera name="palm_left" pos="-0.03 -0.04 0.025" xyaxes="1 0 0 0 -0.98481 0.17365" fovy="70"/>
+                      <camera name="palm_right" pos="0.03 -0.04 0.025" xyaxes="1 0 0 0 -0.98481 0.17365" fovy="70"/>
+                      <body name="finger_l" pos="-0.0015 0 0.03" gravcomp="1">
+                        <joint name="finger_l" type="slide" axis="-1 0 0" range="0 0.04" damping="5"/>
+                        <geom name="finger_l" type="box" pos="-0.006 0 0.035" size="0.006 0.012 0.035" material="finger"/>
+                        <site name="rf_l_front" pos="-0.006 -0.008 0.0705"/>
+                        <site name="rf_l_back" pos="-0.006 0.008 0.0705"/>
+                      </body>
+                      <body name="finger_r" pos="0.0015 0 0.03" gravcomp="1">
+                        <joint name="finger_r" type="slide" axis="1 0 0" range="0 0.04" damping="5"/>
+                        <geom name="finger_r" type="box" pos="0.006 0 0.035" size="0.006 0.012 0.035" material="finger"/>
+                        <site name="rf_r_front" pos="0.006 -0.008 0.0705"/>
+                        <site name="rf_r_back" pos="0.006 0.008 0.0705"/>
+                      </body>
+                    </body>
+                  </body>
+                </body>
+              </body>
+            </body>
+          </body>
+        </body>
+      </body>
+    </body>
+
+    <!-- 3.5-inch disk, 90 x 94 x 3 mm: x across its thickness, y along the slot, z along insertion
+         (+z is the shutter end that goes in first) -->
+    <body name="disk" pos="0.3 0.14 0.052" gravcomp="1">
+      <freejoint name="disk"/>
+      <geom name="disk" type="box" size="0.0015 0.045 0.047" material="disk" mass="0.02"/>
+      <geom name="shutter_front" class="marking" material="shutter" pos="-0.00155 0 0.032" size="0.00005 0.025 0.015"/>
+      <geom name="shutter_back" class="marking" material="shutter" pos="0.00155 0 0.032" size="0.00005 0.025 0.015"/>
+      <geom name="disk_label" class="marking" material="label" pos="-0.00155 0 -0.022" size="0.00005 0.034 0.02"/>
+    </body>
+  </worldbody>
+
+  <!-- scenarios: arm joints from IK for the palm poses named in sim/scenarios.py; the disk's free
+       joint is placed by World.reset from whichever weld the scenario activates -->
+  <keyframe>
+    <key name="home" qpos="0 0 0 0 -1.570796 -0.281225 1.491227 0.0 1.931591 0.0 0.03 0.03 0.3 0.14 0.052 1 0 0 0" ctrl="0 0 0 0 0 0 0.03 0 0 0 0"/>
+    <key name="floppy" qpos="0 0 0 0 -1.249045 -0.117653 1.525906 0.0 1.733339 0.112312 0.0 0.0 0.3 0.14 0.052 1 0 0 0" ctrl="0 0 0 0 0 0 0.0 0 0 0 0"/>
+    <key name="oru" qpos="0 0 0 0 -2.11122 -0.066375 1.867432 0.0 1.340535 -0.68005 0.03 0.03 0.3 0.14 0.052 1 0 0 0" ctrl="0 0 0 0 0 0 0.03 0 0 0 0"/>
+  </keyframe>
+
+  <contact>
+    <exclude body1="disk" body2="palm"/>
+    <exclude body1="disk" body2="finger_l"/>
+    <exclude body1="disk" body2="finger_r"/>
+    <exclude body1="disk" body2="rack"/>
+    <exclude body1="cell" body2="link1"/>
+  </contact>
+
+  <equality>
+    <!-- exactly one of these is active: the disk is in the gripper or in its rack -->
+    <weld name="disk_in_gripper" body1="palm" body2="disk" relpose="0 0 0.127 1 0 0 0" solref="0.004 1"/>
+    <weld name="disk_in_rack" body1="rack" body2="disk" relpose="0 0 0.052 1 0 0 0" solref="0.004 1"/>
+    <joint name="fingers" joint1="finger_l" joint2="finger_r"/>
+  </equality>
+
+  <actuator>
+    <velocity name="j1" class="arm" joint="j1" ctrlrange="-1.2 1.2"/>
+    <velocity name="j2" class="arm" joint="j2" ctrlrange="-1.2 1.2"/>
+    <velocity name="j3" class="arm" joint="j3" ctrlrange="-1.5 1.5"/>
+    <velocity name="j4" class="arm" joint="j4" ctrlrange="-2.0 2.0"/>
+    <velocity name="j5" class="arm" joint="j5" ctrlrange="-2.0 2.0"/>
+    <velocity name="j6" class="arm" joint="j6" ctrlrange="-2.5 2.5"/>
+    <position name="gripper" joint="finger_l" kp="400" ctrlrange="0 0.04" forcerange="-40 40"/>
+    <position name="head_l_pan" joint="head_l_pan" kp="8" ctrlrange="-1.0472 1.0472"/>
+    <position name="head_l_tilt" joint="head_l_tilt" kp="8" ctrlrange="-0.7854 0.7854"/>
+    <position name="head_r_pan" joint="head_r_pan" kp="8" ctrlrange="-1.0472 1.0472"/>
+    <position name="head_r_tilt" joint="head_r_tilt" kp="8" ctrlrange="-0.7854 0.7854"/>
+  </actuator>
+
+  <sensor>
+    <force name="wrist_force" site="ft"/>
+    <torque name="wrist_torque" site="ft"/>
+    <rangefinder name="rf_l_front" site="rf_l_front"/>
+    <rangefinder name="rf_l_back" site="rf_l_back"/>
+    <rangefinder name="rf_r_front" site="rf_r_front"/>
+    <rangefinder name="rf_r_back" site="rf_r_back"/>
+  </sensor>
+</mujoco>

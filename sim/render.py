@@ -1,0 +1,83 @@
+"""Offscreen rendering of the workcell's cameras on the CPU, and MuJoCo cameras as pinhole cameras.
+
+Shadows and reflections are off: on Mesa llvmpipe they cost about five times the frame, and the
+workcell is lit to give contrast edges without them.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from sim.camera import Intrinsics, PinholeCamera
+from sim.mj import mujoco
+
+# MuJoCo cameras look along -z with +y up; OpenCV's look along +z with +y down.
+MJ_TO_CV = np.diag([1.0, -1.0, -1.0])
+
+DEFAULT_SIZE = (640, 480)
+
+CAMERA_NAMES: tuple[str, ...] = ("ext_left", "ext_right", "palm_left", "palm_right")
+RIGS: dict[str, tuple[str, str]] = {"external": ("ext_left", "ext_right"), "palm": ("palm_left", "palm_right")}
+
+
+def mujoco_intrinsics(model: mujoco.MjModel, camera: str, width: int, height: int) -> Intrinsics:
+    return Intrinsics.from_fovy(float(model.camera(camera).fovy[0]), width, height)
+
+
+def mujoco_camera(
+    model: mujoco.MjModel, data: mujoco.MjData, camera: str, size: tuple[int, int] = DEFAULT_SIZE
+) -> PinholeCamera:
+    """The true pinhole camera of a MuJoCo camera in its current pose (data must be forwarded)."""
+    cam = data.camera(camera)
+    R = cam.xmat.reshape(3, 3) @ MJ_TO_CV
+    return PinholeCamera(mujoco_intrinsics(model, camera, *size), R, cam.xpos.copy())
+
+
+class Renderer:
+    """Renders RGB images (H x W x 3, uint8) of named cameras from a model's data.
+
+    Edges are antialiased by supersampling: the offscreen buffer's multisampling has no effect on
+    this EGL/llvmpipe stack (measured: identical images at 0 and 8 samples), and aliased edges bias
+    sub-pixel measurements by tenths of a pixel. A k x k box filter keeps pixel centres where the
+    pinhole model puts them (the k-pixel block of pixel i is centred on k*i + (k-1)/2).
+    """
+
+    def __init__(
+        self, model: mujoco.MjModel, size: tuple[int, int] = DEFAULT_SIZE, supersample: int = 1
+    ) -> None:
+        width, height = size
+        vis = model.vis.global_
+        k = int(supersample)
+        if k < 1:
+            raise ValueError("supersample must be a positive integer")
+        if width * k > vis.offwidth or height * k > vis.offheight:
+            raise ValueError(
+                f"render size {width}x{height} x{k} exceeds the model's offscreen buffer {vis.offwidth}x{vis.offheight}"
+            )
+        self.size = size
+        self.supersample = k
+        self._renderer = mujoco.Renderer(model, height=height * k, width=width * k)
+        # Sensor and contact decorations are for people, not for the cameras the trackers look through.
+        self._option = mujoco.MjvOption()
+        self._option.flags[mujoco.mjtVisFlag.mjVIS_RANGEFINDER] = 0
+        self._scene_flags()
+
+    def _scene_flags(self) -> None:
+        flags = self._renderer.scene.flags
+        flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
+        flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
+        flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
+
+    def render(self, data: mujoco.MjData, camera: str) -> np.ndarray:
+        self._renderer.update_scene(data, camera=camera, scene_option=self._option)
+        img = self._renderer.render()
+        if self.supersample == 1:
+            return img
+        return cv2.resize(img, self.size, interpolation=cv2.INTER_AREA)
+
+    def render_many(self, data: mujoco.MjData, cameras: tuple[str, ...] = CAMERA_NAMES) -> dict[str, np.ndarray]:
+        return {c: self.render(data, c) for c in cameras}
+
+    def close(self) -> None:
+        self._renderer.close()

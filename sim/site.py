@@ -1,0 +1,71 @@
+"""What a controller can reach of a site: camera images, joint encoders, sensors, the commands, and
+the believed calibration. Nothing else.
+
+The world behind it (true calibration, true object poses) is held privately; the public surface of
+this class is what tests/sim/test_truth_boundary.py walks to prove that no truth is reachable.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim.calibration import Calibration
+from sim.render import CAMERA_NAMES, Renderer
+from sim.world import CommandReport, LimitEvent, Sensors, World
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One camera image with the id and time it was taken at."""
+
+    camera: str
+    index: int
+    time: float
+    image: np.ndarray
+
+
+class SiteIO:
+    __slots__ = ("_world", "_renderer", "_frame_index", "believed")
+
+    def __init__(self, world: World, renderer: Renderer, believed: Calibration) -> None:
+        self._world = world
+        self._renderer = renderer
+        self._frame_index = 0
+        self.believed = believed
+
+    @property
+    def time(self) -> float:
+        return self._world.time
+
+    def capture(self, cameras: tuple[str, ...] = CAMERA_NAMES) -> dict[str, Frame]:
+        """Render the named cameras now; all images of one capture share a frame index."""
+        self._frame_index += 1
+        t = self._world.time
+        return {
+            c: Frame(c, self._frame_index, t, self._renderer.render(self._world.data, c)) for c in cameras
+        }
+
+    def encoders(self) -> dict[str, float]:
+        """Joint positions of the arm, the fingers and the camera heads, by name."""
+        names = self.believed.kinematics.joint_names
+        return dict(zip(names, self._world.joint_positions(names).tolist(), strict=True))
+
+    def sensors(self) -> Sensors:
+        return self._world.sensors()
+
+    def command_joint_velocity(self, qdot: np.ndarray) -> CommandReport:
+        return self._world.command_joint_velocity(qdot)
+
+    def stop(self) -> None:
+        self._world.stop()
+
+    def set_gripper(self, opening_m: float) -> None:
+        self._world.set_gripper(opening_m)
+
+    def aim_head(self, head: str, pan_rad: float, tilt_rad: float) -> None:
+        self._world.aim_head(head, pan_rad, tilt_rad)
+
+    def limit_events(self) -> list[LimitEvent]:
+        return list(self._world.events)

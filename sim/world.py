@@ -1,0 +1,305 @@
+"""A MuJoCo instance of the workcell: physics, joint-velocity commands with limits, state and sensors.
+
+A World is the truth of the site it runs on. On the remote site it is the true world (with a
+:class:`sim.world_error.WorldError` applied); on the ground station it is the nominal predictive
+model. Controllers never hold a World: they see a :class:`sim.site.SiteIO`.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Literal
+
+import numpy as np
+
+from sim.assets import load_model
+from sim.mj import mujoco
+from sim.scenarios import DiskHolder, scenario
+
+if TYPE_CHECKING:
+    from sim.world_error import WorldError
+
+ARM_JOINTS: tuple[str, ...] = ("j1", "j2", "j3", "j4", "j5", "j6")
+HEADS: dict[str, tuple[str, str]] = {
+    "left": ("head_l_pan", "head_l_tilt"),
+    "right": ("head_r_pan", "head_r_tilt"),
+}
+HEAD_JOINTS: tuple[str, ...] = tuple(j for pair in HEADS.values() for j in pair)
+FINGER_JOINTS: tuple[str, ...] = ("finger_l", "finger_r")
+RANGEFINDERS: tuple[str, ...] = ("rf_l_front", "rf_l_back", "rf_r_front", "rf_r_back")
+
+# Approaching a position limit, the allowed speed toward it shrinks in proportion to the distance left,
+# so a joint brakes to rest at the limit instead of hitting the hard stop.
+_LIMIT_BRAKE_S = 0.05
+
+
+@dataclass(frozen=True)
+class LimitEvent:
+    """A joint command that the limits changed."""
+
+    time: float
+    joint: str
+    kind: Literal["position", "speed"]
+    requested: float
+    applied: float
+    limit: float
+
+    @property
+    def message(self) -> str:
+        if self.kind == "speed":
+            return (
+                f"{self.joint}: commanded {self.requested:+.3f} rad/s exceeds its speed limit "
+                f"{self.limit:.2f} rad/s; applied {self.applied:+.3f} rad/s"
+            )
+        side = "upper" if self.requested > 0 else "lower"
+        return (
+            f"{self.joint} at its {side} position limit {np.degrees(self.limit):+.1f} deg: "
+            f"motion toward it stopped"
+        )
+
+
+@dataclass(frozen=True)
+class CommandReport:
+    """What a joint-velocity command became once speed limits were applied."""
+
+    requested: np.ndarray
+    applied: np.ndarray
+    events: tuple[LimitEvent, ...]
+
+    @property
+    def limited(self) -> bool:
+        return bool(self.events)
+
+
+@dataclass(frozen=True)
+class Sensors:
+    """Wrist force-torque (in the sensor site frame) and the four fingertip rangefinders (m, -1: no hit)."""
+
+    wrist_force: np.ndarray
+    wrist_torque: np.ndarray
+    ranges: dict[str, float]
+
+
+@dataclass
+class WorldState:
+    """Everything needed to put a World back exactly where it was."""
+
+    time: float
+    qpos: np.ndarray
+    qvel: np.ndarray
+    act: np.ndarray
+    ctrl: np.ndarray
+    eq_active: np.ndarray
+    arm_command: np.ndarray
+    disk_holder: DiskHolder
+
+
+@dataclass
+class _Limits:
+    lower: np.ndarray
+    upper: np.ndarray
+    speed: np.ndarray
+
+
+class World:
+    """The workcell simulated in MuJoCo."""
+
+    def __init__(self, error: WorldError | None = None, model: mujoco.MjModel | None = None) -> None:
+        self.model = model if model is not None else load_model()
+        self.error = error
+        if error is not None:
+            error.apply(self.model)
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        self._arm_jnt = np.array([m.joint(j).id for j in ARM_JOINTS])
+        self._arm_qadr = m.jnt_qposadr[self._arm_jnt]
+        self._arm_dadr = m.jnt_dofadr[self._arm_jnt]
+        self._arm_act = np.array([m.actuator(j).id for j in ARM_JOINTS])
+        self._limits = _Limits(
+            lower=m.jnt_range[self._arm_jnt, 0].copy(),
+            upper=m.jnt_range[self._arm_jnt, 1].copy(),
+            speed=m.actuator_ctrlrange[self._arm_act, 1].copy(),
+        )
+        self._gripper_act = m.actuator("gripper").id
+        self._head_act = {j: m.actuator(j).id for j in HEAD_JOINTS}
+        self._weld = {"gripper": m.equality("disk_in_gripper").id, "rack": m.equality("disk_in_rack").id}
+        self._disk_qadr = m.jnt_qposadr[m.joint("disk").id]
+        self._disk_dadr = m.jnt_dofadr[m.joint("disk").id]
+        self.arm_command = np.zeros(len(ARM_JOINTS))
+        self.disk_holder: DiskHolder = "rack"
+        self.events: deque[LimitEvent] = deque(maxlen=200)
+        self._active_position_stops: set[str] = set()
+        self.reset("home")
+
+    # --- scenario and state -------------------------------------------------------------------
+    def reset(self, name: str = "home", seed: int | None = None, jitter_deg: float = 0.0) -> None:
+        """Put the cell in a named start state; with a seed, jitter the arm joints by up to jitter_deg."""
+        sc = scenario(name)
+        m, d = self.model, self.data
+        mujoco.mj_resetDataKeyframe(m, d, m.key(sc.name).id)
+        if seed is not None and jitter_deg > 0:
+            rng = np.random.default_rng(seed)
+            d.qpos[self._arm_qadr] += np.radians(rng.uniform(-jitter_deg, jitter_deg, len(ARM_JOINTS)))
+        self.arm_command[:] = 0.0
+        d.ctrl[self._arm_act] = 0.0
+        self.events.clear()
+        self._active_position_stops.clear()
+        self._hold_disk(sc.disk_holder)
+
+    def _hold_disk(self, holder: DiskHolder) -> None:
+        """Activate one weld and place the disk exactly where it requires, so nothing jumps."""
+        m, d = self.model, self.data
+        for name, eq in self._weld.items():
+            d.eq_active[eq] = name == holder
+        self.disk_holder = holder
+        eq = self._weld[holder]
+        mujoco.mj_kinematics(m, d)
+        parent = m.eq_obj1id[eq]
+        rel_pos, rel_quat = m.eq_data[eq, 3:6], m.eq_data[eq, 6:10]
+        pos = d.xpos[parent] + d.xmat[parent].reshape(3, 3) @ rel_pos
+        quat = np.zeros(4)
+        mujoco.mju_mulQuat(quat, d.xquat[parent], rel_quat)
+        d.qpos[self._disk_qadr : self._disk_qadr + 3] = pos
+        d.qpos[self._disk_qadr + 3 : self._disk_qadr + 7] = quat
+        d.qvel[self._disk_dadr : self._disk_dadr + 6] = 0.0
+        mujoco.mj_forward(m, d)
+
+    def get_state(self) -> WorldState:
+        d = self.data
+        return WorldState(
+            time=float(d.time),
+            qpos=d.qpos.copy(),
+            qvel=d.qvel.copy(),
+            act=d.act.copy(),
+            ctrl=d.ctrl.copy(),
+            eq_active=d.eq_active.copy(),
+            arm_command=self.arm_command.copy(),
+            disk_holder=self.disk_holder,
+        )
+
+    def set_state(self, s: WorldState) -> None:
+        d = self.data
+        d.time = s.time
+        d.qpos[:] = s.qpos
+        d.qvel[:] = s.qvel
+        d.act[:] = s.act
+        d.ctrl[:] = s.ctrl
+        d.eq_active[:] = s.eq_active
+        self.arm_command[:] = s.arm_command
+        self.disk_holder = s.disk_holder
+        mujoco.mj_forward(self.model, d)
+
+    # --- commands --------------------------------------------------------------------------------
+    def command_joint_velocity(self, qdot: np.ndarray) -> CommandReport:
+        """Set the arm's joint-velocity command (rad/s, order ARM_JOINTS), clipped to the speed limits.
+
+        The command holds until the next one. Position limits are enforced at every physics step.
+        """
+        req = np.asarray(qdot, dtype=float).reshape(len(ARM_JOINTS))
+        if not np.all(np.isfinite(req)):
+            raise ValueError("joint-velocity command contains NaN or infinity")
+        lim = self._limits.speed
+        applied = np.clip(req, -lim, lim)
+        events = tuple(
+            LimitEvent(self.time, ARM_JOINTS[i], "speed", float(req[i]), float(applied[i]), float(lim[i]))
+            for i in np.flatnonzero(applied != req)
+        )
+        self.events.extend(events)
+        self.arm_command[:] = applied
+        return CommandReport(req, applied, events)
+
+    def stop(self) -> None:
+        """Zero joint velocity: the safe state."""
+        self.arm_command[:] = 0.0
+
+    def set_gripper(self, opening_m: float) -> None:
+        """Per-finger opening in metres (0 = closed on a 3 mm disk, 0.04 = fully open)."""
+        lo, hi = self.model.actuator_ctrlrange[self._gripper_act]
+        self.data.ctrl[self._gripper_act] = float(np.clip(opening_m, lo, hi))
+
+    def aim_head(self, head: str, pan_rad: float, tilt_rad: float) -> None:
+        """Command a pan-tilt head ("left" or "right"); zero looks at the workspace centre."""
+        for joint, value in zip(HEADS[head], (pan_rad, tilt_rad), strict=True):
+            act = self._head_act[joint]
+            lo, hi = self.model.actuator_ctrlrange[act]
+            self.data.ctrl[act] = float(np.clip(value, lo, hi))
+
+    # --- stepping --------------------------------------------------------------------------------
+    def step(self, n: int = 1) -> None:
+        """Advance physics n steps, braking any joint commanded into a position limit."""
+        m, d = self.model, self.data
+        for _ in range(n):
+            q = d.qpos[self._arm_qadr]
+            up = np.maximum(0.0, (self._limits.upper - q) / _LIMIT_BRAKE_S)
+            down = np.minimum(0.0, (self._limits.lower - q) / _LIMIT_BRAKE_S)
+            ctrl = np.clip(self.arm_command, down, up)
+            self._note_position_stops(ctrl)
+            d.ctrl[self._arm_act] = ctrl
+            mujoco.mj_step(m, d)
+
+    def _note_position_stops(self, ctrl: np.ndarray) -> None:
+        # Report a stop once when it begins, not at every step it lasts.
+        cmd = self.arm_command
+        braked = np.abs(ctrl - cmd) > 1e-9
+        for i, name in enumerate(ARM_JOINTS):
+            if braked[i] and abs(ctrl[i]) < 0.5 * abs(cmd[i]):
+                if name not in self._active_position_stops:
+                    limit = self._limits.upper[i] if cmd[i] > 0 else self._limits.lower[i]
+                    self.events.append(
+                        LimitEvent(self.time, name, "position", float(cmd[i]), float(ctrl[i]), float(limit))
+                    )
+                    self._active_position_stops.add(name)
+            else:
+                self._active_position_stops.discard(name)
+
+    # --- readings --------------------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
+
+    @property
+    def timestep(self) -> float:
+        return float(self.model.opt.timestep)
+
+    @property
+    def speed_limits(self) -> np.ndarray:
+        return self._limits.speed.copy()
+
+    @property
+    def position_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._limits.lower.copy(), self._limits.upper.copy()
+
+    def joint_positions(self, names: tuple[str, ...] | list[str]) -> np.ndarray:
+        m = self.model
+        return np.array([self.data.qpos[m.jnt_qposadr[m.joint(n).id]] for n in names])
+
+    def joint_velocities(self, names: tuple[str, ...] | list[str]) -> np.ndarray:
+        m = self.model
+        return np.array([self.data.qvel[m.jnt_dofadr[m.joint(n).id]] for n in names])
+
+    @property
+    def arm_q(self) -> np.ndarray:
+        return self.data.qpos[self._arm_qadr].copy()
+
+    @property
+    def arm_qdot(self) -> np.ndarray:
+        return self.data.qvel[self._arm_dadr].copy()
+
+    def sensors(self) -> Sensors:
+        d = self.data
+        return Sensors(
+            wrist_force=d.sensor("wrist_force").data.copy(),
+            wrist_torque=d.sensor("wrist_torque").data.copy(),
+            ranges={r: float(d.sensor(r).data[0]) for r in RANGEFINDERS},
+        )
+
+    def body_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """World position and rotation matrix of a body frame."""
+        b = self.data.body(name)
+        return b.xpos.copy(), b.xmat.reshape(3, 3).copy()
+
+    def site_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        s = self.data.site(name)
+        return s.xpos.copy(), s.xmat.reshape(3, 3).copy()
+

@@ -1,0 +1,97 @@
+"""How the true world differs from the nominal model the ground station believes in.
+
+Objects sit displaced on the floor (translation in the floor plane, rotation about the vertical) and
+the disk sits offset in the gripper (slipped within its own plane). Each error has exactly its stated
+size, in a direction drawn from the seed. Applied only to the true world's model.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from sim.mj import mujoco
+
+DISPLACEABLE: tuple[str, ...] = ("drive", "oru")
+GRASP_WELD = "disk_in_gripper"
+
+
+@dataclass(frozen=True)
+class WorldErrorMagnitudes:
+    object_mm: float = 0.0
+    object_deg: float = 0.0
+    grasp_mm: float = 0.0
+    grasp_deg: float = 0.0
+
+
+@dataclass(frozen=True)
+class ObjectDisplacement:
+    translation: np.ndarray  # metres, world frame, horizontal
+    yaw: float  # radians about the world vertical through the body origin
+
+
+@dataclass(frozen=True)
+class WorldError:
+    magnitudes: WorldErrorMagnitudes
+    seed: int
+    displacements: dict[str, ObjectDisplacement] = field(default_factory=dict)
+    grasp_translation: np.ndarray = field(default_factory=lambda: np.zeros(3))  # palm frame
+    grasp_rotation: float = 0.0  # radians about the palm x axis (the disk's normal)
+
+    @classmethod
+    def sample(
+        cls, seed: int, magnitudes: WorldErrorMagnitudes, objects: tuple[str, ...] = DISPLACEABLE
+    ) -> WorldError:
+        rng = np.random.default_rng(seed)
+        disp = {}
+        for name in objects:
+            a = rng.uniform(0, 2 * np.pi)
+            t = np.array([np.cos(a), np.sin(a), 0.0]) * magnitudes.object_mm / 1000.0
+            disp[name] = ObjectDisplacement(t, _sign(rng) * np.radians(magnitudes.object_deg))
+        a = rng.uniform(0, 2 * np.pi)
+        grasp_t = np.array([0.0, np.cos(a), np.sin(a)]) * magnitudes.grasp_mm / 1000.0
+        grasp_r = _sign(rng) * np.radians(magnitudes.grasp_deg)
+        return cls(magnitudes, seed, disp, grasp_t, grasp_r)
+
+    def apply(self, model: mujoco.MjModel) -> None:
+        """Move the objects and the grasp in ``model`` (the true world's own copy)."""
+        for name, d in self.displacements.items():
+            b = model.body(name).id
+            model.body_pos[b] += d.translation
+            model.body_quat[b] = _quat_mul(_quat_z(d.yaw), model.body_quat[b])
+        eq = model.equality(GRASP_WELD).id
+        model.eq_data[eq, 3:6] += self.grasp_translation
+        model.eq_data[eq, 6:10] = _quat_mul(_quat_x(self.grasp_rotation), model.eq_data[eq, 6:10])
+
+    def summary(self) -> dict:
+        return {
+            "seed": self.seed,
+            "magnitudes": asdict(self.magnitudes),
+            "objects": {
+                n: {"translation_mm": (1000 * d.translation).tolist(), "yaw_deg": float(np.degrees(d.yaw))}
+                for n, d in self.displacements.items()
+            },
+            "grasp": {
+                "translation_mm": (1000 * self.grasp_translation).tolist(),
+                "rotation_deg": float(np.degrees(self.grasp_rotation)),
+            },
+        }
+
+
+def _sign(rng: np.random.Generator) -> float:
+    return 1.0 if rng.random() < 0.5 else -1.0
+
+
+def _quat_z(a: float) -> np.ndarray:
+    return np.array([np.cos(a / 2), 0.0, 0.0, np.sin(a / 2)])
+
+
+def _quat_x(a: float) -> np.ndarray:
+    return np.array([np.cos(a / 2), np.sin(a / 2), 0.0, 0.0])
+
+
+def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    out = np.zeros(4)
+    mujoco.mju_mulQuat(out, np.asarray(a, dtype=float), np.asarray(b, dtype=float))
+    return out

@@ -1,0 +1,120 @@
+"""Artificial targets: the workcell's ArUco markers, found with their identity and a sub-pixel centre.
+
+OpenCV finds and decodes the markers; its corner refinement is not good enough for calibration-grade
+centres (about 0.35 px median corner error on our renders), so each of the four sides of the black
+square is re-measured as a contrast edge: the gradient peak across the side, sampled along it, fitted
+with a line. Adjacent sides meet at the corners and the diagonals meet at the centre, which is the
+projection of the square's centre in any perspective view.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+_DICTIONARY = cv2.aruco.DICT_4X4_50
+_CELLS = 6  # marker side in cells: 4 data + 2 border
+
+
+@dataclass(frozen=True)
+class TargetDetection:
+    target_id: int
+    centre: np.ndarray  # (2,) pixels
+    corners: np.ndarray  # (4, 2) pixels, in the marker's own order
+    residual_px: float  # RMS distance of the edge samples from their fitted sides
+
+
+def _line_through(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    return np.cross([p[0], p[1], 1.0], [q[0], q[1], 1.0])
+
+
+def _meet(l1: np.ndarray, l2: np.ndarray) -> np.ndarray:
+    x = np.cross(l1, l2)
+    return x[:2] / x[2]
+
+
+class TargetDetector:
+    """Finds every marker in a grey or RGB image."""
+
+    def __init__(self, samples_per_side: int = 24, step_px: float = 0.2) -> None:
+        params = cv2.aruco.DetectorParameters()
+        params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_NONE
+        self._detector = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(_DICTIONARY), params)
+        self._n = samples_per_side
+        self._step = step_px
+
+    def detect(self, image: np.ndarray) -> list[TargetDetection]:
+        grey = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
+        corners, ids, _ = self._detector.detectMarkers(grey)
+        if ids is None:
+            return []
+        g = grey.astype(np.float32)
+        out = []
+        for quad, tid in zip(corners, ids.ravel(), strict=True):
+            q0 = quad.reshape(4, 2).astype(float)
+            # Two passes: the first centres the search bands on the sides, the second measures.
+            first = self._refine(g, q0, q0)
+            refined = None if first is None else self._refine(g, first[1], q0)
+            if refined is not None:
+                out.append(TargetDetection(int(tid), *refined))
+        return out
+
+    def _refine(
+        self, g: np.ndarray, quad: np.ndarray, detected: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, float] | None:
+        side_px = np.mean(np.linalg.norm(quad - np.roll(quad, -1, axis=0), axis=1))
+        # Search no farther than half a cell, so the data cells inside the border never answer.
+        half = max(1.0, 0.45 * side_px / _CELLS)
+        offsets = np.arange(-half, half + 1e-9, self._step)
+        t = np.linspace(0.2, 0.8, self._n)
+        sides, residuals = [], []
+        for i in range(4):
+            a, b = quad[i], quad[(i + 1) % 4]
+            d = (b - a) / np.linalg.norm(b - a)
+            n = np.array([-d[1], d[0]])
+            base = a + np.outer(t, b - a)  # (n, 2)
+            pts = base[:, None, :] + offsets[None, :, None] * n  # (n, m, 2)
+            prof = cv2.remap(
+                g,
+                pts[..., 0].astype(np.float32),
+                pts[..., 1].astype(np.float32),
+                cv2.INTER_LINEAR,
+                borderMode=cv2.BORDER_REPLICATE,
+            )
+            grad = np.abs(np.diff(prof, axis=1))
+            k = np.argmax(grad[:, 1:-1], axis=1) + 1
+            rows = np.arange(len(k))
+            y0, y1, y2 = grad[rows, k - 1], grad[rows, k], grad[rows, k + 1]
+            denom = y0 - 2 * y1 + y2
+            frac = np.where(np.abs(denom) > 1e-9, 0.5 * (y0 - y2) / denom, 0.0)
+            s = offsets[0] + (k + 0.5 + frac) * self._step  # diff sits between samples
+            edge = base + s[:, None] * n
+            fit = _fit_line(edge)
+            if fit is None:
+                return None
+            sides.append(fit[0])
+            residuals.append(fit[1])
+        corners = np.array([_meet(sides[i - 1], sides[i]) for i in range(4)])
+        # The refined corner i sits between sides i-1 and i: the same order as OpenCV's quad.
+        centre = _meet(_line_through(corners[0], corners[2]), _line_through(corners[1], corners[3]))
+        if np.max(np.linalg.norm(corners - detected, axis=1)) > 2.0:
+            return None  # the refinement wandered off: keep no answer rather than a wrong one
+        return centre, corners, float(np.sqrt(np.mean(np.square(residuals))))
+
+
+def _fit_line(pts: np.ndarray, iterations: int = 2) -> tuple[np.ndarray, float] | None:
+    """Total-least-squares line through points, dropping those far from the median residual."""
+    keep = np.ones(len(pts), dtype=bool)
+    for _ in range(iterations + 1):
+        if keep.sum() < 4:
+            return None
+        c = pts[keep].mean(axis=0)
+        _, _, vt = np.linalg.svd(pts[keep] - c)
+        normal = vt[1]
+        r = (pts - c) @ normal
+        mad = np.median(np.abs(r[keep])) + 1e-6
+        keep = np.abs(r) < 3.0 * 1.4826 * mad + 0.05
+    line = np.array([normal[0], normal[1], -normal @ c])
+    return line, float(np.sqrt(np.mean(r[keep] ** 2)))
