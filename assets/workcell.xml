@@ -31,9 +31,14 @@
       <geom type="box" contype="0" conaffinity="0" material="marking"/>
     </default>
     <default class="arm">
-      <joint damping="1.0" armature="0.02"/>
+      <!-- no passive damping: the velocity servo is the damping, and any extra biases the speed -->
+      <joint damping="0" armature="0.05"/>
       <!-- kv high enough that coupling torques barely disturb a commanded joint speed -->
       <velocity kv="120" forcerange="-150 150"/>
+      <default class="wrist">
+        <!-- the wrist's inertia is small: a softer servo and torque limit keep a saturated step stable -->
+        <velocity kv="20" forcerange="-30 30"/>
+      </default>
     </default>
   </default>
 
@@ -211,13 +216,13 @@
               <geom name="elbow" type="cylinder" euler="90 0 0" size="0.04 0.042" material="joint"/>
               <geom name="forearm" type="capsule" fromto="0 0 0.03 0 0 0.15" size="0.03" material="arm"/>
               <body name="link4" pos="0 0 0.16" gravcomp="1">
-                <joint name="j4" class="arm" axis="0 0 1" range="-170 170"/>
+                <joint name="j4" class="wrist" axis="0 0 1" range="-170 170"/>
                 <geom name="wrist1" type="cylinder" pos="0 0 0.04" size="0.03 0.04" material="arm"/>
                 <body name="link5" pos="0 0 0.1" gravcomp="1">
-                  <joint name="j5" class="arm" axis="0 1 0" range="-120 120"/>
+                  <joint name="j5" class="wrist" axis="0 1 0" range="-120 120"/>
                   <geom name="wrist2" type="cylinder" euler="90 0 0" size="0.03 0.034" material="joint"/>
                   <body name="link6" pos="0 0 0.05" gravcomp="1">
-                    <joint name="j6" class="arm" axis="0 0 1" range="-180 180"/>
+                    <joint name="j6" class="wrist" axis="0 0 1" range="-180 180"/>
                     <geom name="flange" type="cylinder" pos="0 0 0.015" size="0.032 0.015" material="joint"/>
                     <!-- the palm carries the gripper; the wrist F/T sensor measures palm-to-flange load -->
                     <body name="palm" pos="0 0 0.03" gravcomp="1">
@@ -264,7 +269,7 @@
   <!-- scenarios: arm joints from IK for the palm poses named in sim/scenarios.py; the disk's free
        joint is placed by World.reset from whichever weld the scenario activates -->
   <keyframe>
-    <key name="home" qpos="0 0 0 0 -1.570796 -0.281225 1.491227 0.0 1.931591 0.0 0.03 0.03 0.3 0.14 0.052 1 0 0 0" ctrl="0 0 0 0 0 0 0.03 0 0 0 0"/>
+    <key name="home" qpos="0 0 0 0 -1.570796 0.349066 1.22173 0.0 1.570796 0.0 0.03 0.03 0.3 0.14 0.052 1 0 0 0" ctrl="0 0 0 0 0 0 0.03 0 0 0 0"/>
     <key name="floppy" qpos="0 0 0 0 -1.249045 -0.117653 1.525906 0.0 1.733339 0.112312 0.0 0.0 0.3 0.14 0.052 1 0 0 0" ctrl="0 0 0 0 0 0 0.0 0 0 0 0"/>
     <key name="oru" qpos="0 0 0 0 -2.11122 -0.066375 1.867432 0.0 1.340535 -0.68005 0.03 0.03 0.3 0.14 0.052 1 0 0 0" ctrl="0 0 0 0 0 0 0.03 0 0 0 0"/>
   </keyframe>
@@ -275,6 +280,9 @@
     <exclude body1="disk" body2="finger_r"/>
     <exclude body1="disk" body2="rack"/>
     <exclude body1="cell" body2="link1"/>
+    <exclude body1="link3" body2="link5"/>
+    <exclude body1="link4" body2="link6"/>
+    <exclude body1="link4" body2="palm"/>
   </contact>
 
   <equality>
@@ -288,9 +296,9 @@
     <velocity name="j1" class="arm" joint="j1" ctrlrange="-1.2 1.2"/>
     <velocity name="j2" class="arm" joint="j2" ctrlrange="-1.2 1.2"/>
     <velocity name="j3" class="arm" joint="j3" ctrlrange="-1.5 1.5"/>
-    <velocity name="j4" class="arm" joint="j4" ctrlrange="-2.0 2.0"/>
-    <velocity name="j5" class="arm" joint="j5" ctrlrange="-2.0 2.0"/>
-    <velocity name="j6" class="arm" joint="j6" ctrlrange="-2.5 2.5"/>
+    <velocity name="j4" class="wrist" joint="j4" ctrlrange="-2.0 2.0"/>
+    <velocity name="j5" class="wrist" joint="j5" ctrlrange="-2.0 2.0"/>
+    <velocity name="j6" class="wrist" joint="j6" ctrlrange="-2.5 2.5"/>
     <position name="gripper" joint="finger_l" kp="400" ctrlrange="0 0.04" forcerange="-40 40"/>
     <position name="head_l_pan" joint="head_l_pan" kp="8" ctrlrange="-1.0472 1.0472"/>
     <position name="head_l_tilt" joint="head_l_tilt" kp="8" ctrlrange="-0.7854 0.7854"/>
