@@ -109,25 +109,25 @@
 
       <!-- artificial targets: ArUco 4x4_50 ids 0-9 as textures on 5 cm plates, black square 3.75 cm.
            (Texture filtering antialiases the marker edges; geometry markers render aliased here.) -->
-      <body name="target_0" pos="-0.33 -0.18 0">
+      <body name="target_0" pos="-0.26 0.1 0">
         <geom name="target_0" class="target" pos="0 0 0.001" size="0.025 0.025 0.001" material="target_0"/>
       </body>
-      <body name="target_1" pos="0.33 -0.18 0">
+      <body name="target_1" pos="-0.14 0.16 0">
         <geom name="target_1" class="target" pos="0 0 0.001" size="0.025 0.025 0.001" material="target_1"/>
       </body>
-      <body name="target_2" pos="-0.33 0.08 0">
+      <body name="target_2" pos="0.02 -0.04 0">
         <geom name="target_2" class="target" pos="0 0 0.001" size="0.025 0.025 0.001" material="target_2"/>
       </body>
-      <body name="target_3" pos="0.33 0.08 0">
+      <body name="target_3" pos="0.2 0.18 0">
         <geom name="target_3" class="target" pos="0 0 0.001" size="0.025 0.025 0.001" material="target_3"/>
       </body>
-      <body name="target_4" pos="-0.26 0.242 0.32" euler="90 0 0">
+      <body name="target_4" pos="-0.2 0.242 0.27" euler="90 0 0">
         <geom name="target_4" class="target" pos="0 0 0.001" size="0.025 0.025 0.001" material="target_4"/>
       </body>
-      <body name="target_5" pos="0.26 0.242 0.32" euler="90 0 0">
+      <body name="target_5" pos="0.16 0.242 0.27" euler="90 0 0">
         <geom name="target_5" class="target" pos="0 0 0.001" size="0.025 0.025 0.001" material="target_5"/>
       </body>
-      <body name="target_8" pos="0 0.242 0.42" euler="90 0 0">
+      <body name="target_8" pos="0.18 0.242 0.09" euler="90 0 0">
         <geom name="target_8" class="target" pos="0 0 0.001" size="0.025 0.025 0.001" material="target_8"/>
       </body>
       <body name="pedestal" pos="0 -0.18 0">

@@ -30,8 +30,10 @@ def _line_through(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     return np.cross([p[0], p[1], 1.0], [q[0], q[1], 1.0])
 
 
-def _meet(l1: np.ndarray, l2: np.ndarray) -> np.ndarray:
+def _meet(l1: np.ndarray, l2: np.ndarray) -> np.ndarray | None:
     x = np.cross(l1, l2)
+    if abs(x[2]) < 1e-12 * np.linalg.norm(x):
+        return None  # parallel: no finite meeting point
     return x[:2] / x[2]
 
 
@@ -39,27 +41,41 @@ class TargetDetector:
     """Finds every marker in a grey or RGB image."""
 
     def __init__(self, samples_per_side: int = 24, step_px: float = 0.2) -> None:
-        params = cv2.aruco.DetectorParameters()
-        params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_NONE
-        self._detector = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(_DICTIONARY), params)
+        dictionary = cv2.aruco.getPredefinedDictionary(_DICTIONARY)
+        self._detectors = []
+        # A marker seen obliquely yields two nested candidate squares (plate and black square) close
+        # together, which the default spacing rule throws away; with the rule relaxed, near face-on
+        # markers are lost instead. Both passes run and the better fit of each id is kept.
+        for spacing in (None, 0.01):
+            params = cv2.aruco.DetectorParameters()
+            params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_NONE
+            if spacing is not None:
+                params.minMarkerDistanceRate = spacing
+            self._detectors.append(cv2.aruco.ArucoDetector(dictionary, params))
         self._n = samples_per_side
         self._step = step_px
 
     def detect(self, image: np.ndarray) -> list[TargetDetection]:
         grey = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
-        corners, ids, _ = self._detector.detectMarkers(grey)
-        if ids is None:
-            return []
+        candidates = []
+        for detector in self._detectors:
+            corners, ids, _ = detector.detectMarkers(grey)
+            if ids is not None:
+                candidates += list(zip(corners, ids.ravel(), strict=True))
         g = grey.astype(np.float32)
-        out = []
-        for quad, tid in zip(corners, ids.ravel(), strict=True):
+        best: dict[int, TargetDetection] = {}
+        for quad, tid in candidates:
             q0 = quad.reshape(4, 2).astype(float)
             # Two passes: the first centres the search bands on the sides, the second measures.
             first = self._refine(g, q0, q0)
             refined = None if first is None else self._refine(g, first[1], q0)
-            if refined is not None:
-                out.append(TargetDetection(int(tid), *refined))
-        return out
+            if refined is None:
+                continue
+            d = TargetDetection(int(tid), *refined)
+            # One id, one marker: of several candidates keep the one whose sides are straightest.
+            if d.target_id not in best or d.residual_px < best[d.target_id].residual_px:
+                best[d.target_id] = d
+        return list(best.values())
 
     def _refine(
         self, g: np.ndarray, quad: np.ndarray, detected: np.ndarray
@@ -96,10 +112,13 @@ class TargetDetector:
                 return None
             sides.append(fit[0])
             residuals.append(fit[1])
-        corners = np.array([_meet(sides[i - 1], sides[i]) for i in range(4)])
+        meets = [_meet(sides[i - 1], sides[i]) for i in range(4)]
+        if any(m is None for m in meets):
+            return None
         # The refined corner i sits between sides i-1 and i: the same order as OpenCV's quad.
+        corners = np.array(meets)
         centre = _meet(_line_through(corners[0], corners[2]), _line_through(corners[1], corners[3]))
-        if np.max(np.linalg.norm(corners - detected, axis=1)) > 2.0:
+        if centre is None or np.max(np.linalg.norm(corners - detected, axis=1)) > 2.0:
             return None  # the refinement wandered off: keep no answer rather than a wrong one
         return centre, corners, float(np.sqrt(np.mean(np.square(residuals))))
 

@@ -1,0 +1,89 @@
+"""Artificial targets found in rendered images, against the true camera's projection."""
+
+import numpy as np
+import pytest
+
+from sim.meters import feature_world, visible_from
+from sim.render import CAMERA_NAMES, RIGS, mujoco_camera
+from tracking.targets import TargetDetector
+
+# Measured over the three scenarios' 12 views (70 detections): median 0.05 px, 90th percentile 0.21 px,
+# worst 0.36 px (a back-panel marker seen at 55 degrees from face-on).
+MAX_PX = 0.4
+P90_MAX_PX = 0.25
+MEDIAN_MAX_PX = 0.1
+
+
+def square_corners(world, f, side):
+    P, _ = feature_world(world, f)
+    R = world.body_pose(f.body)[1]
+    return np.array([P[0] + R @ np.array([x, y, 0.0]) * side / 2 for x, y in [(-1, -1), (1, -1), (1, 1), (-1, 1)]])
+
+
+@pytest.fixture(scope="module")
+def detections(world, renderer, catalogue):
+    det = TargetDetector()
+    rows = []
+    for scenario in ("home", "floppy", "oru"):
+        world.reset(scenario)
+        for cam_name in CAMERA_NAMES:
+            cam = mujoco_camera(world.model, world.data, cam_name)
+            found = {d.target_id: d for d in det.detect(renderer.render(world.data, cam_name))}
+            for f in catalogue.of_kind("target"):
+                P, _ = feature_world(world, f)
+                C = square_corners(world, f, f.size)
+                uv = cam.project(C)
+                plate = cam.project(square_corners(world, f, f.size / 0.75))  # with its white quiet zone
+                normal = world.body_pose(f.body)[1] @ f.normal
+                view = (cam.c - P[0]) / np.linalg.norm(cam.c - P[0])
+                # detectable: whole, unoccluded, within 60 degrees of face-on, at least 15 px a side
+                whole = (
+                    cam.depth(P[0]) > 0
+                    and np.all(cam.in_image(plate, 2))
+                    and all(visible_from(world, cam.c, p) for p in C)
+                    and normal @ view > 0.5
+                    and np.min(np.linalg.norm(uv - np.roll(uv, 1, axis=0), axis=1)) >= 15
+                )
+                d = found.pop(f.target_id, None)
+                err = None if d is None else float(np.linalg.norm(d.centre - cam.project(P[0])))
+                rows.append((scenario, cam_name, f.target_id, whole, err))
+            assert not found, f"ids detected that are not in the catalogue: {list(found)}"
+    return rows
+
+
+def test_target_centres_lie_on_their_true_projection(detections):
+    errs = [r[4] for r in detections if r[4] is not None]
+    assert len(errs) >= 50
+    assert np.median(errs) <= MEDIAN_MAX_PX
+    assert np.percentile(errs, 90) <= P90_MAX_PX
+    for scenario, cam, tid, _, err in detections:
+        if err is not None:
+            assert err <= MAX_PX, f"target {tid} in {cam} ({scenario}): {err:.3f} px"
+
+
+def test_wholly_visible_targets_are_found(detections):
+    expected = [r for r in detections if r[3]]
+    missed = [r[:3] for r in expected if r[4] is None]
+    assert len(expected) >= 20
+    assert not missed, missed
+
+
+def test_external_pair_sees_seven_targets_in_common(detections):
+    for scenario in ("home", "floppy", "oru"):
+        seen = [
+            {r[2] for r in detections if r[0] == scenario and r[1] == cam and r[4] is not None}
+            for cam in RIGS["external"]
+        ]
+        # eight correspondences feed the fundamental matrix of the paper's section 3.1
+        assert len(seen[0] & seen[1]) >= 7, (scenario, seen)
+
+
+def test_occluded_target_is_not_reported(world, renderer):
+    world.reset("home")
+    img = renderer.render(world.data, "ext_left").copy()
+    det = TargetDetector()
+    before = {d.target_id: d for d in det.detect(img)}
+    tid, d = next(iter(before.items()))
+    u, v = d.centre.astype(int)
+    img[v - 6 : v + 7, u - 30 : u + 31] = 128  # a bar across the marker's middle
+    assert tid not in {x.target_id for x in det.detect(img)}
