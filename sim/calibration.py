@@ -47,9 +47,7 @@ class Calibration:
 
 def true_calibration(model: mujoco.MjModel, size: tuple[int, int] = DEFAULT_SIZE) -> Calibration:
     """The calibration that the renderer embodies. For rendering and error meters only."""
-    return Calibration(
-        {c: mujoco_intrinsics(model, c, *size) for c in CAMERA_NAMES}, Kinematics.from_mjcf(model)
-    )
+    return Calibration({c: mujoco_intrinsics(model, c, *size) for c in CAMERA_NAMES}, Kinematics.from_mjcf(model))
 
 
 @dataclass(frozen=True)
@@ -175,7 +173,10 @@ class CalibrationError:
                 for c, e in self.cameras.items()
             },
             "rigs": {
-                r: {"rotation_deg": np.degrees(e.rotation).tolist(), "translation_mm": (1000.0 * e.translation).tolist()}
+                r: {
+                    "rotation_deg": np.degrees(e.rotation).tolist(),
+                    "translation_mm": (1000.0 * e.translation).tolist(),
+                }
                 for r, e in self.rigs.items()
             },
             "joint_zero_deg": {j: float(np.degrees(v)) for j, v in self.joint_zero.items()},

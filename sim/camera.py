@@ -102,7 +102,7 @@ class PinholeCamera:
     def backproject(self, uv: np.ndarray) -> np.ndarray:
         """Unit ray directions in the world (..., 3) through pixels (..., 2); rays start at c."""
         uv = np.asarray(uv, dtype=float)
-        h = np.concatenate([uv, np.ones(uv.shape[:-1] + (1,))], axis=-1)
+        h = np.concatenate([uv, np.ones((*uv.shape[:-1], 1))], axis=-1)
         d_cam = np.linalg.solve(self.K, h.reshape(-1, 3).T).T.reshape(h.shape)
         d = d_cam @ self.R.T
         return d / np.linalg.norm(d, axis=-1, keepdims=True)

@@ -124,7 +124,9 @@ def _feature(e: dict, where: str) -> Feature:
         return Feature(points=ends, direction=_unit(ends[1] - ends[0], where, "ends"), **common)
     point = _vec(e["point"], (3,), where, "point")[None, :]
     if kind == "line":
-        return Feature(points=point, direction=_unit(_vec(e["direction"], (3,), where, "direction"), where, "direction"), **common)
+        return Feature(
+            points=point, direction=_unit(_vec(e["direction"], (3,), where, "direction"), where, "direction"), **common
+        )
     if kind == "target":
         return Feature(
             points=point,

@@ -43,9 +43,7 @@ class Renderer:
     pinhole model puts them (the k-pixel block of pixel i is centred on k*i + (k-1)/2).
     """
 
-    def __init__(
-        self, model: mujoco.MjModel, size: tuple[int, int] = DEFAULT_SIZE, supersample: int = 1
-    ) -> None:
+    def __init__(self, model: mujoco.MjModel, size: tuple[int, int] = DEFAULT_SIZE, supersample: int = 1) -> None:
         width, height = size
         vis = model.vis.global_
         k = int(supersample)

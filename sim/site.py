@@ -27,7 +27,7 @@ class Frame:
 
 
 class SiteIO:
-    __slots__ = ("_world", "_renderer", "_frame_index", "believed")
+    __slots__ = ("_frame_index", "_renderer", "_world", "believed")
 
     def __init__(self, world: World, renderer: Renderer, believed: Calibration) -> None:
         self._world = world
@@ -43,9 +43,7 @@ class SiteIO:
         """Render the named cameras now; all images of one capture share a frame index."""
         self._frame_index += 1
         t = self._world.time
-        return {
-            c: Frame(c, self._frame_index, t, self._renderer.render(self._world.data, c)) for c in cameras
-        }
+        return {c: Frame(c, self._frame_index, t, self._renderer.render(self._world.data, c)) for c in cameras}
 
     def encoders(self) -> dict[str, float]:
         """Joint positions of the arm, the fingers and the camera heads, by name."""

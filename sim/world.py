@@ -53,10 +53,7 @@ class LimitEvent:
                 f"{self.limit:.2f} rad/s; applied {self.applied:+.3f} rad/s"
             )
         side = "upper" if self.requested > 0 else "lower"
-        return (
-            f"{self.joint} at its {side} position limit {np.degrees(self.limit):+.1f} deg: "
-            f"motion toward it stopped"
-        )
+        return f"{self.joint} at its {side} position limit {np.degrees(self.limit):+.1f} deg: motion toward it stopped"
 
 
 @dataclass(frozen=True)
@@ -302,4 +299,3 @@ class World:
     def site_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         s = self.data.site(name)
         return s.xpos.copy(), s.xmat.reshape(3, 3).copy()
-

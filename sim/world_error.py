@@ -40,9 +40,7 @@ class WorldError:
     grasp_rotation: float = 0.0  # radians about the palm x axis (the disk's normal)
 
     @classmethod
-    def sample(
-        cls, seed: int, magnitudes: WorldErrorMagnitudes, objects: tuple[str, ...] = DISPLACEABLE
-    ) -> WorldError:
+    def sample(cls, seed: int, magnitudes: WorldErrorMagnitudes, objects: tuple[str, ...] = DISPLACEABLE) -> WorldError:
         rng = np.random.default_rng(seed)
         disp = {}
         for name in objects:

@@ -1,0 +1,1 @@
+"""XVision-style tracking on images only: windows, basic features, feature networks, correspondence."""

@@ -34,7 +34,9 @@ def test_same_seed_same_errors_other_seed_other_errors(truth, rng):
 
 
 def test_camera_errors_have_the_stated_magnitudes(truth, rng):
-    mag = CalibrationErrorMagnitudes(focal_pct=10, principal_px=10, camera_rot_deg=3, camera_trans_mm=30, joint_zero_deg=0)
+    mag = CalibrationErrorMagnitudes(
+        focal_pct=10, principal_px=10, camera_rot_deg=3, camera_trans_mm=30, joint_zero_deg=0
+    )
     q = joints(truth, rng)
     for seed in range(5):
         bel = CalibrationError.sample(seed, mag).believed(truth)
@@ -92,7 +94,9 @@ def test_zero_magnitudes_believe_the_truth(truth, rng):
     bel = CalibrationError.sample(1, CalibrationErrorMagnitudes.zero()).believed(truth)
     q = joints(truth, rng)
     for name in CAMERA_NAMES:
-        np.testing.assert_allclose(bel.camera(name, q).projection_matrix, truth.camera(name, q).projection_matrix, atol=1e-9)
+        np.testing.assert_allclose(
+            bel.camera(name, q).projection_matrix, truth.camera(name, q).projection_matrix, atol=1e-9
+        )
 
 
 def test_believing_leaves_the_truth_untouched(truth, rng):

@@ -8,10 +8,21 @@ import pytest
 from sim.catalogue import load_catalogue
 
 REQUIRED = [
-    "disk.corner.lead_a", "disk.corner.lead_b", "disk.corner.trail_a", "disk.corner.trail_b",
-    "drive.edge.side_front_left", "drive.edge.side_front_right", "drive.slot.edge", "drive.slot.line",
-    "drive.slot.end_left", "oru.marking.l1", "oru.marking.l2", "oru.handle.centre", "gripper.horizon",
-    "gripper.gap_centre", "gripper.tool",
+    "disk.corner.lead_a",
+    "disk.corner.lead_b",
+    "disk.corner.trail_a",
+    "disk.corner.trail_b",
+    "drive.edge.side_front_left",
+    "drive.edge.side_front_right",
+    "drive.slot.edge",
+    "drive.slot.line",
+    "drive.slot.end_left",
+    "oru.marking.l1",
+    "oru.marking.l2",
+    "oru.handle.centre",
+    "gripper.horizon",
+    "gripper.gap_centre",
+    "gripper.tool",
 ]
 
 

@@ -43,7 +43,9 @@ def test_forward_kinematics_and_jacobians_equal_mj_jacsite(world, kin, rng):
             J = kin.jacobian(q, site, ARM_JOINTS)
             worst_J = max(worst_J, np.abs(J - np.vstack([jp, jr])[:, cols]).max())
             p, R = kin.frame_pose(q, site)
-            worst_p = max(worst_p, np.abs(p - d.site(site).xpos).max(), np.abs(R - d.site(site).xmat.reshape(3, 3)).max())
+            worst_p = max(
+                worst_p, np.abs(p - d.site(site).xpos).max(), np.abs(R - d.site(site).xmat.reshape(3, 3)).max()
+            )
     assert worst_p < 1e-9
     assert worst_J < 1e-9
 

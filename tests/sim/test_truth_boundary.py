@@ -3,6 +3,7 @@ the believed calibration. Two guards: which modules may import the truth, and wh
 handle on a site exposes."""
 
 import ast
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -19,9 +20,20 @@ TRUTH_MODULES = {"sim.world", "sim.world_error", "sim.meters", "sim.render", "si
 TRUTH_NAMES = {"true_calibration", "mujoco_camera", "feature_world"}
 # Physics, rendering, error meters, and the wiring that builds a site; nothing that decides motion.
 MAY_TOUCH_TRUTH = {
-    "sim/world.py", "sim/world_error.py", "sim/meters.py", "sim/render.py", "sim/mj.py", "sim/site.py",
-    "sim/assets.py", "sim/kinematics.py", "sim/calibration.py",
-    "app/cli.py", "app/serve.py", "app/scene.py", "app/camera_check.py", "app/bench.py",
+    "sim/world.py",
+    "sim/world_error.py",
+    "sim/meters.py",
+    "sim/render.py",
+    "sim/mj.py",
+    "sim/site.py",
+    "sim/assets.py",
+    "sim/kinematics.py",
+    "sim/calibration.py",
+    "app/cli.py",
+    "app/serve.py",
+    "app/scene.py",
+    "app/camera_check.py",
+    "app/bench.py",
 }
 
 
@@ -78,7 +90,9 @@ def reachable(obj, seen=None, depth=0):
         children = []
         for n in names:
             try:
-                v = getattr(obj, n)
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    v = getattr(obj, n)
             except Exception:
                 continue
             if callable(v) and not isinstance(v, (Calibration,)):

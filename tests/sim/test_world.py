@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from sim.world import ARM_JOINTS, World
+from sim.world import World
 
 # Measured: steady-state speed error below 0.2 % of the command for every joint, alone or together.
 VELOCITY_TOLERANCE = 0.01  # relative
@@ -48,7 +48,7 @@ def test_speed_limit_clips_and_reports(world):
 
 def test_position_limit_stops_the_joint_and_reports(world):
     world.reset("home")
-    lower, upper = world.position_limits
+    _lower, upper = world.position_limits
     cmd = np.zeros(6)
     cmd[3] = 2.0  # j4 toward +170 deg
     world.command_joint_velocity(cmd)
@@ -89,10 +89,12 @@ def test_state_round_trip_is_exact(world):
 def test_floppy_scenario_holds_the_disk_in_the_gripper(world):
     world.reset("floppy")
     assert world.disk_holder == "gripper"
+
     def disk_in_palm():
         pp, Rp = world.body_pose("palm")
         pd, _ = world.body_pose("disk")
         return Rp.T @ (pd - pp)
+
     np.testing.assert_allclose(disk_in_palm(), [0, 0, 0.127], atol=1e-9)
     world.command_joint_velocity(np.array([0.3, -0.2, 0.2, 0.0, 0.3, 0.4]))
     world.step(500)
@@ -115,4 +117,3 @@ def test_rangefinders_see_the_oru_below_the_open_gripper(world):
     # at least two rays land on the ORU's top face, the others on the handle or floor
     assert sum(abs(r - (tips_z - oru_top)) < 0.02 for r in s.ranges.values()) >= 1
     assert np.all(np.isfinite(s.wrist_force)) and np.all(np.isfinite(s.wrist_torque))
-

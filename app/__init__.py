@@ -1,0 +1,1 @@
+"""The ground station: the viser workstation, its command line, camera checks and benchmarks."""

@@ -1,0 +1,86 @@
+"""The teleservo command: camera check images, bench JSON, and refusing bad arguments."""
+
+import json
+import socket
+import threading
+import time
+
+import cv2
+import numpy as np
+import pytest
+
+from app.camera_check import TRUE_BGR, write_camera_check
+from app.cli import main
+from app.serve import Workstation
+from sim.render import CAMERA_NAMES, mujoco_camera
+from sim.world import World
+
+
+def test_camera_check_draws_targets_where_the_true_camera_projects_them(tmp_path, catalogue):
+    paths = write_camera_check(tmp_path, "floppy", believed_seed=2)
+    assert sorted(p.name for p in paths) == sorted(f"floppy_{c}.png" for c in CAMERA_NAMES)
+    world = World()
+    world.reset("floppy")
+    cam = mujoco_camera(world.model, world.data, "ext_left")
+    img = cv2.imread(str(tmp_path / "floppy_ext_left.png"))
+    assert img.shape == (480, 640, 3)
+    green = np.all(img == np.array(TRUE_BGR), axis=2) | (
+        (img[..., 1] > 150) & (img[..., 0] < 120) & (img[..., 2] < 120)
+    )
+    f = catalogue["target.6"]
+    P = f.points[0]
+    pos, R = world.body_pose(f.body)
+    u, v = cam.project(pos + R @ P).round().astype(int)
+    ring = green[v - 9 : v + 10, u - 9 : u + 10]
+    assert ring.sum() >= 10, "no green ring drawn around target 6"
+
+
+def test_bench_sim_writes_its_keys(tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    out.write_text(json.dumps({"kept": 1}))
+    assert main(["bench", "sim", "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert data["kept"] == 1
+    for key in ("render_ms_per_frame", "render_ms_per_stereo_pair", "physics_realtime_factor"):
+        assert data[key] > 0
+    assert data["render_ms_per_stereo_pair"] > data["render_ms_per_frame"] * 0.5
+    assert "stereo pair" in capsys.readouterr().out
+
+
+def test_unknown_bench_section_is_refused(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["bench", "warp"])
+    assert exc.value.code == 2
+    assert "invalid choice" in capsys.readouterr().err
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_workstation_jogs_joints_through_the_limited_velocity_path():
+    ws = Workstation("127.0.0.1", free_port(), "floppy")
+    thread = threading.Thread(target=ws.run, daemon=True)
+    thread.start()
+    try:
+        start = ws.world.arm_q
+        # an operator drags j1's slider by 10 degrees and j4's far beyond its limit
+        ws.joint_sliders[0].value = float(np.degrees(start[0]) + 10.0)
+        with ws.lock:
+            ws.targets.arm[0] = start[0] + np.radians(10.0)
+            ws.targets.arm[3] = np.radians(400.0)
+        deadline = time.time() + 60
+        while time.time() < deadline and ws.world.time < 4.0:
+            time.sleep(0.2)
+        q = ws.world.arm_q
+        assert abs(np.degrees(q[0] - start[0]) - 10.0) < 0.2
+        _, upper = ws.world.position_limits
+        assert q[3] <= upper[3] + np.radians(0.2)
+        assert any(e.joint == "j4" and e.kind == "position" for e in ws.world.events)
+        assert "position limit" in ws.events_md.content
+        assert ws.images["ext_left"].image.mean() > 20  # live images arrived
+    finally:
+        ws.close()
+        thread.join(timeout=10)
