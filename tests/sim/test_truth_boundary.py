@@ -56,12 +56,16 @@ def python_files(*packages):
 
 
 def test_tracking_and_servo_see_no_simulator():
-    for f in python_files("tracking", "servo"):
-        names = imports(f)
-        bad = {n for n in names if n.split(".")[0] in ("sim", "app", "mujoco")}
-        if f.parts[-2] == "servo" or "servo" in f.parts:
-            bad = {n for n in bad if not n.startswith("sim.camera")}  # pure pinhole geometry
-        assert not bad, f"{f.relative_to(ROOT)} imports {bad}"
+    # servo may use the pinhole geometry of sim.camera (pure numpy); tracking sees images only
+    allowed = {"tracking": set(), "servo": {"sim.camera"}}
+    for package, ok in allowed.items():
+        for f in python_files(package):
+            bad = {
+                n
+                for n in imports(f)
+                if n.split(".")[0] in ("sim", "app", "mujoco") and not any(n.startswith(a) for a in ok)
+            }
+            assert not bad, f"{f.relative_to(ROOT)} imports {bad}"
 
 
 def test_only_physics_rendering_meters_and_wiring_import_the_truth():
