@@ -54,7 +54,6 @@ class Workstation:
         self.scene.update(self.world.data, everything=True)
         self._build_gui(scenario)
         self._stop = threading.Event()
-        self._shown_events = 0
 
     # --- GUI -------------------------------------------------------------------------------------
     def _build_gui(self, scenario: str) -> None:
@@ -152,7 +151,6 @@ class Workstation:
             for i, s in enumerate(self.joint_sliders):
                 s.value = float(np.degrees(t.arm[i]))
             t.reset_to = None
-            self._shown_events = 0
             self.scene.update(self.world.data, everything=True)
         v = JOG_GAIN * (t.arm - self.world.arm_q)
         self.world.command_joint_velocity(np.clip(v, -self.world.speed_limits, self.world.speed_limits))
