@@ -17,6 +17,7 @@ import numpy as np
 import pinocchio as pin
 
 from sim.camera import Intrinsics, PinholeCamera
+from sim.draws import random_sign, random_unit
 from sim.kinematics import Kinematics
 from sim.mj import mujoco
 from sim.render import CAMERA_NAMES, DEFAULT_SIZE, RIGS, mujoco_intrinsics
@@ -100,19 +101,21 @@ class CalibrationError:
         rng = np.random.default_rng(seed)
         cams = {
             c: CameraError(
-                focal_scale=1.0 + _sign(rng) * mag.focal_pct / 100.0,
-                principal_shift_px=_unit(rng, 2) * mag.principal_px,
-                rotation=_unit(rng, 3) * np.radians(mag.camera_rot_deg),
-                translation=_unit(rng, 3) * mag.camera_trans_mm / 1000.0,
+                focal_scale=1.0 + random_sign(rng) * mag.focal_pct / 100.0,
+                principal_shift_px=random_unit(rng, 2) * mag.principal_px,
+                rotation=random_unit(rng, 3) * np.radians(mag.camera_rot_deg),
+                translation=random_unit(rng, 3) * mag.camera_trans_mm / 1000.0,
             )
             for c in CAMERA_NAMES
         }
         rigs = {
-            r: RigError(_unit(rng, 3) * np.radians(mag.rig_rot_deg), _unit(rng, 3) * mag.rig_trans_mm / 1000.0)
+            r: RigError(
+                random_unit(rng, 3) * np.radians(mag.rig_rot_deg), random_unit(rng, 3) * mag.rig_trans_mm / 1000.0
+            )
             for r in RIGS
         }
-        zero = {j: _sign(rng) * np.radians(mag.joint_zero_deg) for j in ARM_JOINTS}
-        links = {j: _sign(rng) * mag.link_length_mm / 1000.0 for j in LINKS}
+        zero = {j: random_sign(rng) * np.radians(mag.joint_zero_deg) for j in ARM_JOINTS}
+        links = {j: random_sign(rng) * mag.link_length_mm / 1000.0 for j in LINKS}
         return cls(mag, seed, cams, rigs, zero, links)
 
     def believed(self, truth: Calibration) -> Calibration:
@@ -182,15 +185,6 @@ class CalibrationError:
             "joint_zero_deg": {j: float(np.degrees(v)) for j, v in self.joint_zero.items()},
             "link_length_mm": {j: 1000.0 * v for j, v in self.link_length.items()},
         }
-
-
-def _sign(rng: np.random.Generator) -> float:
-    return 1.0 if rng.random() < 0.5 else -1.0
-
-
-def _unit(rng: np.random.Generator, n: int) -> np.ndarray:
-    v = rng.normal(size=n)
-    return v / np.linalg.norm(v)
 
 
 def _se3(rotvec: np.ndarray, translation: np.ndarray) -> pin.SE3:

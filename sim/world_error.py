@@ -11,6 +11,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from sim.draws import random_sign
 from sim.mj import mujoco
 
 DISPLACEABLE: tuple[str, ...] = ("drive", "oru")
@@ -46,10 +47,10 @@ class WorldError:
         for name in objects:
             a = rng.uniform(0, 2 * np.pi)
             t = np.array([np.cos(a), np.sin(a), 0.0]) * magnitudes.object_mm / 1000.0
-            disp[name] = ObjectDisplacement(t, _sign(rng) * np.radians(magnitudes.object_deg))
+            disp[name] = ObjectDisplacement(t, random_sign(rng) * np.radians(magnitudes.object_deg))
         a = rng.uniform(0, 2 * np.pi)
         grasp_t = np.array([0.0, np.cos(a), np.sin(a)]) * magnitudes.grasp_mm / 1000.0
-        grasp_r = _sign(rng) * np.radians(magnitudes.grasp_deg)
+        grasp_r = random_sign(rng) * np.radians(magnitudes.grasp_deg)
         return cls(magnitudes, seed, disp, grasp_t, grasp_r)
 
     def apply(self, model: mujoco.MjModel) -> None:
@@ -75,10 +76,6 @@ class WorldError:
                 "rotation_deg": float(np.degrees(self.grasp_rotation)),
             },
         }
-
-
-def _sign(rng: np.random.Generator) -> float:
-    return 1.0 if rng.random() < 0.5 else -1.0
 
 
 def _quat_z(a: float) -> np.ndarray:
