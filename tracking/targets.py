@@ -64,8 +64,13 @@ class TargetDetector:
                 candidates += list(zip(corners, ids.ravel(), strict=True))
         g = grey.astype(np.float32)
         best: dict[int, TargetDetection] = {}
+        seen: list[tuple[int, np.ndarray]] = []
         for quad, tid in candidates:
             q0 = quad.reshape(4, 2).astype(float)
+            # Both passes usually find the same square: measure it once.
+            if any(t == tid and np.max(np.abs(q - q0)) < 1.0 for t, q in seen):
+                continue
+            seen.append((tid, q0))
             # Two passes: the first centres the search bands on the sides, the second measures.
             first = self._refine(g, q0, q0)
             refined = None if first is None else self._refine(g, first[1], q0)
