@@ -162,8 +162,8 @@
         <body name="target_7" pos="0 -0.05 0.035" euler="90 0 0">
           <geom name="target_7" class="target" pos="0 0 0.001" size="0.025 0.025 0.001" material="target_7"/>
         </body>
-        <geom name="marking_l1" class="marking" pos="0 0 0.0701" size="0.002 0.05 0.0001"/>
-        <geom name="marking_l2" class="marking" pos="0 -0.032 0.0701" size="0.07 0.002 0.0001"/>
+        <geom name="marking_l1" class="marking" pos="0 0 0.0701" size="0.005 0.05 0.0001"/>
+        <geom name="marking_l2" class="marking" pos="0 -0.032 0.0701" size="0.07 0.005 0.0001"/>
       </body>
 
       <!-- stowage rack for the disk -->

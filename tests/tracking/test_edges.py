@@ -1,0 +1,164 @@
+"""Edge segments on synthetic and rendered images: accuracy, lock, loss, and the reasons for a reject."""
+
+import numpy as np
+import pytest
+from synthetic import convex_image, half_plane
+
+from sim.meters import feature_world, visible_from
+from sim.render import CAMERA_NAMES, mujoco_camera
+from tracking.edges import EdgeGeometry, EdgeSegment, line_through, track_edges
+from tracking.window import to_grey
+
+
+def line_error(state, p, d):
+    """Distance of the tracked point from the true line (px) and the angle between them (degrees)."""
+    l = line_through(p, d)
+    return abs(state.point @ l[:2] + l[2]), np.degrees(np.arcsin(min(1.0, abs(state.direction @ l[:2]))))
+
+
+def test_synthetic_edges_are_located_to_hundredths_of_a_pixel(rng):
+    errs = []
+    for _ in range(60):
+        p = np.array([80.0, 60.0]) + rng.uniform(-5, 5, 2)
+        a = rng.uniform(0, 2 * np.pi)
+        d = np.array([np.cos(a), np.sin(a)])
+        n = np.array([-d[1], d[0]])
+        e = EdgeSegment()
+        img = half_plane(p, a)
+        v = e.initialise(img, p + rng.uniform(-4, 4) * n + rng.uniform(-3, 3) * d, a + np.radians(rng.uniform(-5, 5)))
+        assert v, v.reason
+        errs.append(line_error(e.track(img), p, d))
+    pos, ang = np.array(errs).T
+    # the images themselves are exact to 1/32 px (16 x 16 area samples, 8-bit grey)
+    assert pos.max() <= 0.03
+    assert np.sqrt(np.mean(ang**2)) <= 0.05 and ang.max() <= 0.2
+
+
+def test_polarity_is_kept_and_an_opposite_edge_does_not_capture():
+    # a bright bar 12 px wide: its two sides have opposite polarity
+    img = convex_image([[(np.array([0, 54.0]), np.pi), (np.array([0, 66.0]), 0.0)]])
+    e = EdgeSegment()
+    assert e.initialise(img, np.array([80.0, 55.0]), 0.0)
+    top = e.polarity
+    img2 = convex_image([[(np.array([0, 58.0]), np.pi), (np.array([0, 70.0]), 0.0)]])
+    s = e.track(img2)
+    assert not s.lost and abs(s.point[1] - 58.0) < 0.03 and e.polarity == top
+
+
+def test_lock_is_held_up_to_the_search_range_and_lost_beyond_it():
+    e = EdgeSegment(EdgeGeometry(search=10))
+    p = np.array([80.0, 60.0])
+    a = np.radians(80.0)
+    d = np.array([np.cos(a), np.sin(a)])
+    n = np.array([-d[1], d[0]])
+    assert e.initialise(half_plane(p, a), p, a)
+    for step in (3.0, -6.5, 8.7, -8.9):
+        p = p + step * n
+        s = e.track(half_plane(p, a))
+        assert not s.lost, s.reason
+        assert line_error(s, p, d)[0] < 0.03
+    s = e.track(half_plane(p + 14.0 * n, a))
+    assert s.lost and "lost" in s.reason
+
+
+def test_occlusion_is_reported_as_loss_not_a_wrong_lock():
+    p = np.array([80.0, 60.0])
+    e = EdgeSegment()
+    img = half_plane(p, 0.3)
+    assert e.initialise(img, p, 0.3)
+    img = img.copy()
+    img[40:80, 60:100] = 130  # a grey occluder over the whole window
+    s = e.track(img)
+    assert s.lost and "rows see the edge" in s.reason
+
+
+def test_a_broken_edge_still_tracks():
+    p = np.array([80.0, 60.0])
+    a = np.radians(95.0)
+    img = half_plane(p, a).copy()
+    img[55:61, :] = 130  # a gap across 6 of the window's 20 rows
+    e = EdgeSegment()
+    assert e.initialise(img, p + np.array([2.0, 0.0]), a)
+    s = e.track(img)
+    assert not s.lost and s.quality < 0.8
+    assert line_error(s, p, np.array([np.cos(a), np.sin(a)]))[0] < 0.05
+
+
+def test_click_on_a_flat_region_is_rejected_with_the_contrast_found():
+    v = EdgeSegment().initialise(half_plane(np.array([80.0, 10.0]), 0.0), np.array([80.0, 80.0]), 0.0)
+    assert not v and "no edge with contrast above 12 grey levels within 10 px" in v.reason
+
+
+def test_a_second_parallel_edge_close_by_is_rejected_as_ambiguous():
+    # two steps 5 px apart: 60 -> 130 -> 200
+    img = convex_image([[(np.array([0, 62.5]), 0.0)], [(np.array([0, 57.5]), 0.0)]], values=[130, 200])
+    v = EdgeSegment().initialise(img, np.array([80.0, 60.0]), 0.0)
+    assert not v and "a second parallel edge 5 px away" in v.reason
+
+
+def test_batched_tracking_equals_one_at_a_time(rng):
+    # a bright wedge: below a line at 0.2 rad and left of one at 1.9 rad
+    img = convex_image([[(np.array([40.0, 30.0]), 0.2 + np.pi), (np.array([120.0, 40.0]), 1.9 + np.pi)]])
+    a = [EdgeSegment() for _ in range(2)]
+    b = [EdgeSegment() for _ in range(2)]
+    for es in (a, b):
+        assert es[0].initialise(img, np.array([70.0, 37.0]), 0.2)
+        assert es[1].initialise(img, np.array([110.0, 70.0]), 1.9)
+    batched = track_edges(to_grey(img), a)
+    for s, e in zip(batched, b, strict=True):
+        one = e.track(img)
+        assert np.allclose(s.point, one.point) and s.angle == pytest.approx(one.angle)
+
+
+# Measured on the three scenarios' 12 views, 40-row windows (mask 7, search 10) placed wholly on the
+# visible part of the drive's and the ORU's edges, clicks 3 px and 3 degrees off (61 windows): position
+# RMS 0.03 px, worst 0.15 px; angle RMS 0.113 degrees, the worst (0.64) a window straddling the
+# T-junction where the ORU's two markings cross. The renders are not antialiased (see sim/render.py),
+# so a 20-row window sees one or two pixel steps of a near-vertical edge: its angle is good to ~0.3 deg.
+RENDERED_LABELS = ("drive.edge.", "oru.marking.")
+
+
+@pytest.fixture(scope="module")
+def rendered_edges(world, renderer, catalogue):
+    rng = np.random.default_rng(7)
+    geometry = EdgeGeometry(length=40)
+    rows = []
+    for scenario in ("home", "floppy", "oru"):
+        world.reset(scenario)
+        for cam_name in CAMERA_NAMES:
+            cam = mujoco_camera(world.model, world.data, cam_name)
+            img = renderer.render(world.data, cam_name)
+            for f in catalogue.of_kind("edge"):
+                if not f.label.startswith(RENDERED_LABELS):
+                    continue
+                P, _ = feature_world(world, f)
+                if np.any(cam.depth(P) <= 0):
+                    continue
+                uv = cam.project(P)
+                length = np.linalg.norm(uv[1] - uv[0])
+                d = (uv[1] - uv[0]) / length
+                half = (geometry.length / 2 + 2) / length  # the window's half length as a fraction
+                for t in (0.3, 0.5, 0.7):
+                    span = [P[0] + s * (P[1] - P[0]) for s in np.linspace(t - half, t + half, 7)]
+                    if t - half < 0.05 or t + half > 0.95 or not all(visible_from(world, cam.c, X) for X in span):
+                        continue
+                    ends = [span[0], span[-1]]
+                    p = cam.project(P[0] + t * (P[1] - P[0]))
+                    if not np.all(cam.in_image(cam.project(np.array(ends)), 15)):
+                        continue
+                    n = np.array([-d[1], d[0]])
+                    e = EdgeSegment(geometry)
+                    click = p + rng.choice([-3.0, 3.0]) * n
+                    v = e.initialise(img, click, np.arctan2(d[1], d[0]) + np.radians(rng.choice([-3.0, 3.0])))
+                    rows.append((scenario, cam_name, f.label, t, line_error(e.track(img), p, d) if v else None))
+    return rows
+
+
+def test_rendered_edges_lie_on_their_true_projection(rendered_edges):
+    accepted = [r for r in rendered_edges if r[4] is not None]
+    assert len(accepted) >= 40 and len(accepted) >= 0.5 * len(rendered_edges)
+    pos, ang = np.array([r[4] for r in accepted]).T
+    assert np.sqrt(np.mean(pos**2)) <= 0.1
+    assert np.sqrt(np.mean(ang**2)) <= 0.12
+    worst = max(accepted, key=lambda r: r[4][0])
+    assert worst[4][0] <= 0.25, worst

@@ -1,0 +1,330 @@
+"""Edge segments: an oriented window along a contrast edge (XVision's basic contour feature).
+
+Across the edge, every row of the window is convolved with a derivative mask (a derivative of a
+Gaussian ``mask`` px wide); the response peak is located to sub-pixel precision with a Gaussian
+interpolation, searching +-``search`` px. A robust straight-line fit through the row peaks gives
+position and angle; rows with weak or inconsistent peaks (a broken edge, a highlight) are dropped.
+Polarity (dark-to-bright across the window's x axis, or the reverse) is fixed at initialisation,
+so a nearby edge of the opposite sign never captures the tracker.
+
+Many segments of one geometry are measured in a single vectorised call (``measure_edges``), since
+per-call overhead, not arithmetic, is what a Python tracker pays for.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from tracking.feature import Verdict
+from tracking.window import Window, sample_windows, to_grey
+
+
+@dataclass(frozen=True)
+class EdgeGeometry:
+    length: int = 20  # rows along the edge
+    search: int = 10  # +- px across the edge
+    mask: int = 7  # derivative mask width across the edge, px (odd)
+
+    def __post_init__(self) -> None:
+        if self.mask < 3 or self.mask % 2 == 0:
+            raise ValueError(f"mask width must be an odd number >= 3, got {self.mask}")
+        if self.length < 4 or self.search < 2:
+            raise ValueError("an edge window needs at least 4 rows and a search of at least 2 px")
+
+    @property
+    def sigma(self) -> float:
+        return self.mask / 6.0
+
+    def window(self, point: np.ndarray, direction_angle: float) -> Window:
+        # The window's x axis is the edge normal, its y axis runs along the edge.
+        return Window(np.asarray(point, float), direction_angle - np.pi / 2, 2 * self.search + self.mask, self.length)
+
+    def toeplitz(self) -> np.ndarray:
+        """(samples across, offsets) matrix: one matmul convolves every row with the mask."""
+        h = self.mask // 2
+        k = np.arange(-h, h + 1, dtype=float)
+        kernel = k * np.exp(-0.5 * (k / self.sigma) ** 2)
+        kernel /= kernel[k > 0].sum()  # a unit dark-to-bright step gives a peak response of 1
+        n_out = 2 * self.search + 1
+        T = np.zeros((n_out + 2 * h, n_out), np.float32)
+        for j in range(n_out):
+            T[j : j + self.mask, j] = kernel
+        return T
+
+
+@dataclass(frozen=True)
+class EdgeMeasurement:
+    """Vectorised result of measuring n windows: line x = offset + slope * y in window coordinates."""
+
+    offset: np.ndarray  # (n,) px
+    slope: np.ndarray  # (n,)
+    contrast: np.ndarray  # (n,) grey levels across the edge (signed: + is dark to bright along x)
+    inliers: np.ndarray  # (n,) fraction of rows kept
+    residual: np.ndarray  # (n,) RMS row residual, px
+    at_border: np.ndarray  # (n,) fraction of inlier rows whose peak sits at the end of the search
+    response: np.ndarray  # (n, rows, offsets) signed mask response
+
+
+_T_CACHE: dict[EdgeGeometry, np.ndarray] = {}
+
+
+def measure_edges(
+    grey: np.ndarray, geometry: EdgeGeometry, windows: list[Window], polarity: np.ndarray
+) -> EdgeMeasurement:
+    """Locate the edge in each window; polarity +1/-1 keeps that sign, 0 takes the stronger one."""
+    T = _T_CACHE.setdefault(geometry, geometry.toeplitz())
+    P = sample_windows(grey, windows)
+    R = P @ T  # (n, rows, 2N+1)
+    pol = np.asarray(polarity, float)[:, None, None]
+    score = np.where(pol == 0, np.abs(R), R * pol)
+    N = geometry.search
+    k = np.argmax(score, axis=2)
+    y1 = np.take_along_axis(score, k[..., None], 2)[..., 0]
+    # Sub-pixel: the centroid of the image derivative across the mask's span around the peak. For a
+    # step blurred by any symmetric spread, area sampling included, that centroid is the edge itself
+    # (the mask response's own shape is not Gaussian enough for a peak fit to be that exact).
+    h = geometry.mask // 2
+    D = np.diff(P, axis=2)  # derivative between samples j and j+1 sits at x = j + 0.5 - (N + h)
+    sign = np.where(pol[..., 0] == 0, np.sign(np.take_along_axis(R, k[..., None], 2)[..., 0]), pol[..., 0])
+    j = k[..., None] + np.arange(2 * h)  # the 2h derivatives within +-h of the peak
+    dj = np.clip(np.take_along_axis(D, j, 2) * sign[..., None], 0.0, None)
+    xj = j + 0.5 - (N + h)
+    x = (dj * xj).sum(2) / np.maximum(dj.sum(2), 1e-9)
+    _, ys = windows[0].coordinates()
+    y = np.broadcast_to(ys, x.shape)
+    border = (k == 0) | (k == 2 * N)
+
+    strong = y1 > 0.35 * np.median(y1, axis=1, keepdims=True)
+    keep = strong.copy()
+    a = np.zeros(len(windows))
+    b = np.zeros(len(windows))
+    for _ in range(3):
+        w = keep.astype(float)
+        sw = w.sum(1) + 1e-12
+        ym = (w * y).sum(1) / sw
+        xm = (w * x).sum(1) / sw
+        syy = (w * (y - ym[:, None]) ** 2).sum(1) + 1e-12
+        b = (w * (y - ym[:, None]) * (x - xm[:, None])).sum(1) / syy
+        a = xm - b * ym
+        r = x - (a[:, None] + b[:, None] * y)
+        mad = np.median(np.where(keep, np.abs(r), np.nan), axis=1)
+        mad = np.nan_to_num(mad, nan=1.0)
+        keep = strong & (np.abs(r) < np.maximum(3.0 * 1.4826 * mad, 0.2)[:, None])
+    r = x - (a[:, None] + b[:, None] * y)
+    nk = keep.sum(1)
+    rms = np.sqrt((keep * r**2).sum(1) / np.maximum(nk, 1))
+    peaks = np.take_along_axis(R, k[..., None], 2)[..., 0]
+    contrast = (keep * peaks).sum(1) / np.maximum(nk, 1)
+    return EdgeMeasurement(
+        offset=a,
+        slope=b,
+        contrast=contrast,
+        inliers=nk / x.shape[1],
+        residual=rms,
+        at_border=(keep & border).sum(1) / np.maximum(nk, 1),
+        response=R,
+    )
+
+
+@dataclass(frozen=True)
+class EdgeState:
+    point: np.ndarray  # (2,) on the edge, at the window's centre row
+    angle: float  # direction of the edge in the image, radians
+    line: np.ndarray  # (3,) normalised homogeneous line: p . line = signed distance in px
+    contrast: float  # grey levels, signed with the polarity
+    quality: float  # fraction of rows that agree with the fitted line
+    residual_px: float
+    lost: bool = False
+    reason: str = ""
+
+    @property
+    def direction(self) -> np.ndarray:
+        return np.array([np.cos(self.angle), np.sin(self.angle)])
+
+
+def line_through(point: np.ndarray, direction: np.ndarray) -> np.ndarray:
+    """Normalised homogeneous line through a point along a direction."""
+    n = np.array([-direction[1], direction[0]], float)
+    n /= np.linalg.norm(n)
+    return np.array([n[0], n[1], -n @ point])
+
+
+class EdgeSegment:
+    """A contrast edge tracked in an oriented window."""
+
+    def __init__(
+        self,
+        geometry: EdgeGeometry | None = None,
+        min_contrast: float = 12.0,
+        max_turn_deg: float = 10.0,
+        name: str = "edge",
+    ) -> None:
+        self.geometry = geometry or EdgeGeometry()
+        self.min_contrast = min_contrast
+        self.max_turn_deg = max_turn_deg
+        self.name = name
+        self.window: Window | None = None
+        self.polarity = 0
+        self.reference_contrast = 0.0
+        self.state: EdgeState | None = None
+
+    # -- initialisation -------------------------------------------------------------------------------
+    def initialise(self, image: np.ndarray, point: np.ndarray, angle: float) -> Verdict:
+        """Lock onto the edge near ``point`` running at about ``angle`` (radians, image direction)."""
+        grey = to_grey(image)
+        win = self.geometry.window(point, angle)
+        if not win.inside(grey.shape):
+            return Verdict.reject(f"{self.name}: the edge window leaves the image")
+        # The operator means the edge nearest the click, not the strongest one in reach.
+        m = measure_edges(grey, self.geometry, [win], np.zeros(1))
+        offset, polarity = self._nearest_edge(m.response[0])
+        ex, _ = win.axes()
+        win = win.moved(win.centre + offset * ex)
+        for _ in range(2):  # measure, re-align on the edge, measure again
+            m = measure_edges(grey, self.geometry, [win], np.array([polarity]))
+            win = self._advance(win, m, 0)
+        c = abs(float(m.contrast[0]))
+        if c < self.min_contrast or m.inliers[0] < 0.6:
+            return Verdict.reject(
+                f"{self.name}: no edge with contrast above {self.min_contrast:.0f} grey levels within "
+                f"{self.geometry.search} px of the click (best {c:.0f}, {m.inliers[0]:.0%} of rows agree)"
+            )
+        turned = np.degrees(abs(np.angle(np.exp(2j * (win.angle + np.pi / 2 - angle))))) / 2
+        if turned > self.max_turn_deg:
+            return Verdict.reject(
+                f"{self.name}: the edge found near the click runs {turned:.0f} degrees away from the "
+                f"direction given (more than {self.max_turn_deg:.0f}): click on the edge itself"
+            )
+        second = self._second_edge(m)
+        if second is not None:
+            dist, c2 = second
+            return Verdict.reject(
+                f"{self.name}: ambiguous: a second parallel edge {abs(dist):.0f} px away "
+                f"(response {c2:.0f} against {c:.0f} grey levels): pick an edge standing alone"
+            )
+        if not win.inside(grey.shape):
+            return Verdict.reject(f"{self.name}: the edge window leaves the image")
+        self.window = win
+        self.polarity = int(np.sign(m.contrast[0]))
+        self.reference_contrast = c
+        self.state = self._state(win, m, 0)
+        return Verdict.accept()
+
+    def _nearest_edge(self, R: np.ndarray) -> tuple[float, int]:
+        """Offset and polarity of the response peak nearest the window's centre line.
+
+        Peaks weaker than half the strongest do not count: a faint texture line next to the edge
+        the operator aimed at should not win because it happens to be closer.
+        """
+        q = R.mean(0)
+        a = np.abs(q)
+        peaks = [j for j in range(1, len(q) - 1) if a[j] >= a[j - 1] and a[j] >= a[j + 1]]
+        if not peaks:
+            return 0.0, 0
+        strongest = max(a[j] for j in peaks)
+        strong = [j for j in peaks if a[j] >= max(0.5 * strongest, self.min_contrast)] or peaks
+        N = self.geometry.search
+        j = min(strong, key=lambda j: (abs(j - N), -a[j]))
+        return float(j - N), int(np.sign(q[j]))
+
+    def _second_edge(self, m: EdgeMeasurement) -> tuple[float, float] | None:
+        """Another parallel edge in the search range strong enough to bias or capture this one.
+
+        The mask responses of all rows are aligned on the fitted line and averaged along the edge;
+        a lone step gives a single Gaussian bump there. Anything standing out of that bump — a
+        second peak, a lobe of opposite sign, a shoulder — is another edge.
+        """
+        R = m.response[0]
+        N = self.geometry.search
+        _, ys = self.window_coords()
+        shift = np.rint(m.offset[0] + m.slope[0] * ys).astype(int)
+        cols = np.arange(-N, N + 1)
+        src = cols[None, :] + shift[:, None]
+        valid = np.abs(src) <= N
+        aligned = np.where(valid, np.take_along_axis(R, np.clip(src + N, 0, 2 * N), 1), 0.0)
+        q = aligned.sum(0) / np.maximum(valid.sum(0), 1)
+        main = q[N]
+        if main == 0:
+            return None
+        q = q / main
+        s2 = self.geometry.sigma**2 + 0.25  # the mask's blur plus the pixel's
+        excess = np.abs(q) - np.exp(-0.5 * cols**2 / s2)
+        excess[(np.abs(cols) < 2) | (valid.sum(0) < 0.5 * len(ys))] = -np.inf
+        j = int(np.argmax(excess))
+        if excess[j] > 0.3:
+            return float(cols[j]), float(abs(q[j] * main))
+        return None
+
+    def window_coords(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.geometry.window(np.zeros(2), 0.0).coordinates()
+
+    # -- tracking -------------------------------------------------------------------------------------
+    def predict(self, point: np.ndarray, angle: float | None = None) -> None:
+        """Down-link: move the window to where a composite expects the edge."""
+        if self.window is None:
+            raise RuntimeError(f"{self.name} is not initialised")
+        a = self.window.angle if angle is None else angle - np.pi / 2
+        self.window = self.window.moved(point, a)
+
+    def track(self, image: np.ndarray) -> EdgeState:
+        return track_edges(to_grey(image), [self])[0]
+
+    def _advance(self, win: Window, m: EdgeMeasurement, i: int) -> Window:
+        ex, _ = win.axes()
+        phi = win.angle - np.arctan(m.slope[i])
+        return win.moved(win.centre + m.offset[i] * ex, phi)
+
+    def _state(self, win: Window, m: EdgeMeasurement, i: int, lost: bool = False, reason: str = "") -> EdgeState:
+        theta = win.angle + np.pi / 2
+        d = np.array([np.cos(theta), np.sin(theta)])
+        return EdgeState(
+            point=win.centre.copy(),
+            angle=float(theta),
+            line=line_through(win.centre, d),
+            contrast=float(m.contrast[i]),
+            quality=float(m.inliers[i]),
+            residual_px=float(m.residual[i]),
+            lost=lost,
+            reason=reason,
+        )
+
+    def _update(self, grey_shape: tuple[int, ...], m: EdgeMeasurement, i: int) -> EdgeState:
+        win = self._advance(self.window, m, i)
+        c = float(m.contrast[i]) * self.polarity
+        reason = ""
+        if m.inliers[i] < 0.5:
+            reason = f"{self.name}: lost: only {m.inliers[i]:.0%} of rows see the edge"
+        elif c < 0.5 * self.reference_contrast:
+            reason = f"{self.name}: lost: contrast fell from {self.reference_contrast:.0f} to {c:.0f} grey levels"
+        elif c > 2.0 * self.reference_contrast:
+            reason = f"{self.name}: lost: contrast jumped from {self.reference_contrast:.0f} to {c:.0f} (another edge)"
+        elif m.at_border[i] > 0.3:
+            reason = f"{self.name}: lost: the edge moved beyond the +-{self.geometry.search} px search"
+        elif not win.inside(grey_shape):
+            reason = f"{self.name}: lost: the edge left the image"
+        if reason:
+            self.state = EdgeState(**{**self.state.__dict__, "lost": True, "reason": reason})
+            return self.state
+        self.window = win
+        self.state = self._state(win, m, i)
+        return self.state
+
+
+def track_edges(grey: np.ndarray, edges: list[EdgeSegment]) -> list[EdgeState]:
+    """Track several initialised edge segments in one image, batching those of one geometry."""
+    out: list[EdgeState | None] = [None] * len(edges)
+    groups: dict[EdgeGeometry, list[int]] = {}
+    for i, e in enumerate(edges):
+        if e.window is None:
+            raise RuntimeError(f"{e.name} is not initialised")
+        if e.state is not None and e.state.lost:
+            out[i] = e.state  # a lost feature stays lost until re-initialised
+            continue
+        groups.setdefault(e.geometry, []).append(i)
+    for geometry, idx in groups.items():
+        m = measure_edges(grey, geometry, [edges[i].window for i in idx], np.array([edges[i].polarity for i in idx]))
+        for j, i in enumerate(idx):
+            out[i] = edges[i]._update(grey.shape, m, j)
+    return out

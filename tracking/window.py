@@ -1,0 +1,88 @@
+"""Windows: image regions given by position, orientation, height and width (the paper's section 2.3).
+
+A basic feature owns a window and keeps it in a fixed relation to the feature it tracks. Window
+coordinates (x, y) have their origin at the window's centre; x runs along ``axes()[0]`` and y along
+``axes()[1]``. Samples are bilinear, so a window at a fractional position or any angle is sampled
+with sub-pixel accuracy.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import cv2
+import numpy as np
+
+
+def to_grey(image: np.ndarray) -> np.ndarray:
+    """Grey levels as float32, from a grey or an RGB image."""
+    if image.ndim == 3:
+        image = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
+    return image.astype(np.float32, copy=False)
+
+
+@dataclass(frozen=True)
+class Window:
+    centre: np.ndarray  # (2,) pixels, OpenCV convention
+    angle: float  # radians: direction of the window's x axis in the image
+    width: int  # samples along x
+    height: int  # samples along y
+
+    def axes(self) -> tuple[np.ndarray, np.ndarray]:
+        c, s = np.cos(self.angle), np.sin(self.angle)
+        return np.array([c, s]), np.array([-s, c])
+
+    def coordinates(self) -> tuple[np.ndarray, np.ndarray]:
+        """Window coordinates of the sample centres along x (width,) and y (height,)."""
+        return np.arange(self.width) - (self.width - 1) / 2, np.arange(self.height) - (self.height - 1) / 2
+
+    def to_image(self, xy: np.ndarray) -> np.ndarray:
+        ex, ey = self.axes()
+        xy = np.asarray(xy, float)
+        return self.centre + xy[..., :1] * ex + xy[..., 1:2] * ey
+
+    def to_window(self, uv: np.ndarray) -> np.ndarray:
+        ex, ey = self.axes()
+        d = np.asarray(uv, float) - self.centre
+        return np.stack([d @ ex, d @ ey], axis=-1)
+
+    def moved(self, centre: np.ndarray | None = None, angle: float | None = None) -> Window:
+        return replace(
+            self,
+            centre=self.centre if centre is None else np.asarray(centre, float),
+            angle=self.angle if angle is None else float(angle),
+        )
+
+    def inside(self, shape: tuple[int, ...], margin: float = 0.0) -> bool:
+        """True when every sample lies within the image (pixel centres 0..W-1, 0..H-1)."""
+        x, y = self.coordinates()
+        corners = self.to_image(np.array([[x[0], y[0]], [x[-1], y[0]], [x[0], y[-1]], [x[-1], y[-1]]]))
+        h, w = shape[:2]
+        return bool(
+            np.all(corners >= margin)
+            and np.all(corners[:, 0] <= w - 1 - margin)
+            and np.all(corners[:, 1] <= h - 1 - margin)
+        )
+
+    def sample(self, grey: np.ndarray) -> np.ndarray:
+        """The window's image (height, width), float32."""
+        return sample_windows(grey, [self])[0]
+
+
+def sample_windows(grey: np.ndarray, windows: list[Window]) -> np.ndarray:
+    """Samples of several windows of one size in a single remap call: (n, height, width)."""
+    w0 = windows[0]
+    x, y = w0.coordinates()
+    c = np.array([w.centre for w in windows])  # (n, 2)
+    a = np.array([w.angle for w in windows])
+    ex = np.stack([np.cos(a), np.sin(a)], axis=1)
+    ey = np.stack([-ex[:, 1], ex[:, 0]], axis=1)
+    pts = (
+        c[:, None, None, :]
+        + y[None, :, None, None] * ey[:, None, None, :]
+        + x[None, None, :, None] * ex[:, None, None, :]
+    )
+    n = len(windows)
+    maps = pts.reshape(n * w0.height, w0.width, 2).astype(np.float32)
+    out = cv2.remap(grey, maps[..., 0], maps[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    return out.reshape(n, w0.height, w0.width)
