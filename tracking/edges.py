@@ -250,6 +250,8 @@ class EdgeSegment:
             return None
         q = q / main
         s2 = self.geometry.sigma**2 + 0.25  # the mask's blur plus the pixel's
+        # An opposite edge counts too: it does not capture (polarity is kept) but it shifts the mask's
+        # peak, and near a corner it is the sign of a thin face seen edge-on.
         excess = np.abs(q) - np.exp(-0.5 * cols**2 / s2)
         excess[(np.abs(cols) < 2) | (valid.sum(0) < 0.5 * len(ys))] = -np.inf
         j = int(np.argmax(excess))

@@ -1,0 +1,216 @@
+"""Corners: two edge segments and their intersection, the simplest feature network.
+
+The corner is a composite: its state comes up from its two edges (the intersection of their lines),
+and it re-seeds them (down-link) so their windows slide along the edges with it, each starting a
+few pixels from the vertex where the other edge would disturb the mask.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from tracking.edges import EdgeGeometry, EdgeSegment, EdgeState, track_edges
+from tracking.feature import Verdict
+from tracking.window import to_grey
+
+
+@dataclass(frozen=True)
+class CornerState:
+    point: np.ndarray  # (2,) px
+    arms: tuple[float, float]  # directions of the two edges away from the corner, radians
+    quality: float  # the worse of the two edges' row agreement
+    lost: bool = False
+    reason: str = ""
+
+    @property
+    def opening_deg(self) -> float:
+        d = abs(np.angle(np.exp(1j * (self.arms[1] - self.arms[0]))))
+        return float(np.degrees(d))
+
+
+def intersect(l1: np.ndarray, l2: np.ndarray) -> np.ndarray:
+    """Homogeneous intersection of two homogeneous lines (never divides; at infinity for parallels)."""
+    return np.cross(l1, l2)
+
+
+class Corner:
+    """Where two contrast edges meet: found near a click, tracked through its two edges."""
+
+    def __init__(
+        self,
+        geometry: EdgeGeometry | None = None,
+        gap_px: float = 4.0,
+        click_radius_px: float = 12.0,
+        min_opening_deg: float = 20.0,
+        name: str = "corner",
+    ) -> None:
+        # Short, narrow windows: a corner's arms are often short, and the arm direction is known well
+        # enough at the click that a wide search would only find the vertex's third edge.
+        self.geometry = geometry or EdgeGeometry(length=14, search=6, mask=5)
+        self.gap = gap_px
+        self.radius = click_radius_px
+        self.min_opening = min_opening_deg
+        self.name = name
+        self.edges: tuple[EdgeSegment, EdgeSegment] | None = None
+        self.arms: list[float] = [0.0, 0.0]
+        self.state: CornerState | None = None
+
+    # -- initialisation -------------------------------------------------------------------------------
+    def initialise(self, image: np.ndarray, click: np.ndarray) -> Verdict:
+        grey = to_grey(image)
+        click = np.asarray(click, float)
+        candidate = self._snap(grey, click)
+        if candidate is None:
+            return Verdict.reject(f"{self.name}: no corner within {self.radius:.0f} px of the click")
+        # Harris points sit a little inside obtuse corners: find the arms, intersect them, and look
+        # again from the intersection until it stands still.
+        for _ in range(3):
+            found = self._lock_arms(grey, candidate)
+            if isinstance(found, Verdict):
+                return found
+            moved = float(np.linalg.norm(found.point - candidate))
+            candidate = found.point
+            if moved < 0.5:
+                break
+        else:
+            return Verdict.reject(f"{self.name}: the edges near the click do not settle on one corner")
+        state = found
+        miss = float(np.linalg.norm(state.point - click))
+        if miss > self.radius:
+            return Verdict.reject(f"{self.name}: the edges found meet {miss:.0f} px from the click, not at it")
+        self._reseed(state)
+        state = self._compose(track_edges(grey, list(self.edges)))  # re-measure from the seeded windows
+        if state.lost:
+            return Verdict.reject(state.reason)
+        self.state = state
+        self._reseed(state)
+        return Verdict.accept()
+
+    def _lock_arms(self, grey: np.ndarray, candidate: np.ndarray) -> CornerState | Verdict:
+        arms = self._arms(grey, candidate)
+        if arms is None:
+            return Verdict.reject(
+                f"{self.name}: fewer than two edges with contrast meet near the click: pick a corner of the object"
+            )
+        edges = []
+        for k, theta in enumerate(arms):
+            e = EdgeSegment(self.geometry, name=f"{self.name} edge {k + 1}")
+            d = np.array([np.cos(theta), np.sin(theta)])
+            v = e.initialise(grey, candidate + (self.gap + self.geometry.length / 2) * d, theta)
+            if not v:
+                return Verdict.reject(v.reason)
+            edges.append(e)
+        self.edges = (edges[0], edges[1])
+        self.arms = [self._arm_of(e.state, candidate) for e in edges]
+        state = self._compose([e.state for e in edges])
+        return Verdict.reject(state.reason) if state.lost else state
+
+    def _snap(self, grey: np.ndarray, click: np.ndarray) -> np.ndarray | None:
+        r = int(np.ceil(self.radius)) + 4
+        x0, y0 = int(np.rint(click[0])) - r, int(np.rint(click[1])) - r
+        h, w = grey.shape
+        if x0 < 0 or y0 < 0 or x0 + 2 * r + 1 > w or y0 + 2 * r + 1 > h:
+            return None
+        patch = grey[y0 : y0 + 2 * r + 1, x0 : x0 + 2 * r + 1]
+        pts = cv2.goodFeaturesToTrack(patch, maxCorners=8, qualityLevel=0.1, minDistance=2.5, blockSize=5)
+        if pts is None:
+            return None
+        pts = pts.reshape(-1, 2) + np.array([x0, y0])
+        dist = np.linalg.norm(pts - click, axis=1)
+        if dist.min() > self.radius:
+            return None
+        return pts[np.argmin(dist)]
+
+    def _arms(self, grey: np.ndarray, centre: np.ndarray) -> tuple[float, float] | None:
+        """Directions of the two strongest edges radiating from a corner.
+
+        Every pixel of an annulus around the corner votes for its own direction from the corner with
+        the part of its gradient perpendicular to that direction: pixels on an edge that runs out of
+        the corner vote strongly for the edge's direction, everything else weakly.
+        """
+        r = int(self.gap + self.geometry.length)
+        cx, cy = int(np.rint(centre[0])), int(np.rint(centre[1]))
+        h, w = grey.shape
+        if cx - r - 1 < 0 or cy - r - 1 < 0 or cx + r + 2 > w or cy + r + 2 > h:
+            return None
+        patch = grey[cy - r - 1 : cy + r + 2, cx - r - 1 : cx + r + 2]
+        gx = cv2.Sobel(patch, cv2.CV_32F, 1, 0, ksize=3)[1:-1, 1:-1] / 8
+        gy = cv2.Sobel(patch, cv2.CV_32F, 0, 1, ksize=3)[1:-1, 1:-1] / 8
+        yy, xx = np.mgrid[-r : r + 1, -r : r + 1].astype(float)
+        xx += cx - centre[0]
+        yy += cy - centre[1]
+        rho = np.hypot(xx, yy)
+        ring = (rho >= self.gap) & (rho <= r)
+        phi = np.arctan2(yy, xx)[ring]
+        across = np.abs(gx[ring] * np.sin(phi) - gy[ring] * np.cos(phi))  # gradient across the ray
+        along = np.abs(gx[ring] * np.cos(phi) + gy[ring] * np.sin(phi))
+        vote = across * (across / (across + along + 1e-6)) ** 4
+        bins = 180
+        hist = np.bincount(((phi + np.pi) / (2 * np.pi) * bins).astype(int) % bins, vote, bins)
+        k = np.exp(-0.5 * (np.arange(-4, 5) / 1.5) ** 2)
+        hist = np.convolve(np.concatenate([hist[-4:], hist, hist[:4]]), k / k.sum(), mode="valid")  # circular
+        peaks = [i for i in range(bins) if hist[i] >= hist[i - 1] and hist[i] > hist[(i + 1) % bins]]
+        peaks.sort(key=lambda i: -hist[i])
+        # an edge worth the name: about 6 grey levels of contrast over the arm's length
+        peaks = [i for i in peaks if hist[i] >= 0.5 * 6.0 * self.geometry.length]
+        if len(peaks) < 2:
+            return None
+        angle = (np.arange(bins) + 0.5) / bins * 2 * np.pi - np.pi
+        first = peaks[0]
+        for i in peaks[1:]:
+            sep = abs(np.angle(np.exp(1j * (angle[i] - angle[first]))))
+            if np.degrees(sep) >= self.min_opening:
+                return float(angle[first]), float(angle[i])
+        return None
+
+    @staticmethod
+    def _arm_of(state: EdgeState, corner: np.ndarray) -> float:
+        d = state.direction
+        if (state.point - corner) @ d < 0:
+            d = -d
+        return float(np.arctan2(d[1], d[0]))
+
+    # -- up-link and down-link ------------------------------------------------------------------------
+    def _compose(self, states: list[EdgeState]) -> CornerState:
+        lost = [s for s in states if s.lost]
+        if lost:
+            return CornerState(np.full(2, np.nan), tuple(self.arms), 0.0, True, lost[0].reason)
+        x = intersect(states[0].line, states[1].line)
+        arms = []
+        for s, prev in zip(states, self.arms, strict=True):
+            d = s.direction
+            if d @ [np.cos(prev), np.sin(prev)] < 0:
+                d = -d
+            arms.append(float(np.arctan2(d[1], d[0])))
+        quality = min(s.quality for s in states)
+        sin_open = abs(np.sin(arms[1] - arms[0]))
+        if sin_open < np.sin(np.radians(self.min_opening)):
+            return CornerState(
+                np.full(2, np.nan),
+                (arms[0], arms[1]),
+                quality,
+                True,
+                f"{self.name}: its edges are within {self.min_opening:.0f} degrees of parallel: "
+                "the corner is ill-defined",
+            )
+        self.arms = arms
+        return CornerState(x[:2] / x[2], (arms[0], arms[1]), quality)
+
+    def _reseed(self, state: CornerState) -> None:
+        for e, theta in zip(self.edges, state.arms, strict=True):
+            d = np.array([np.cos(theta), np.sin(theta)])
+            e.predict(state.point + (self.gap + self.geometry.length / 2) * d)
+
+    # -- tracking -------------------------------------------------------------------------------------
+    def track(self, image: np.ndarray) -> CornerState:
+        if self.edges is None:
+            raise RuntimeError(f"{self.name} is not initialised")
+        if self.state is not None and self.state.lost:
+            return self.state
+        self.state = self._compose(track_edges(to_grey(image), list(self.edges)))
+        if not self.state.lost:
+            self._reseed(self.state)
+        return self.state
