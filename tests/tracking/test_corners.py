@@ -66,8 +66,9 @@ def test_occluded_corner_is_lost():
 
 # Box corners of the drive and the ORU, clicked within 1.5 px, on the 12 views of the three scenarios.
 # Measured: 34 of 65 accepted (the rest rejected with a reason: a thin face seen edge-on, arms too
-# short, a vertex's third edge close to an arm), median 0.07 px, RMS 0.08 px, worst 0.18-0.27 px by where the click falls. The disk's corners (3 mm
-# thick: its two faces give two corners 3 px apart) and the slot's ends (5 px wide) are left out.
+# short, a vertex's third edge close to an arm), median 0.07 px, RMS 0.08 px, worst 0.18-0.27 px
+# depending on where the click falls. Left out: the disk's corners (3 mm thick, so its two faces give
+# two corners 3 px apart) and the slot's ends (5 px wide).
 @pytest.fixture(scope="module")
 def rendered_corners(world, renderer, catalogue):
     rng = np.random.default_rng(0)

@@ -1,0 +1,178 @@
+"""Feature networks (paper section 2.3): composite features computed from tracked ones.
+
+Everything here is homogeneous: image points are 3-vectors (u, v, w) and lines 3-vectors scaled so
+(a, b) has unit norm (p . l is then a signed distance in pixels for w = 1). A construction never
+divides: two parallel lines meet in a point at infinity (w = 0), which is a perfectly good
+vanishing point, and every composite says whether it is well conditioned and, if not, why.
+
+A composite's state comes up from its children (up-links); ``FeatureNetwork`` evaluates them in the
+order they were added, after the basic features have tracked, so a composite may use composites.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+# Lines closer than this to parallel (sine of the angle between them) meet too far away for their
+# intersection to locate anything: it is reported as ill conditioned (still returned, homogeneous).
+MIN_SINE = np.sin(np.radians(2.0))
+MIN_SEPARATION_PX = 5.0
+
+
+def normalise_line(l: np.ndarray) -> np.ndarray:
+    n = np.hypot(l[0], l[1])
+    if n < 1e-12:
+        raise ValueError("not a line: (a, b) is zero (the points coincide or both lie at infinity)")
+    return l / n
+
+
+def normalise_point(p: np.ndarray) -> np.ndarray:
+    """Unit-norm homogeneous point with w >= 0: finite points and points at infinity alike."""
+    p = p / np.linalg.norm(p)
+    return -p if p[2] < 0 else p
+
+
+def finite(p: np.ndarray) -> np.ndarray | None:
+    """Pixel coordinates of a homogeneous point, or None when it lies at (or near) infinity."""
+    if abs(p[2]) < 1e-9 * np.linalg.norm(p[:2]):
+        return None
+    return p[:2] / p[2]
+
+
+def hom(p: np.ndarray) -> np.ndarray:
+    p = np.asarray(p, float)
+    return p if p.shape == (3,) else np.array([p[0], p[1], 1.0])
+
+
+@dataclass(frozen=True)
+class Value:
+    """The state of a node: a homogeneous point or line, and whether it can be trusted."""
+
+    kind: str  # "point" or "line"
+    h: np.ndarray
+    ok: bool = True
+    reason: str = ""
+
+    @property
+    def uv(self) -> np.ndarray | None:
+        return finite(self.h) if self.kind == "point" else None
+
+
+# -- constructions ------------------------------------------------------------------------------------
+def line_through(p: Value, q: Value) -> Value:
+    a, b = hom(p.h), hom(q.h)
+    pa, pb = finite(a), finite(b)
+    if pa is not None and pb is not None and np.linalg.norm(pa - pb) < MIN_SEPARATION_PX:
+        return Value(
+            "line",
+            np.array([0.0, 0.0, 1.0]),
+            False,
+            f"the two points are {np.linalg.norm(pa - pb):.1f} px apart: the line through them is undefined",
+        )
+    l = np.cross(a, b)
+    if np.hypot(l[0], l[1]) < 1e-12:
+        return Value("line", np.array([0.0, 0.0, 1.0]), False, "the points coincide: no line through them")
+    return Value("line", normalise_line(l), p.ok and q.ok, p.reason or q.reason)
+
+
+def intersection(l1: Value, l2: Value) -> Value:
+    x = np.cross(l1.h, l2.h)
+    sine = abs(l1.h[0] * l2.h[1] - l1.h[1] * l2.h[0])  # both lines have unit (a, b)
+    if np.linalg.norm(x) < 1e-12:
+        return Value("point", np.array([0.0, 0.0, 1.0]), False, "the two lines are the same line: no single point")
+    x = normalise_point(x)
+    if sine < MIN_SINE:
+        return Value(
+            "point",
+            x,
+            False,
+            f"the lines are {np.degrees(np.arcsin(min(sine, 1.0))):.1f} degrees from parallel: "
+            "they meet too far away to locate a point",
+        )
+    return Value("point", x, l1.ok and l2.ok, l1.reason or l2.reason)
+
+
+def vanishing_point(lines: list[Value]) -> Value:
+    """The point where two or more images of parallel world lines meet (least squares for > 2).
+
+    Parallel image lines give a point at infinity (w = 0): the right answer, not an error. It is
+    ill conditioned only when the lines do not agree on one point.
+    """
+    if len(lines) < 2:
+        raise ValueError("a vanishing point needs at least two lines")
+    L = np.array([l.h for l in lines])
+    _, s, vt = np.linalg.svd(L)
+    v = normalise_point(vt[-1])
+    ok = all(l.ok for l in lines)
+    reason = next((l.reason for l in lines if l.reason), "")
+    if len(lines) > 2 and s[-1] > 0.02 * s[-2]:
+        return Value("point", v, False, f"the lines do not meet in one point (residual ratio {s[-1] / s[-2]:.3f})")
+    return Value("point", v, ok, reason)
+
+
+def line_towards(p: Value, v: Value) -> Value:
+    """Line through a point and a (possibly infinite) vanishing point: the paper's slot line L."""
+    l = np.cross(hom(p.h), v.h)
+    if np.hypot(l[0], l[1]) < 1e-12:
+        return Value("line", np.array([0.0, 0.0, 1.0]), False, "the point is the vanishing point itself")
+    pp, vv = finite(hom(p.h)), finite(v.h)
+    if pp is not None and vv is not None and np.linalg.norm(pp - vv) < MIN_SEPARATION_PX:
+        return Value("line", normalise_line(l), False, "the point is too close to the vanishing point")
+    return Value("line", normalise_line(l), p.ok and v.ok, p.reason or v.reason)
+
+
+def midpoint(p: Value, q: Value) -> Value:
+    a, b = finite(hom(p.h)), finite(hom(q.h))
+    if a is None or b is None:
+        return Value("point", np.array([0.0, 0.0, 1.0]), False, "a point at infinity has no midpoint")
+    m = (a + b) / 2
+    return Value("point", np.array([m[0], m[1], 1.0]), p.ok and q.ok, p.reason or q.reason)
+
+
+def parallel_line(l1: Value, l2: Value, p: Value) -> Value:
+    """Through p, parallel in the world to the world lines imaged as l1 and l2 (paper 3.3)."""
+    v = vanishing_point([l1, l2])
+    out = line_towards(p, v)
+    return Value("line", out.h, out.ok and v.ok, v.reason or out.reason)
+
+
+# -- the network --------------------------------------------------------------------------------------
+@dataclass
+class Node:
+    name: str
+    compute: Callable[[dict[str, Value]], Value]
+    value: Value | None = None
+
+
+class FeatureNetwork:
+    """Basic features (read through a function of their state) and composites, evaluated in order."""
+
+    def __init__(self) -> None:
+        self.nodes: dict[str, Node] = {}
+
+    def add_basic(self, name: str, read: Callable[[], Value]) -> str:
+        return self._add(name, lambda _: read())
+
+    def add(self, name: str, construction: Callable[..., Value], *inputs: str) -> str:
+        missing = [i for i in inputs if i not in self.nodes]
+        if missing:
+            raise KeyError(f"{name}: unknown inputs {missing}")
+        if construction is vanishing_point:
+            return self._add(name, lambda v: vanishing_point([v[i] for i in inputs]))
+        return self._add(name, lambda v: construction(*(v[i] for i in inputs)))
+
+    def _add(self, name: str, fn: Callable[[dict[str, Value]], Value]) -> str:
+        if name in self.nodes:
+            raise ValueError(f"{name!r} is already in the network")
+        self.nodes[name] = Node(name, fn)
+        return name
+
+    def evaluate(self) -> dict[str, Value]:
+        values: dict[str, Value] = {}
+        for n in self.nodes.values():
+            n.value = n.compute(values)
+            values[n.name] = n.value
+        return values
