@@ -42,3 +42,22 @@ def convex_image(
 
 def half_plane(point: np.ndarray, angle: float, size: tuple[int, int] = (160, 120), **kw) -> np.ndarray:
     return convex_image([[(np.asarray(point, float), angle)]], size, **kw)
+
+
+def texture(size: tuple[int, int] = (160, 120), warp: np.ndarray | None = None, seed: int = 0) -> np.ndarray:
+    """A smooth random texture, float32, exactly sampled under an affine warp (image -> texture coords).
+
+    Sums of sinusoids (wavelengths 8 to 40 px), so a shifted, rotated or scaled copy is exact to the
+    last bit rather than interpolated.
+    """
+    rng = np.random.default_rng(seed)
+    w, h = size
+    v, u = np.mgrid[0:h, 0:w].astype(float)
+    if warp is not None:
+        u, v = (warp[0, 0] * u + warp[0, 1] * v + warp[0, 2], warp[1, 0] * u + warp[1, 1] * v + warp[1, 2])
+    img = np.full(u.shape, 128.0)
+    for _ in range(24):
+        k = 2 * np.pi / rng.uniform(8, 40)
+        a = rng.uniform(0, 2 * np.pi)
+        img += rng.uniform(6, 14) * np.sin(k * (np.cos(a) * u + np.sin(a) * v) + rng.uniform(0, 2 * np.pi))
+    return img.astype(np.float32)
