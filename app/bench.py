@@ -61,7 +61,13 @@ def bench_sim(repeats: int = 30) -> tuple[dict, list[tuple[str, str, str]]]:
     return result, rows
 
 
-SECTIONS: dict[str, Callable[[], tuple[dict, list[tuple[str, str, str]]]]] = {"sim": bench_sim}
+def _tracking() -> tuple[dict, list[tuple[str, str, str]]]:
+    from app.bench_tracking import bench_tracking
+
+    return bench_tracking()
+
+
+SECTIONS: dict[str, Callable[[], tuple[dict, list[tuple[str, str, str]]]]] = {"sim": bench_sim, "tracking": _tracking}
 
 
 def run_bench(sections: list[str], json_path: Path | None) -> dict:
@@ -71,7 +77,7 @@ def run_bench(sections: list[str], json_path: Path | None) -> dict:
         results.update(values)
         print(f"[{name}]")
         for what, ours, ref in rows:
-            print(f"  {what:<32} {ours:>18}   {ref}")
+            print(f"  {what:<36} {ours:>18}   {ref}")
     if json_path is not None:
         existing = json.loads(json_path.read_text()) if json_path.exists() else {}
         existing.update(results)

@@ -14,6 +14,7 @@ import numpy as np
 
 from tracking.edges import EdgeGeometry, EdgeSegment, EdgeState, track_edges
 from tracking.feature import Verdict
+from tracking.network import cross3
 from tracking.window import to_grey
 
 
@@ -33,7 +34,7 @@ class CornerState:
 
 def intersect(l1: np.ndarray, l2: np.ndarray) -> np.ndarray:
     """Homogeneous intersection of two homogeneous lines (never divides; at infinity for parallels)."""
-    return np.cross(l1, l2)
+    return cross3(l1, l2)
 
 
 class Corner:
@@ -45,8 +46,10 @@ class Corner:
         gap_px: float = 4.0,
         click_radius_px: float = 12.0,
         min_opening_deg: float = 20.0,
+        vertex_tol_px: float = 1.0,
         name: str = "corner",
     ) -> None:
+        self.vertex_tol = vertex_tol_px
         # Short, narrow windows: a corner's arms are often short, and the arm direction is known well
         # enough at the click that a wide search would only find the vertex's third edge.
         self.geometry = geometry or EdgeGeometry(length=14, search=6, mask=5)
@@ -100,13 +103,26 @@ class Corner:
             e = EdgeSegment(self.geometry, name=f"{self.name} edge {k + 1}")
             d = np.array([np.cos(theta), np.sin(theta)])
             v = e.initialise(grey, candidate + (self.gap + self.geometry.length / 2) * d, theta)
-            if not v:
+            if not v and k < 2:
                 return Verdict.reject(v.reason)
-            edges.append(e)
+            if v:
+                edges.append(e)
         self.edges = (edges[0], edges[1])
-        self.arms = [self._arm_of(e.state, candidate) for e in edges]
-        state = self._compose([e.state for e in edges])
-        return Verdict.reject(state.reason) if state.lost else state
+        self.arms = [self._arm_of(e.state, candidate) for e in edges[:2]]
+        state = self._compose([e.state for e in edges[:2]])
+        if state.lost:
+            return Verdict.reject(state.reason)
+        # A vertex's third edge must run through the same point; if it does not, two different
+        # corners (or an edge passing behind one) are too close together to tell apart.
+        for e in edges[2:]:
+            for other in edges[:2]:
+                x = intersect(e.state.line, other.state.line)
+                if abs(x[2]) > 1e-9 and np.linalg.norm(x[:2] / x[2] - state.point) > self.vertex_tol:
+                    return Verdict.reject(
+                        f"{self.name}: ambiguous: the edges meeting near the click do not meet in one point "
+                        f"({np.linalg.norm(x[:2] / x[2] - state.point):.1f} px apart): pick a corner standing alone"
+                    )
+        return state
 
     def _snap(self, grey: np.ndarray, click: np.ndarray) -> np.ndarray | None:
         r = int(np.ceil(self.radius)) + 4
@@ -124,8 +140,8 @@ class Corner:
             return None
         return pts[np.argmin(dist)]
 
-    def _arms(self, grey: np.ndarray, centre: np.ndarray) -> tuple[float, float] | None:
-        """Directions of the two strongest edges radiating from a corner.
+    def _arms(self, grey: np.ndarray, centre: np.ndarray) -> tuple[float, ...] | None:
+        """Directions of the (up to three) strongest edges radiating from a corner, strongest first.
 
         Every pixel of an annulus around the corner votes for its own direction from the corner with
         the part of its gradient perpendicular to that direction: pixels on an edge that runs out of
@@ -159,12 +175,15 @@ class Corner:
         if len(peaks) < 2:
             return None
         angle = (np.arange(bins) + 0.5) / bins * 2 * np.pi - np.pi
-        first = peaks[0]
+        chosen = [peaks[0]]
         for i in peaks[1:]:
-            sep = abs(np.angle(np.exp(1j * (angle[i] - angle[first]))))
-            if np.degrees(sep) >= self.min_opening:
-                return float(angle[first]), float(angle[i])
-        return None
+            if all(np.degrees(abs(np.angle(np.exp(1j * (angle[i] - angle[j]))))) >= self.min_opening for j in chosen):
+                chosen.append(i)
+            if len(chosen) == 3:
+                break
+        if len(chosen) < 2:
+            return None
+        return tuple(float(angle[i]) for i in chosen)
 
     @staticmethod
     def _arm_of(state: EdgeState, corner: np.ndarray) -> float:
@@ -210,7 +229,14 @@ class Corner:
             raise RuntimeError(f"{self.name} is not initialised")
         if self.state is not None and self.state.lost:
             return self.state
-        self.state = self._compose(track_edges(to_grey(image), list(self.edges)))
+        track_edges(to_grey(image), list(self.edges))
+        return self.edges_tracked()
+
+    def edges_tracked(self) -> CornerState:
+        """Up-link then down-link, once the edges have tracked (alone, or batched with a network's)."""
+        if self.state is not None and self.state.lost:
+            return self.state
+        self.state = self._compose([e.state for e in self.edges])
         if not self.state.lost:
             self._reseed(self.state)
         return self.state

@@ -73,58 +73,67 @@ _T_CACHE: dict[EdgeGeometry, np.ndarray] = {}
 def measure_edges(
     grey: np.ndarray, geometry: EdgeGeometry, windows: list[Window], polarity: np.ndarray
 ) -> EdgeMeasurement:
-    """Locate the edge in each window; polarity +1/-1 keeps that sign, 0 takes the stronger one."""
-    T = _T_CACHE.setdefault(geometry, geometry.toeplitz())
-    P = sample_windows(grey, windows)
-    R = P @ T  # (n, rows, 2N+1)
-    pol = np.asarray(polarity, float)[:, None, None]
-    score = np.where(pol == 0, np.abs(R), R * pol)
-    N = geometry.search
-    k = np.argmax(score, axis=2)
-    y1 = np.take_along_axis(score, k[..., None], 2)[..., 0]
+    """Locate the edge in each window; polarity +1/-1 keeps that sign, 0 takes the stronger one.
+
+    Written for few numpy calls rather than few flops: at 20 rows a window, call overhead is the cost.
+    """
+    T = _T_CACHE.get(geometry)
+    if T is None:
+        T = _T_CACHE[geometry] = geometry.toeplitz()
+    n, L = len(windows), geometry.length
+    N, h = geometry.search, geometry.mask // 2
+    P = sample_windows(grey, windows).reshape(n * L, -1)
+    R = P @ T  # (n*L, 2N+1): the mask's response at every offset of every row
+    pol = np.repeat(np.asarray(polarity, float), L)
+    if not pol.any():
+        score = np.abs(R)
+    elif pol.all():
+        score = R * pol[:, None]
+    else:
+        score = np.where(pol[:, None] == 0, np.abs(R), R * pol[:, None])
+    k = score.argmax(1)
+    rows = np.arange(n * L)
+    peak = R[rows, k]
+    y1 = np.abs(peak)
     # Sub-pixel: the centroid of the image derivative across the mask's span around the peak. For a
     # step blurred by any symmetric spread, area sampling included, that centroid is the edge itself
     # (the mask response's own shape is not Gaussian enough for a peak fit to be that exact).
-    h = geometry.mask // 2
-    D = np.diff(P, axis=2)  # derivative between samples j and j+1 sits at x = j + 0.5 - (N + h)
-    sign = np.where(pol[..., 0] == 0, np.sign(np.take_along_axis(R, k[..., None], 2)[..., 0]), pol[..., 0])
-    j = k[..., None] + np.arange(2 * h)  # the 2h derivatives within +-h of the peak
-    dj = np.clip(np.take_along_axis(D, j, 2) * sign[..., None], 0.0, None)
-    xj = j + 0.5 - (N + h)
-    x = (dj * xj).sum(2) / np.maximum(dj.sum(2), 1e-9)
-    _, ys = windows[0].coordinates()
-    y = np.broadcast_to(ys, x.shape)
-    border = (k == 0) | (k == 2 * N)
+    # The derivative between samples j and j+1 sits at x = j + 0.5 - (N + h); the 2h of them around
+    # the peak are gathered in one go.
+    D = np.diff(P, axis=1)
+    dj = D[rows[:, None], k[:, None] + np.arange(2 * h)] * np.sign(peak)[:, None]
+    np.maximum(dj, 0.0, out=dj)
+    moment = dj @ np.arange(2 * h, dtype=dj.dtype)
+    x = (k + moment / np.maximum(dj.sum(1), 1e-9) + 0.5 - (N + h)).reshape(n, L)
+    y = np.arange(L) - (L - 1) / 2
+    y1 = y1.reshape(n, L)
+    border = ((k == 0) | (k == 2 * N)).reshape(n, L)
 
-    strong = y1 > 0.35 * np.median(y1, axis=1, keepdims=True)
-    keep = strong.copy()
-    a = np.zeros(len(windows))
-    b = np.zeros(len(windows))
+    # Robust line x = a + b y: rows with weak peaks go first (a broken edge), then rows far from the fit.
+    keep = y1 > 0.35 * y1.mean(1, keepdims=True)
+    syy0 = y @ y
     for _ in range(3):
         w = keep.astype(float)
-        sw = w.sum(1) + 1e-12
-        ym = (w * y).sum(1) / sw
+        sw = np.maximum(w.sum(1), 1.0)
+        ym = (w @ y) / sw
         xm = (w * x).sum(1) / sw
-        syy = (w * (y - ym[:, None]) ** 2).sum(1) + 1e-12
-        b = (w * (y - ym[:, None]) * (x - xm[:, None])).sum(1) / syy
+        yc = y[None, :] - ym[:, None]
+        b = (w * yc * (x - xm[:, None])).sum(1) / np.maximum((w * yc * yc).sum(1), 1e-9 * syy0)
         a = xm - b * ym
-        r = x - (a[:, None] + b[:, None] * y)
-        mad = np.median(np.where(keep, np.abs(r), np.nan), axis=1)
-        mad = np.nan_to_num(mad, nan=1.0)
-        keep = strong & (np.abs(r) < np.maximum(3.0 * 1.4826 * mad, 0.2)[:, None])
-    r = x - (a[:, None] + b[:, None] * y)
+        r = x - a[:, None] - b[:, None] * y
+        rms = np.sqrt((w * r * r).sum(1) / sw)
+        keep &= np.abs(r) < np.maximum(2.5 * rms, 0.2)[:, None]
     nk = keep.sum(1)
-    rms = np.sqrt((keep * r**2).sum(1) / np.maximum(nk, 1))
-    peaks = np.take_along_axis(R, k[..., None], 2)[..., 0]
-    contrast = (keep * peaks).sum(1) / np.maximum(nk, 1)
+    rms = np.sqrt((keep * r * r).sum(1) / np.maximum(nk, 1))
+    contrast = (keep * peak.reshape(n, L)).sum(1) / np.maximum(nk, 1)
     return EdgeMeasurement(
         offset=a,
         slope=b,
         contrast=contrast,
-        inliers=nk / x.shape[1],
+        inliers=nk / L,
         residual=rms,
         at_border=(keep & border).sum(1) / np.maximum(nk, 1),
-        response=R,
+        response=R.reshape(n, L, -1),
     )
 
 
@@ -146,9 +155,10 @@ class EdgeState:
 
 def line_through(point: np.ndarray, direction: np.ndarray) -> np.ndarray:
     """Normalised homogeneous line through a point along a direction."""
-    n = np.array([-direction[1], direction[0]], float)
-    n /= np.linalg.norm(n)
-    return np.array([n[0], n[1], -n @ point])
+    dx, dy = float(direction[0]), float(direction[1])
+    k = 1.0 / np.hypot(dx, dy)
+    a, b = -dy * k, dx * k
+    return np.array([a, b, -(a * point[0] + b * point[1])])
 
 
 class EdgeSegment:
@@ -296,10 +306,10 @@ class EdgeSegment:
         win = self._advance(self.window, m, i)
         c = float(m.contrast[i]) * self.polarity
         reason = ""
-        if m.inliers[i] < 0.5:
-            reason = f"{self.name}: lost: only {m.inliers[i]:.0%} of rows see the edge"
-        elif c < 0.5 * self.reference_contrast:
+        if c < 0.5 * self.reference_contrast:
             reason = f"{self.name}: lost: contrast fell from {self.reference_contrast:.0f} to {c:.0f} grey levels"
+        elif m.inliers[i] < 0.5:
+            reason = f"{self.name}: lost: only {m.inliers[i]:.0%} of rows see the edge"
         elif c > 2.0 * self.reference_contrast:
             reason = f"{self.name}: lost: contrast jumped from {self.reference_contrast:.0f} to {c:.0f} (another edge)"
         elif m.at_border[i] > 0.3:

@@ -22,6 +22,11 @@ MIN_SINE = np.sin(np.radians(2.0))
 MIN_SEPARATION_PX = 5.0
 
 
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b for 3-vectors: the join of two points or the meet of two lines (np.cross is 20x slower here)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
 def normalise_line(l: np.ndarray) -> np.ndarray:
     n = np.hypot(l[0], l[1])
     if n < 1e-12:
@@ -72,14 +77,14 @@ def line_through(p: Value, q: Value) -> Value:
             False,
             f"the two points are {np.linalg.norm(pa - pb):.1f} px apart: the line through them is undefined",
         )
-    l = np.cross(a, b)
+    l = cross3(a, b)
     if np.hypot(l[0], l[1]) < 1e-12:
         return Value("line", np.array([0.0, 0.0, 1.0]), False, "the points coincide: no line through them")
     return Value("line", normalise_line(l), p.ok and q.ok, p.reason or q.reason)
 
 
 def intersection(l1: Value, l2: Value) -> Value:
-    x = np.cross(l1.h, l2.h)
+    x = cross3(l1.h, l2.h)
     sine = abs(l1.h[0] * l2.h[1] - l1.h[1] * l2.h[0])  # both lines have unit (a, b)
     if np.linalg.norm(x) < 1e-12:
         return Value("point", np.array([0.0, 0.0, 1.0]), False, "the two lines are the same line: no single point")
@@ -115,7 +120,7 @@ def vanishing_point(lines: list[Value]) -> Value:
 
 def line_towards(p: Value, v: Value) -> Value:
     """Line through a point and a (possibly infinite) vanishing point: the paper's slot line L."""
-    l = np.cross(hom(p.h), v.h)
+    l = cross3(hom(p.h), v.h)
     if np.hypot(l[0], l[1]) < 1e-12:
         return Value("line", np.array([0.0, 0.0, 1.0]), False, "the point is the vanishing point itself")
     pp, vv = finite(hom(p.h)), finite(v.h)

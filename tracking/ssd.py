@@ -80,12 +80,14 @@ class _Level:
         inner = np.zeros((n, n), bool)
         inner[1:-1, 1:-1] = True
         self.mask = inner.ravel()
+        self.flat = template.ravel().astype(np.float32)
         self.sd = sd[self.mask]
         H = self.sd.T @ self.sd
         self.min_eig = float(np.linalg.eigvalsh(H[:2, :2]).min()) / self.mask.sum()
-        self.Hinv_sdT = (np.linalg.pinv(H) @ self.sd.T).astype(
-            np.float32
-        )  # pinv: a flat patch is rejected, not a crash
+        # pinv: a flat patch is rejected, not a crash; zero weight on the border samples, so the
+        # update needs no gather of the inner ones
+        self.Hinv_sdT = np.zeros((H.shape[0], n * n), np.float32)
+        self.Hinv_sdT[:, self.mask] = np.linalg.pinv(H) @ self.sd.T
         self.offset = np.array([[1, 0, -c], [0, 1, -c], [0, 0, 1]], float)  # pixel index -> template coords
 
 
@@ -100,8 +102,10 @@ class SSDPattern:
         max_iterations: int = 15,
         min_texture: float = 4.0,
         max_residual: float = 20.0,
+        eps_px: float = 0.01,
         name: str = "pattern",
     ) -> None:
+        self.eps = eps_px  # stop when an update moves the pattern less than this
         if warp not in _WARPS:
             raise ValueError(f"warp must be one of {', '.join(_WARPS)}, got {warp!r}")
         self.size = size
@@ -146,19 +150,40 @@ class SSDPattern:
     ) -> tuple[np.ndarray, float, int]:
         """Inverse-compositional iterations at one level; M maps template coords to ``grey``."""
         n = level.n
-        r, done = 0.0, 0
+        M = M.copy()
+        done = 0
+        if warp == "translation" and M[0, 0] == 1.0 and M[1, 1] == 1.0 and M[0, 1] == 0.0 and M[1, 0] == 0.0:
+            # The common case written out: a pure shift has an exact, trivially inverted increment.
+            A = np.array([[1.0, 0.0, M[0, 2] - (n - 1) / 2], [0.0, 1.0, M[1, 2] - (n - 1) / 2]], np.float32)
+            flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
+            while done < iterations:
+                done += 1
+                e = cv2.warpAffine(grey, A, (n, n), flags=flags, borderMode=cv2.BORDER_REPLICATE).ravel() - level.flat
+                dp = level.Hinv_sdT @ e
+                A[:, 2] -= dp
+                if dp[0] * dp[0] + dp[1] * dp[1] < self.eps**2:
+                    break
+            M[:2, 2] = A[:, 2] + (n - 1) / 2
+            inner = e[level.mask]
+            return M, float(np.sqrt(inner @ inner / len(inner))), done
         while done < iterations:
             done += 1
             A = M @ level.offset
             warped = cv2.warpAffine(
                 grey, A[:2], (n, n), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REPLICATE
             )
-            e = (warped - level.template).ravel()[level.mask]
-            dp = level.Hinv_sdT @ e
-            M = M @ np.linalg.inv(_warp_matrix(dp.astype(float), warp))
-            r = float(np.sqrt(np.mean(e * e)))
-            if abs(dp[0]) < 1e-3 and abs(dp[1]) < 1e-3:
+            e = warped.ravel() - level.flat
+            dp = (level.Hinv_sdT @ e).astype(float)
+            # M <- M W(dp)^-1, with the inverse of the small affine increment written out
+            D = _warp_matrix(dp, warp)
+            a, b, c, d = D[0, 0], D[0, 1], D[1, 0], D[1, 1]
+            Ainv = np.array([[d, -b], [-c, a]]) / (a * d - b * c)
+            M[:2, 2] -= M[:2, :2] @ (Ainv @ D[:2, 2])
+            M[:2, :2] = M[:2, :2] @ Ainv
+            if dp[0] * dp[0] + dp[1] * dp[1] < self.eps**2:
                 break
+        inner = e[level.mask]
+        r = float(np.sqrt(inner @ inner / len(inner)))
         return M, r, done
 
     def track(self, image: np.ndarray) -> SSDState:

@@ -8,7 +8,7 @@ with sub-pixel accuracy.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -47,22 +47,21 @@ class Window:
         return np.stack([d @ ex, d @ ey], axis=-1)
 
     def moved(self, centre: np.ndarray | None = None, angle: float | None = None) -> Window:
-        return replace(
-            self,
-            centre=self.centre if centre is None else np.asarray(centre, float),
-            angle=self.angle if angle is None else float(angle),
+        return Window(
+            self.centre if centre is None else np.asarray(centre, float),
+            self.angle if angle is None else float(angle),
+            self.width,
+            self.height,
         )
 
     def inside(self, shape: tuple[int, ...], margin: float = 0.0) -> bool:
         """True when every sample lies within the image (pixel centres 0..W-1, 0..H-1)."""
-        x, y = self.coordinates()
-        corners = self.to_image(np.array([[x[0], y[0]], [x[-1], y[0]], [x[0], y[-1]], [x[-1], y[-1]]]))
+        c, s = abs(np.cos(self.angle)), abs(np.sin(self.angle))
+        hx, hy = (self.width - 1) / 2, (self.height - 1) / 2
+        bu, bv = c * hx + s * hy, s * hx + c * hy  # half sizes of the bounding box
+        u, v = float(self.centre[0]), float(self.centre[1])
         h, w = shape[:2]
-        return bool(
-            np.all(corners >= margin)
-            and np.all(corners[:, 0] <= w - 1 - margin)
-            and np.all(corners[:, 1] <= h - 1 - margin)
-        )
+        return u - bu >= margin and v - bv >= margin and u + bu <= w - 1 - margin and v + bv <= h - 1 - margin
 
     def sample(self, grey: np.ndarray) -> np.ndarray:
         """The window's image (height, width), float32."""
@@ -72,17 +71,16 @@ class Window:
 def sample_windows(grey: np.ndarray, windows: list[Window]) -> np.ndarray:
     """Samples of several windows of one size in a single remap call: (n, height, width)."""
     w0 = windows[0]
-    x, y = w0.coordinates()
-    c = np.array([w.centre for w in windows])  # (n, 2)
-    a = np.array([w.angle for w in windows])
-    ex = np.stack([np.cos(a), np.sin(a)], axis=1)
-    ey = np.stack([-ex[:, 1], ex[:, 0]], axis=1)
-    pts = (
-        c[:, None, None, :]
-        + y[None, :, None, None] * ey[:, None, None, :]
-        + x[None, None, :, None] * ex[:, None, None, :]
-    )
+    x, y = (v.astype(np.float32) for v in w0.coordinates())
+    geo = np.array([(w.centre[0], w.centre[1], w.angle) for w in windows])
+    c, s = np.cos(geo[:, 2]).astype(np.float32), np.sin(geo[:, 2]).astype(np.float32)
+    u0, v0 = geo[:, 0].astype(np.float32), geo[:, 1].astype(np.float32)
+    # image = centre + x * (cos, sin) + y * (-sin, cos), built as two contiguous float32 maps (a
+    # two-channel map makes remap convert it on every call: twice as slow here)
+    xs, ys = x[None, None, :], y[None, :, None]
+    mu = u0[:, None, None] + xs * c[:, None, None] - ys * s[:, None, None]
+    mv = v0[:, None, None] + xs * s[:, None, None] + ys * c[:, None, None]
     n = len(windows)
-    maps = pts.reshape(n * w0.height, w0.width, 2).astype(np.float32)
-    out = cv2.remap(grey, maps[..., 0], maps[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    shape = (n * w0.height, w0.width)
+    out = cv2.remap(grey, mu.reshape(shape), mv.reshape(shape), cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     return out.reshape(n, w0.height, w0.width)

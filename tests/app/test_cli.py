@@ -47,6 +47,19 @@ def test_bench_sim_writes_its_keys(tmp_path, capsys):
     assert "stereo pair" in capsys.readouterr().out
 
 
+def test_bench_tracking_writes_its_keys_and_meets_the_accuracy_goals(tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    assert main(["bench", "tracking", "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    for key in ("edge_window_us", "ssd_20x20_us", "klt_20x20_us", "stereo_network_ms"):
+        assert data[key] > 0
+    # accuracy is deterministic (rendered images, fixed clicks); only speed depends on the machine
+    assert data["edge_rms_px"] <= 0.1 and data["edge_angle_rms_deg"] <= 0.1
+    assert data["corner_rms_px"] <= 0.15
+    assert data["ssd_rms_px"] <= 0.1
+    assert "paper 1500 us" in capsys.readouterr().out
+
+
 def test_unknown_bench_section_is_refused(capsys):
     with pytest.raises(SystemExit) as exc:
         main(["bench", "warp"])

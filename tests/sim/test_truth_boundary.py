@@ -23,6 +23,7 @@ MAY_TOUCH_TRUTH = {
     "sim/world.py",
     "sim/world_error.py",
     "sim/meters.py",
+    "sim/accuracy.py",
     "sim/render.py",
     "sim/mj.py",
     "sim/site.py",
@@ -34,6 +35,7 @@ MAY_TOUCH_TRUTH = {
     "app/scene.py",
     "app/camera_check.py",
     "app/bench.py",
+    "app/bench_tracking.py",
 }
 
 

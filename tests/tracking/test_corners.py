@@ -4,8 +4,7 @@ import numpy as np
 import pytest
 from synthetic import convex_image
 
-from sim.meters import feature_world, visible_from
-from sim.render import CAMERA_NAMES, mujoco_camera
+from sim.accuracy import rendered_corner_errors
 from tracking.corners import Corner
 
 
@@ -67,32 +66,10 @@ def test_occluded_corner_is_lost():
 # Box corners of the drive and the ORU, clicked within 1.5 px, on the 12 views of the three scenarios.
 # Measured: 34 of 65 accepted (the rest rejected with a reason: a thin face seen edge-on, arms too
 # short, a vertex's third edge close to an arm), median 0.07 px, RMS 0.08 px, worst 0.18-0.27 px
-# depending on where the click falls. Left out: the disk's corners (3 mm thick, so its two faces give
-# two corners 3 px apart) and the slot's ends (5 px wide).
+# depending on where the click falls. (Which corners are left out, and why: sim/accuracy.py.)
 @pytest.fixture(scope="module")
 def rendered_corners(world, renderer, catalogue):
-    rng = np.random.default_rng(0)
-    rows = []
-    for scenario in ("home", "floppy", "oru"):
-        world.reset(scenario)
-        for cam_name in CAMERA_NAMES:
-            cam = mujoco_camera(world.model, world.data, cam_name)
-            img = renderer.render(world.data, cam_name)
-            for f in catalogue.of_kind("corner"):
-                if not f.label.startswith(("drive.corner.", "oru.corner.")):
-                    continue
-                P, _ = feature_world(world, f)
-                if cam.depth(P[0]) <= 0 or not visible_from(world, cam.c, P[0]):
-                    continue
-                p = cam.project(P)[0]
-                if not cam.in_image(p[None], 30)[0]:
-                    continue
-                c = Corner()
-                v = c.initialise(img, p + rng.uniform(-1.5, 1.5, 2))
-                rows.append(
-                    (scenario, cam_name, f.label, float(np.linalg.norm(c.track(img).point - p)) if v else v.reason)
-                )
-    return rows
+    return rendered_corner_errors(world, renderer, catalogue)
 
 
 def test_rendered_corners_lie_on_their_true_projection(rendered_corners):

@@ -4,16 +4,9 @@ import numpy as np
 import pytest
 from synthetic import convex_image, half_plane
 
-from sim.meters import feature_world, visible_from
-from sim.render import CAMERA_NAMES, mujoco_camera
-from tracking.edges import EdgeGeometry, EdgeSegment, line_through, track_edges
+from sim.accuracy import line_error, rendered_edge_errors
+from tracking.edges import EdgeGeometry, EdgeSegment, track_edges
 from tracking.window import to_grey
-
-
-def line_error(state, p, d):
-    """Distance of the tracked point from the true line (px) and the angle between them (degrees)."""
-    l = line_through(p, d)
-    return abs(state.point @ l[:2] + l[2]), np.degrees(np.arcsin(min(1.0, abs(state.direction @ l[:2]))))
 
 
 def test_synthetic_edges_are_located_to_hundredths_of_a_pixel(rng):
@@ -69,7 +62,7 @@ def test_occlusion_is_reported_as_loss_not_a_wrong_lock():
     img = img.copy()
     img[40:80, 60:100] = 130  # a grey occluder over the whole window
     s = e.track(img)
-    assert s.lost and "rows see the edge" in s.reason
+    assert s.lost and "contrast fell" in s.reason
 
 
 def test_a_broken_edge_still_tracks():
@@ -111,54 +104,19 @@ def test_batched_tracking_equals_one_at_a_time(rng):
 
 
 # Measured on the three scenarios' 12 views, 40-row windows (mask 7, search 10) placed wholly on the
-# visible part of the drive's and the ORU's edges, clicks 3 px and 3 degrees off (61 windows): position
-# RMS 0.03 px, worst 0.15 px; angle RMS 0.113 degrees, the worst (0.64) a window straddling the
-# T-junction where the ORU's two markings cross. The renders are not antialiased (see sim/render.py),
-# so a 20-row window sees one or two pixel steps of a near-vertical edge: its angle is good to ~0.3 deg.
-RENDERED_LABELS = ("drive.edge.", "oru.marking.")
-
-
+# visible part of the drive's and the ORU's edges, clicks 3 px and 3 degrees off (59 windows): position
+# RMS 0.023 px, angle RMS 0.042 degrees. The renders are not antialiased (see sim/render.py), so a
+# 20-row window sees one or two pixel steps of a near-vertical edge: its angle is good to ~0.3 deg.
 @pytest.fixture(scope="module")
 def rendered_edges(world, renderer, catalogue):
-    rng = np.random.default_rng(7)
-    geometry = EdgeGeometry(length=40)
-    rows = []
-    for scenario in ("home", "floppy", "oru"):
-        world.reset(scenario)
-        for cam_name in CAMERA_NAMES:
-            cam = mujoco_camera(world.model, world.data, cam_name)
-            img = renderer.render(world.data, cam_name)
-            for f in catalogue.of_kind("edge"):
-                if not f.label.startswith(RENDERED_LABELS):
-                    continue
-                P, _ = feature_world(world, f)
-                if np.any(cam.depth(P) <= 0):
-                    continue
-                uv = cam.project(P)
-                length = np.linalg.norm(uv[1] - uv[0])
-                d = (uv[1] - uv[0]) / length
-                half = (geometry.length / 2 + 2) / length  # the window's half length as a fraction
-                for t in (0.3, 0.5, 0.7):
-                    span = [P[0] + s * (P[1] - P[0]) for s in np.linspace(t - half, t + half, 7)]
-                    if t - half < 0.05 or t + half > 0.95 or not all(visible_from(world, cam.c, X) for X in span):
-                        continue
-                    ends = [span[0], span[-1]]
-                    p = cam.project(P[0] + t * (P[1] - P[0]))
-                    if not np.all(cam.in_image(cam.project(np.array(ends)), 15)):
-                        continue
-                    n = np.array([-d[1], d[0]])
-                    e = EdgeSegment(geometry)
-                    click = p + rng.choice([-3.0, 3.0]) * n
-                    v = e.initialise(img, click, np.arctan2(d[1], d[0]) + np.radians(rng.choice([-3.0, 3.0])))
-                    rows.append((scenario, cam_name, f.label, t, line_error(e.track(img), p, d) if v else None))
-    return rows
+    return rendered_edge_errors(world, renderer, catalogue, EdgeGeometry(length=40))
 
 
 def test_rendered_edges_lie_on_their_true_projection(rendered_edges):
-    accepted = [r for r in rendered_edges if r[4] is not None]
+    accepted = [r for r in rendered_edges if not isinstance(r[4], str)]
     assert len(accepted) >= 40 and len(accepted) >= 0.5 * len(rendered_edges)
     pos, ang = np.array([r[4] for r in accepted]).T
     assert np.sqrt(np.mean(pos**2)) <= 0.1
-    assert np.sqrt(np.mean(ang**2)) <= 0.12
+    assert np.sqrt(np.mean(ang**2)) <= 0.1
     worst = max(accepted, key=lambda r: r[4][0])
     assert worst[4][0] <= 0.25, worst

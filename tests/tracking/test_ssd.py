@@ -5,8 +5,7 @@ import numpy as np
 import pytest
 from synthetic import texture
 
-from sim.meters import feature_world
-from sim.render import mujoco_camera
+from sim.accuracy import rendered_ssd_errors
 from tracking.ssd import SSDPattern
 
 SIZE = (320, 240)
@@ -90,23 +89,6 @@ def test_as_accurate_as_opencv_klt_on_the_same_patches(rng):
 
 
 def test_rendered_target_patch_follows_a_panning_camera(world, renderer, catalogue):
-    world.reset("home")
-    f = catalogue.target(2)
-    cam = mujoco_camera(world.model, world.data, "ext_left")
-    p0 = cam.project(feature_world(world, f)[0])[0]
-    s = SSDPattern(size=20)
-    assert s.initialise(renderer.render(world.data, "ext_left"), p0)
-    errs = []
-    pan = 0.0
-    for _ in range(4):
-        pan += np.radians(0.6)
-        world.aim_head("left", pan, 0.0)
-        for _ in range(150):
-            world.step()
-        st = s.track(renderer.render(world.data, "ext_left"))
-        cam = mujoco_camera(world.model, world.data, "ext_left")
-        assert not st.lost, st.reason
-        p = cam.project(feature_world(world, f)[0])[0]
-        errs.append(np.linalg.norm(st.centre - p))
-    assert np.linalg.norm(p - p0) > 10.0  # the target really moved across the image
+    errs, motion = rendered_ssd_errors(world, renderer, catalogue)
+    assert motion > 10.0  # the target really moved across the image
     assert max(errs) <= 0.1, errs

@@ -1,0 +1,211 @@
+"""`teleservo bench tracking`: the tracker's speed against the paper's Sparc 2 and OpenCV, and its accuracy.
+
+Windows are placed from the catalogue and the true cameras (a benchmark is a report: it may know
+where things are); the trackers themselves see only the rendered images.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+
+import cv2
+import numpy as np
+
+from sim.accuracy import rendered_corner_errors, rendered_edge_errors, rendered_ssd_errors
+from sim.catalogue import load_catalogue
+from sim.meters import feature_world
+from sim.render import Renderer, mujoco_camera
+from sim.world import World
+from tracking.corners import Corner
+from tracking.edges import EdgeGeometry, EdgeSegment, measure_edges, track_edges
+from tracking.network import FeatureNetwork, Value, line_through, line_towards, vanishing_point
+from tracking.ssd import SSDPattern
+from tracking.window import to_grey
+
+PAPER_EDGE_MS = 1.5  # 20 px contour, +-10 px search, 15 px mask, Sun Sparc 2
+PAPER_SSD_MS = 70.0  # 20 x 20 SSD localisation
+
+
+def _median_us(fn, repeats: int, warmup: int = 5) -> float:
+    for _ in range(warmup):
+        fn()
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return 1e6 * statistics.median(times)
+
+
+def _edge_windows(world: World, catalogue, cam_name: str, geometry: EdgeGeometry, n: int) -> list:
+    cam = mujoco_camera(world.model, world.data, cam_name)
+    wins = []
+    for f in catalogue.of_kind("edge"):
+        P, _ = feature_world(world, f)
+        if np.any(cam.depth(P) <= 0):
+            continue
+        uv = cam.project(P)
+        d = uv[1] - uv[0]
+        for t in np.linspace(0.2, 0.8, 4):
+            p = uv[0] + t * d
+            w = geometry.window(p, float(np.arctan2(d[1], d[0])))
+            if w.inside((cam.height, cam.width)):
+                wins.append(w)
+    return (wins * (n // max(len(wins), 1) + 1))[:n]
+
+
+def _network(grey: np.ndarray, world: World, catalogue, cam_name: str) -> tuple[list, list, FeatureNetwork]:
+    """About a dozen basic features of the floppy insertion and the constructions of the paper's fig. 3."""
+    cam = mujoco_camera(world.model, world.data, cam_name)
+    edges, corners = [], []
+    for label in (
+        "drive.edge.side_front_left",
+        "drive.edge.side_front_right",
+        "drive.edge.top_front",
+        "drive.slot.edge",
+        "disk.edge.lead",
+        "disk.edge.side_a",
+        "disk.edge.side_b",
+        "oru.marking.l1_edge",
+    ):
+        P, _ = feature_world(world, catalogue[label])
+        uv = cam.project(P)
+        d = uv[1] - uv[0]
+        for t in (0.35, 0.65):
+            e = EdgeSegment(name=label)
+            if e.initialise(grey, uv[0] + t * d, float(np.arctan2(d[1], d[0]))):
+                edges.append(e)
+    for f in catalogue.of_kind("corner"):
+        c = Corner(name=f.label)
+        if len(corners) < 3 and c.initialise(grey, cam.project(feature_world(world, f)[0])[0]):
+            corners.append(c)
+    net = FeatureNetwork()
+    for i, e in enumerate(edges):
+        net.add_basic(f"e{i}", lambda e=e: Value("line", e.state.line))
+    for i, c in enumerate(corners):
+        net.add_basic(f"c{i}", lambda c=c: Value("point", np.array([*c.state.point, 1.0])))
+    if len(edges) >= 2:
+        net.add("V1", vanishing_point, "e0", "e1")
+        if corners:
+            net.add("L", line_towards, "c0", "V1")
+    if len(corners) >= 2:
+        net.add("M", line_through, "c0", "c1")
+    return edges, corners, net
+
+
+def bench_tracking(repeats: int = 200) -> tuple[dict, list[tuple[str, str, str]]]:
+    world = World()
+    world.reset("floppy")
+    renderer = Renderer(world.model)
+    catalogue = load_catalogue()
+    grey = to_grey(renderer.render(world.data, "ext_left"))
+
+    # Edge windows, the paper's geometry, batched and one at a time.
+    paper = EdgeGeometry(length=20, search=10, mask=15)
+    n = 24
+    wins = _edge_windows(world, catalogue, "ext_left", paper, n)
+    pol = np.ones(n)
+    batch_us = _median_us(lambda: measure_edges(grey, paper, wins, pol), repeats) / n
+    single_us = _median_us(lambda: measure_edges(grey, paper, wins[:1], pol[:1]), repeats)
+
+    # SSD against KLT on the same patch and the same sub-pixel shift of the rendered frame.
+    shift = np.array([1.3, -0.7])
+    moved = cv2.warpAffine(
+        grey,
+        np.float32([[1, 0, shift[0]], [0, 1, shift[1]]]),
+        grey.shape[::-1],
+        flags=cv2.INTER_CUBIC,
+        borderMode=cv2.BORDER_REPLICATE,
+    )
+    centre = mujoco_camera(world.model, world.data, "ext_left").project(feature_world(world, catalogue.target(2))[0])[0]
+    s = SSDPattern(size=20, warp="translation", levels=1)
+    if not s.initialise(grey, centre):
+        raise RuntimeError("the SSD pattern would not initialise on target 2")
+
+    def ssd_once():
+        s.matrix[:2, 2] = centre
+        s.state = s.state.__class__(centre.copy(), s.matrix.copy(), 0.0, 0)
+        return s.track(moved)
+
+    ssd_us = _median_us(ssd_once, repeats)
+    ssd_shift_err = float(np.linalg.norm(ssd_once().centre - (centre + shift)))
+    g8, m8 = grey.astype(np.uint8), moved.astype(np.uint8)
+    pts = centre[None].astype(np.float32)
+
+    def klt_once():
+        return cv2.calcOpticalFlowPyrLK(g8, m8, pts, None, winSize=(21, 21), maxLevel=0)
+
+    klt_us = _median_us(klt_once, repeats)
+    klt_shift_err = float(np.linalg.norm(klt_once()[0][0] - (centre + shift)))
+
+    # The stereo network of the floppy insertion.
+    nets = []
+    images = {}
+    for cam_name in ("ext_left", "ext_right"):
+        images[cam_name] = to_grey(renderer.render(world.data, cam_name))
+        nets.append(_network(images[cam_name], world, catalogue, cam_name))
+
+    def network_once():
+        for (edges, corners, net), cam_name in zip(nets, images, strict=True):
+            all_edges = edges + [e for c in corners for e in c.edges]
+            track_edges(images[cam_name], all_edges)
+            for c in corners:
+                c.edges_tracked()
+            net.evaluate()
+
+    network_ms = _median_us(network_once, max(20, repeats // 4)) / 1000
+    basics = [len(e) + len(c) for e, c, _ in nets]
+
+    # Accuracy on rendered images against the true projections.
+    edge_rows = [
+        r[4]
+        for r in rendered_edge_errors(world, renderer, catalogue, EdgeGeometry(length=40))
+        if not isinstance(r[4], str)
+    ]
+    edge_pos, edge_ang = np.array(edge_rows).T
+    corner_errs = np.array(
+        [r[3] for r in rendered_corner_errors(world, renderer, catalogue) if not isinstance(r[3], str)]
+    )
+    ssd_errs, _ = rendered_ssd_errors(world, renderer, catalogue)
+    renderer.close()
+
+    result = {
+        "edge_window_us": batch_us,
+        "edge_window_single_call_us": single_us,
+        "ssd_20x20_us": ssd_us,
+        "klt_20x20_us": klt_us,
+        "stereo_network_ms": network_ms,
+        "edge_rms_px": float(np.sqrt(np.mean(edge_pos**2))),
+        "edge_angle_rms_deg": float(np.sqrt(np.mean(edge_ang**2))),
+        "corner_rms_px": float(np.sqrt(np.mean(corner_errs**2))),
+        "ssd_rms_px": float(np.sqrt(np.mean(np.square(ssd_errs)))),
+    }
+    rows = [
+        (
+            "edge window (20 px, +-10, mask 15)",
+            f"{batch_us:.1f} us",
+            f"paper {PAPER_EDGE_MS * 1000:.0f} us: {PAPER_EDGE_MS * 1000 / batch_us:.0f}x; "
+            f"one window per call {single_us:.0f} us",
+        ),
+        (
+            "SSD 20 x 20, 1.3 px shift",
+            f"{ssd_us:.1f} us",
+            f"paper {PAPER_SSD_MS:.0f} ms: {PAPER_SSD_MS * 1000 / ssd_us:.0f}x; "
+            f"peer KLT {klt_us:.1f} us ({klt_us / ssd_us:.2f}x)",
+        ),
+        ("SSD vs KLT error on that shift", f"{ssd_shift_err:.3f} px", f"KLT {klt_shift_err:.3f} px"),
+        (
+            "stereo network, floppy insertion",
+            f"{network_ms:.2f} ms",
+            f"{basics[0]} + {basics[1]} basic features, with vanishing point and lines; goal 1 ms",
+        ),
+        (
+            "edge accuracy (40-row windows)",
+            f"{result['edge_rms_px']:.3f} px RMS",
+            f"angle {result['edge_angle_rms_deg']:.3f} deg RMS over {len(edge_pos)} windows; goal 0.1 px, 0.1 deg",
+        ),
+        ("corner accuracy", f"{result['corner_rms_px']:.3f} px RMS", f"{len(corner_errs)} corners; goal 0.15 px"),
+        ("SSD accuracy, panning camera", f"{result['ssd_rms_px']:.3f} px RMS", "goal 0.1 px"),
+    ]
+    return result, rows
