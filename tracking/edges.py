@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from tracking.feature import Verdict
@@ -221,6 +222,37 @@ class EdgeSegment:
         self.reference_contrast = c
         self.state = self._state(win, m, 0)
         return Verdict.accept()
+
+    def at_click(self, image: np.ndarray, click: np.ndarray, radius_px: float = 12.0) -> Verdict:
+        """Snap to the contrast edge nearest a click, whatever its direction (paper 3.1)."""
+        grey = to_grey(image)
+        click = np.asarray(click, float)
+        r = int(np.ceil(radius_px)) + 2
+        u0, v0 = int(np.rint(click[0])) - r, int(np.rint(click[1])) - r
+        h, w = grey.shape
+        if u0 < 1 or v0 < 1 or u0 + 2 * r + 2 > w or v0 + 2 * r + 2 > h:
+            return Verdict.reject(f"{self.name}: the click is too close to the image border")
+        patch = grey[v0 - 1 : v0 + 2 * r + 2, u0 - 1 : u0 + 2 * r + 2]
+        gx = cv2.Sobel(patch, cv2.CV_32F, 1, 0, ksize=3)[1:-1, 1:-1] / 8
+        gy = cv2.Sobel(patch, cv2.CV_32F, 0, 1, ksize=3)[1:-1, 1:-1] / 8
+        mag = np.hypot(gx, gy)
+        vv, uu = np.mgrid[0 : 2 * r + 1, 0 : 2 * r + 1]
+        dist = np.hypot(uu + u0 - click[0], vv + v0 - click[1])
+        # an edge step of C grey levels shows a peak gradient of about C / 2 per px under Sobel
+        strong = (mag >= self.min_contrast / 2) & (dist <= radius_px)
+        if not strong.any():
+            return Verdict.reject(
+                f"{self.name}: no edge with contrast above {self.min_contrast:.0f} grey levels within "
+                f"{radius_px:.0f} px of the click"
+            )
+        i = np.argmin(np.where(strong, dist, np.inf))
+        vi, ui = np.unravel_index(i, mag.shape)
+        # The edge's direction from the structure tensor around that pixel: gradients across it.
+        sl = (slice(max(vi - 3, 0), vi + 4), slice(max(ui - 3, 0), ui + 4))
+        jxx, jyy, jxy = (gx[sl] ** 2).sum(), (gy[sl] ** 2).sum(), (gx[sl] * gy[sl]).sum()
+        normal = 0.5 * np.arctan2(2 * jxy, jxx - jyy)
+        point = np.array([ui + u0, vi + v0], float)
+        return self.initialise(grey, point, normal + np.pi / 2)
 
     def _nearest_edge(self, R: np.ndarray) -> tuple[float, int]:
         """Offset and polarity of the response peak nearest the window's centre line.

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from tracking.feature import Verdict
+
 _DICTIONARY = cv2.aruco.DICT_4X4_50
 _CELLS = 6  # marker side in cells: 4 data + 2 border
 
@@ -142,3 +144,64 @@ def _fit_line(pts: np.ndarray, iterations: int = 2) -> tuple[np.ndarray, float] 
         keep = np.abs(r) < 3.0 * 1.4826 * mad + 0.05
     line = np.array([normal[0], normal[1], -normal @ c])
     return line, float(np.sqrt(np.mean(r[keep] ** 2)))
+
+
+@dataclass(frozen=True)
+class TargetState:
+    target_id: int
+    centre: np.ndarray
+    corners: np.ndarray
+    residual_px: float
+    lost: bool = False
+    reason: str = ""
+
+
+class Target:
+    """One marker as a tracked basic feature: picked by a click, re-detected each frame near where it was.
+
+    Only a window around the last position is searched (the marker's extent plus ``search_px``), so
+    tracking costs a fraction of a full-image detection and a marker elsewhere never answers.
+    """
+
+    def __init__(self, detector: TargetDetector | None = None, search_px: float = 30.0, name: str = "target") -> None:
+        self.detector = detector or TargetDetector()
+        self.search = search_px
+        self.name = name
+        self.state: TargetState | None = None
+
+    def initialise(self, image: np.ndarray, click: np.ndarray, radius_px: float = 12.0) -> Verdict:
+        found = self.detector.detect(image)
+        click = np.asarray(click, float)
+        near = [d for d in found if np.linalg.norm(d.centre - click) <= radius_px]
+        if not near:
+            return Verdict.reject(f"{self.name}: no target within {radius_px:.0f} px of the click")
+        d = min(near, key=lambda d: np.linalg.norm(d.centre - click))
+        self.name = f"target {d.target_id}"
+        self.state = TargetState(d.target_id, d.centre, d.corners, d.residual_px)
+        return Verdict.accept()
+
+    def track(self, image: np.ndarray) -> TargetState:
+        if self.state is None:
+            raise RuntimeError(f"{self.name} is not initialised")
+        if self.state.lost:
+            return self.state
+        lo = np.floor(self.state.corners.min(0) - self.search).astype(int)
+        hi = np.ceil(self.state.corners.max(0) + self.search).astype(int)
+        h, w = image.shape[:2]
+        lo = np.maximum(lo, 0)
+        hi = np.minimum(hi, [w - 1, h - 1])
+        crop = image[lo[1] : hi[1] + 1, lo[0] : hi[0] + 1]
+        match = [d for d in self.detector.detect(crop) if d.target_id == self.state.target_id]
+        if not match:
+            self.state = TargetState(
+                self.state.target_id,
+                self.state.centre,
+                self.state.corners,
+                self.state.residual_px,
+                True,
+                f"{self.name}: lost: not found within {self.search:.0f} px of where it was",
+            )
+            return self.state
+        d = match[0]
+        self.state = TargetState(d.target_id, d.centre + lo, d.corners + lo, d.residual_px)
+        return self.state

@@ -120,3 +120,20 @@ def test_rendered_edges_lie_on_their_true_projection(rendered_edges):
     assert np.sqrt(np.mean(ang**2)) <= 0.1
     worst = max(accepted, key=lambda r: r[4][0])
     assert worst[4][0] <= 0.25, worst
+
+
+def test_a_click_snaps_to_the_nearest_edge_in_any_direction(rng):
+    for _ in range(20):
+        p = np.array([80.0, 60.0]) + rng.uniform(-4, 4, 2)
+        a = rng.uniform(0, 2 * np.pi)
+        d = np.array([np.cos(a), np.sin(a)])
+        img = half_plane(p, a)
+        e = EdgeSegment()
+        v = e.at_click(img, p + rng.uniform(-8, 8) * np.array([-d[1], d[0]]))
+        assert v, v.reason
+        assert line_error(e.track(img), p, d)[0] < 0.03
+
+
+def test_a_click_far_from_any_edge_gets_the_radius_in_its_reason():
+    v = EdgeSegment().at_click(half_plane(np.array([80.0, 10.0]), 0.0), np.array([80.0, 60.0]))
+    assert not v and "no edge with contrast above 12 grey levels within 12 px of the click" in v.reason

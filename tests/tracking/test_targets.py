@@ -87,3 +87,34 @@ def test_occluded_target_is_not_reported(world, renderer):
     u, v = d.centre.astype(int)
     img[v - 6 : v + 7, u - 30 : u + 31] = 128  # a bar across the marker's middle
     assert tid not in {x.target_id for x in det.detect(img)}
+
+
+def test_target_feature_is_picked_by_a_click_and_tracked_in_a_window(world, renderer, catalogue):
+    from tracking.targets import Target
+
+    world.reset("home")
+    cam = mujoco_camera(world.model, world.data, "ext_left")
+    f = catalogue.target(2)
+    p = cam.project(feature_world(world, f)[0])[0]
+    t = Target()
+    assert t.initialise(renderer.render(world.data, "ext_left"), p + [5.0, -4.0])
+    assert t.state.target_id == 2
+    world.aim_head("left", np.radians(1.5), 0.0)
+    world.step(300)
+    s = t.track(renderer.render(world.data, "ext_left"))
+    q = mujoco_camera(world.model, world.data, "ext_left").project(feature_world(world, f)[0])[0]
+    assert not s.lost and np.linalg.norm(q - p) > 5.0 and np.linalg.norm(s.centre - q) < 0.4
+    img = renderer.render(world.data, "ext_left").copy()
+    u, v = s.centre.astype(int)
+    img[v - 20 : v + 21, u - 20 : u + 21] = 128
+    s = t.track(img)
+    assert s.lost and "target 2: lost" in s.reason
+    world.reset("home")
+
+
+def test_a_click_away_from_any_target_is_rejected(world, renderer):
+    from tracking.targets import Target
+
+    world.reset("home")
+    v = Target().initialise(renderer.render(world.data, "ext_left"), np.array([5.0, 5.0]))
+    assert not v and "no target within 12 px of the click" in v.reason
