@@ -80,6 +80,20 @@
     <material name="target_8" texture="target_8" specular="0" shininess="0" reflectance="0"/>
     <texture name="target_9" type="2d" file="textures/target_9.png"/>
     <material name="target_9" texture="target_9" specular="0" shininess="0" reflectance="0"/>
+    <texture name="target_10" type="2d" file="textures/target_10.png"/>
+    <material name="target_10" texture="target_10" specular="0" shininess="0" reflectance="0"/>
+    <texture name="target_11" type="2d" file="textures/target_11.png"/>
+    <material name="target_11" texture="target_11" specular="0" shininess="0" reflectance="0"/>
+    <texture name="target_12" type="2d" file="textures/target_12.png"/>
+    <material name="target_12" texture="target_12" specular="0" shininess="0" reflectance="0"/>
+    <texture name="target_13" type="2d" file="textures/target_13.png"/>
+    <material name="target_13" texture="target_13" specular="0" shininess="0" reflectance="0"/>
+    <texture name="target_14" type="2d" file="textures/target_14.png"/>
+    <material name="target_14" texture="target_14" specular="0" shininess="0" reflectance="0"/>
+    <texture name="target_15" type="2d" file="textures/target_15.png"/>
+    <material name="target_15" texture="target_15" specular="0" shininess="0" reflectance="0"/>
+    <texture name="target_16" type="2d" file="textures/target_16.png"/>
+    <material name="target_16" texture="target_16" specular="0" shininess="0" reflectance="0"/>
     <material name="marking" rgba="0.05 0.05 0.05 1" specular="0" shininess="0" reflectance="0"/>
     <material name="rack" rgba="0.35 0.38 0.35 1" specular="0" shininess="0" reflectance="0"/>
   </asset>
@@ -129,6 +143,21 @@
       </body>
       <body name="target_8" pos="0.18 0.242 0.09" euler="90 0 0">
         <geom name="target_8" class="target" pos="0 0 0.001" size="0.025 0.025 0.001" material="target_8"/>
+      </body>
+      <!-- alignment fixture: four small targets (ids 13-16, black square 27 mm) in the plane y = -0.16,
+           held by struts too thin to draw (drawn posts hid the floor's targets). The line L through 13 and 14 and the line M through 15 and 16 cross at
+           Q = (0, -0.16, 0.30), in free space: goals for the servo experiments that no surface holds. -->
+      <body name="target_13" pos="-0.11 -0.16 0.3" euler="90 0 0">
+        <geom name="target_13" class="target" pos="0 0 0.001" size="0.018 0.018 0.001" material="target_13"/>
+      </body>
+      <body name="target_14" pos="0.11 -0.16 0.3" euler="90 0 0">
+        <geom name="target_14" class="target" pos="0 0 0.001" size="0.018 0.018 0.001" material="target_14"/>
+      </body>
+      <body name="target_15" pos="-0.07 -0.16 0.23" euler="90 0 0">
+        <geom name="target_15" class="target" pos="0 0 0.001" size="0.018 0.018 0.001" material="target_15"/>
+      </body>
+      <body name="target_16" pos="-0.14 -0.16 0.16" euler="90 0 0">
+        <geom name="target_16" class="target" pos="0 0 0.001" size="0.018 0.018 0.001" material="target_16"/>
       </body>
       <body name="pedestal" pos="0 -0.18 0">
         <geom name="pedestal" type="box" pos="0 0 0.03" size="0.035 0.035 0.03" material="panel"/>
@@ -233,6 +262,19 @@
                       <geom name="palm_cam_r" type="box" pos="0.03 -0.04 0.012" size="0.012 0.01 0.012" material="palm"/>
                       <camera name="palm_left" pos="-0.03 -0.04 0.025" xyaxes="1 0 0 0 -0.98481 0.17365" fovy="70"/>
                       <camera name="palm_right" pos="0.03 -0.04 0.025" xyaxes="1 0 0 0 -0.98481 0.17365" fovy="70"/>
+                      <!-- tool plate: three small targets (ids 10-12) above the palm, facing the external
+                           cameras, clear of the fingers: the manipulator's points P, R, S (massless,
+                           so the arm's dynamics stay as tuned) -->
+                      <geom name="tool_plate" type="box" pos="-0.058 0.02 -0.07" size="0.001 0.038 0.038" material="panel" contype="0" conaffinity="0" mass="0"/>
+                      <body name="target_10" pos="-0.06 0.0 -0.05" xyaxes="0 1 0 0 0 -1">
+                        <geom name="target_10" class="target" pos="0 0 0.001" size="0.018 0.018 0.001" material="target_10" mass="0"/>
+                      </body>
+                      <body name="target_11" pos="-0.06 0.04 -0.05" xyaxes="0 1 0 0 0 -1">
+                        <geom name="target_11" class="target" pos="0 0 0.001" size="0.018 0.018 0.001" material="target_11" mass="0"/>
+                      </body>
+                      <body name="target_12" pos="-0.06 0.0 -0.09" xyaxes="0 1 0 0 0 -1">
+                        <geom name="target_12" class="target" pos="0 0 0.001" size="0.018 0.018 0.001" material="target_12" mass="0"/>
+                      </body>
                       <body name="finger_l" pos="-0.0015 0 0.03" gravcomp="1">
                         <joint name="finger_l" type="slide" axis="-1 0 0" range="0 0.04" damping="5"/>
                         <geom name="finger_l" type="box" pos="-0.006 0 0.035" size="0.006 0.012 0.035" material="finger"/>

@@ -35,3 +35,32 @@ def point_line_distance(p: np.ndarray, ld: np.ndarray, lv: np.ndarray) -> float:
     lv = lv / np.linalg.norm(lv)
     r = np.asarray(p, float) - ld
     return float(np.linalg.norm(r - (r @ lv) * lv))
+
+
+def target_square(world: World, feature: Feature, scale: float = 1.0) -> np.ndarray:
+    """World corners (4, 3) of a target's black square (scale 1/0.75: with its white quiet zone)."""
+    P, _ = feature_world(world, feature)
+    R = world.body_pose(feature.body)[1]
+    h = feature.size * scale / 2
+    return np.array([P[0] + R @ np.array([x * h, y * h, 0.0]) for x, y in [(-1, -1), (1, -1), (1, 1), (-1, 1)]])
+
+
+def target_detectable(world: World, camera, feature: Feature) -> bool:
+    """Whether a camera sees a target well enough that a detector must find it.
+
+    Whole in the image with its quiet zone, unoccluded at nine points of the square, within 60
+    degrees of face-on, and at least 15 px a side.
+    """
+    P, _ = feature_world(world, feature)
+    if camera.depth(P[0]) <= 0:
+        return False
+    C = target_square(world, feature)
+    if not np.all(camera.in_image(camera.project(target_square(world, feature, 1 / 0.75)), 2)):
+        return False
+    grid = [C[0] + a * (C[1] - C[0]) + b * (C[3] - C[0]) for a in (0.0, 0.5, 1.0) for b in (0.0, 0.5, 1.0)]
+    if not all(visible_from(world, camera.c, p) for p in grid):
+        return False
+    normal = world.body_pose(feature.body)[1] @ feature.normal
+    view = (camera.c - P[0]) / np.linalg.norm(camera.c - P[0])
+    uv = camera.project(C)
+    return bool(normal @ view > 0.5 and np.min(np.linalg.norm(uv - np.roll(uv, 1, axis=0), axis=1)) >= 15)

@@ -59,6 +59,7 @@ class Renderer:
         # Sensor and contact decorations are for people, not for the cameras the trackers look through.
         self._option = mujoco.MjvOption()
         self._option.flags[mujoco.mjtVisFlag.mjVIS_RANGEFINDER] = 0
+        self._option.sitegroup[:] = 0  # sites (tool point, sensor frames) are bookkeeping, not things
         self._scene_flags()
 
     def _scene_flags(self) -> None:

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from sim.calibration import CalibrationError, true_calibration
-from sim.meters import feature_world, visible_from
+from sim.meters import feature_world, target_detectable, visible_from
 from sim.render import mujoco_camera
 from tracking.corners import Corner
 from tracking.stereo import (
@@ -104,6 +104,8 @@ def test_right_match_ranks_first_for_targets_and_trackable_corners(world, catalo
             if not (c1.in_image(p1[None], 20)[0] and c2.in_image(p2[None], 20)[0]):
                 continue
             if f.kind == "target":
+                if not (target_detectable(world, c1, f) and target_detectable(world, c2, f)):
+                    continue
                 results = [m.targets(p1, t1, t2) for m in (weak, calibrated)]
             else:
                 a, b = Corner(), Corner()

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from sim.meters import feature_world, visible_from
+from sim.meters import feature_world, target_detectable
 from sim.render import CAMERA_NAMES, RIGS, mujoco_camera
 from tracking.targets import TargetDetector
 
@@ -12,12 +12,6 @@ from tracking.targets import TargetDetector
 MAX_PX = 0.4
 P90_MAX_PX = 0.25
 MEDIAN_MAX_PX = 0.1
-
-
-def square_corners(world, f, side):
-    P, _ = feature_world(world, f)
-    R = world.body_pose(f.body)[1]
-    return np.array([P[0] + R @ np.array([x, y, 0.0]) * side / 2 for x, y in [(-1, -1), (1, -1), (1, 1), (-1, 1)]])
 
 
 @pytest.fixture(scope="module")
@@ -31,19 +25,7 @@ def detections(world, renderer, catalogue):
             found = {d.target_id: d for d in det.detect(renderer.render(world.data, cam_name))}
             for f in catalogue.of_kind("target"):
                 P, _ = feature_world(world, f)
-                C = square_corners(world, f, f.size)
-                uv = cam.project(C)
-                plate = cam.project(square_corners(world, f, f.size / 0.75))  # with its white quiet zone
-                normal = world.body_pose(f.body)[1] @ f.normal
-                view = (cam.c - P[0]) / np.linalg.norm(cam.c - P[0])
-                # detectable: whole, unoccluded, within 60 degrees of face-on, at least 15 px a side
-                whole = (
-                    cam.depth(P[0]) > 0
-                    and np.all(cam.in_image(plate, 2))
-                    and all(visible_from(world, cam.c, p) for p in C)
-                    and normal @ view > 0.5
-                    and np.min(np.linalg.norm(uv - np.roll(uv, 1, axis=0), axis=1)) >= 15
-                )
+                whole = target_detectable(world, cam, f)
                 d = found.pop(f.target_id, None)
                 err = None if d is None else float(np.linalg.norm(d.centre - cam.project(P[0])))
                 rows.append((scenario, cam_name, f.target_id, whole, err))
