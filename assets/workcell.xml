@@ -144,19 +144,22 @@
       <body name="target_8" pos="0.18 0.242 0.09" euler="90 0 0">
         <geom name="target_8" class="target" pos="0 0 0.001" size="0.025 0.025 0.001" material="target_8"/>
       </body>
-      <!-- alignment fixture: four small targets (ids 13-16, black square 27 mm) in the plane y = -0.16,
-           held by struts too thin to draw (drawn posts hid the floor's targets). The line L through 13 and 14 and the line M through 15 and 16 cross at
-           Q = (0, -0.16, 0.30), in free space: goals for the servo experiments that no surface holds. -->
-      <body name="target_13" pos="-0.11 -0.16 0.3" euler="90 0 0">
+      <!-- alignment fixture: four small targets (ids 13-16, black square 27 mm) in a plane through
+           Q = (0, -0.16, 0.30) tilted 37 degrees up towards the external cameras, held by struts too
+           thin to draw. The line L through 13 and 14 runs up that plane to Q (a line along the
+           camera baseline would be unobservable in depth); the line M through 15 and 16 runs at 45
+           degrees to it and crosses it at Q, in free space: goals for the servo experiments that no
+           surface holds. -->
+      <body name="target_13" pos="0 -0.214 0.228" xyaxes="1 0 0 0 0.6 0.8">
         <geom name="target_13" class="target" pos="0 0 0.001" size="0.018 0.018 0.001" material="target_13"/>
       </body>
-      <body name="target_14" pos="0.11 -0.16 0.3" euler="90 0 0">
+      <body name="target_14" pos="0 -0.256 0.172" xyaxes="1 0 0 0 0.6 0.8">
         <geom name="target_14" class="target" pos="0 0 0.001" size="0.018 0.018 0.001" material="target_14"/>
       </body>
-      <body name="target_15" pos="-0.07 -0.16 0.23" euler="90 0 0">
+      <body name="target_15" pos="0.084853 -0.210912 0.232118" xyaxes="1 0 0 0 0.6 0.8">
         <geom name="target_15" class="target" pos="0 0 0.001" size="0.018 0.018 0.001" material="target_15"/>
       </body>
-      <body name="target_16" pos="-0.14 -0.16 0.16" euler="90 0 0">
+      <body name="target_16" pos="0.13435 -0.24061 0.19252" xyaxes="1 0 0 0 0.6 0.8">
         <geom name="target_16" class="target" pos="0 0 0.001" size="0.018 0.018 0.001" material="target_16"/>
       </body>
       <body name="pedestal" pos="0 -0.18 0">
@@ -263,17 +266,19 @@
                       <camera name="palm_left" pos="-0.03 -0.04 0.025" xyaxes="1 0 0 0 -0.98481 0.17365" fovy="70"/>
                       <camera name="palm_right" pos="0.03 -0.04 0.025" xyaxes="1 0 0 0 -0.98481 0.17365" fovy="70"/>
                       <!-- tool plate: three small targets (ids 10-12) above the palm, facing the external
-                           cameras, clear of the fingers: the manipulator's points P, R, S (massless,
-                           so the arm's dynamics stay as tuned) -->
-                      <geom name="tool_plate" type="box" pos="-0.058 0.02 -0.07" size="0.001 0.038 0.038" material="panel" contype="0" conaffinity="0" mass="0"/>
-                      <body name="target_10" pos="-0.06 0.0 -0.05" xyaxes="0 1 0 0 0 -1">
-                        <geom name="target_10" class="target" pos="0 0 0.001" size="0.018 0.018 0.001" material="target_10" mass="0"/>
-                      </body>
-                      <body name="target_11" pos="-0.06 0.04 -0.05" xyaxes="0 1 0 0 0 -1">
-                        <geom name="target_11" class="target" pos="0 0 0.001" size="0.018 0.018 0.001" material="target_11" mass="0"/>
-                      </body>
-                      <body name="target_12" pos="-0.06 0.0 -0.09" xyaxes="0 1 0 0 0 -1">
-                        <geom name="target_12" class="target" pos="0 0 0.001" size="0.018 0.018 0.001" material="target_12" mass="0"/>
+                           cameras (tilted 37 degrees up), clear of the fingers: the manipulator's points P, R
+                           (40 mm along the plate) and S (40 mm up it); massless, so the arm stays as tuned -->
+                      <body name="tool_plate" pos="-0.06 0 -0.05" xyaxes="0 1 0 0.6 0 -0.8">
+                        <geom name="tool_plate" type="box" pos="0.02 0.02 -0.002" size="0.038 0.038 0.001" material="panel" contype="0" conaffinity="0" mass="0"/>
+                        <body name="target_10" pos="0 0 0">
+                          <geom name="target_10" class="target" pos="0 0 0.001" size="0.018 0.018 0.001" material="target_10" mass="0"/>
+                        </body>
+                        <body name="target_11" pos="0.04 0 0">
+                          <geom name="target_11" class="target" pos="0 0 0.001" size="0.018 0.018 0.001" material="target_11" mass="0"/>
+                        </body>
+                        <body name="target_12" pos="0 0.04 0">
+                          <geom name="target_12" class="target" pos="0 0 0.001" size="0.018 0.018 0.001" material="target_12" mass="0"/>
+                        </body>
                       </body>
                       <body name="finger_l" pos="-0.0015 0 0.03" gravcomp="1">
                         <joint name="finger_l" type="slide" axis="-1 0 0" range="0 0.04" damping="5"/>

@@ -14,6 +14,7 @@ from sim.world import World
 
 # A ray that grazes the corner it aims at may clip the corner's own faces a hair early.
 _VISIBILITY_TOL_M = 0.002
+_HOUSING_M = 0.01
 
 
 def feature_world(world: World, feature: Feature) -> tuple[np.ndarray, np.ndarray | None]:
@@ -22,12 +23,17 @@ def feature_world(world: World, feature: Feature) -> tuple[np.ndarray, np.ndarra
 
 
 def visible_from(world: World, origin: np.ndarray, point: np.ndarray) -> bool:
-    """True when nothing in the world lies between ``origin`` (a camera centre) and ``point``."""
+    """True when nothing in the world lies between ``origin`` (a camera centre) and ``point``.
+
+    The ray starts 1 cm out, past the camera's own housing (its lens geom holds the centre).
+    """
     v = np.asarray(point, float) - np.asarray(origin, float)
     dist = float(np.linalg.norm(v))
+    u = v / dist
+    start = np.asarray(origin, float) + _HOUSING_M * u
     geom = np.array([-1], dtype=np.int32)
-    hit = mujoco.mj_ray(world.model, world.data, np.asarray(origin, float), v / dist, None, 1, -1, geom)
-    return hit < 0 or hit >= dist - _VISIBILITY_TOL_M
+    hit = mujoco.mj_ray(world.model, world.data, start, u, None, 1, -1, geom)
+    return hit < 0 or hit >= dist - _HOUSING_M - _VISIBILITY_TOL_M
 
 
 def point_line_distance(p: np.ndarray, ld: np.ndarray, lv: np.ndarray) -> float:

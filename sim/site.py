@@ -13,7 +13,7 @@ import numpy as np
 
 from sim.calibration import Calibration
 from sim.render import CAMERA_NAMES, Renderer
-from sim.world import CommandReport, LimitEvent, Sensors, World
+from sim.world import ARM_JOINTS, CommandReport, LimitEvent, Sensors, World
 
 
 @dataclass(frozen=True)
@@ -34,6 +34,11 @@ class SiteIO:
         self._renderer = renderer
         self._frame_index = 0
         self.believed = believed
+
+    @property
+    def arm_joints(self) -> tuple[str, ...]:
+        """The arm's joints, in the order joint-velocity commands take them."""
+        return ARM_JOINTS
 
     @property
     def time(self) -> float:
@@ -58,6 +63,10 @@ class SiteIO:
 
     def stop(self) -> None:
         self._world.stop()
+
+    def advance(self, seconds: float) -> None:
+        """Let time pass on the site (in a headless run, step its physics) until the next control cycle."""
+        self._world.step(max(1, round(seconds / self._world.timestep)))
 
     def set_gripper(self, opening_m: float) -> None:
         self._world.set_gripper(opening_m)

@@ -162,6 +162,27 @@ class World:
         d.qvel[self._disk_dadr : self._disk_dadr + 6] = 0.0
         mujoco.mj_forward(m, d)
 
+    def place_arm(self, q: np.ndarray) -> None:
+        """Put the arm at joint positions (order ARM_JOINTS), at rest, the disk held where it is held."""
+        q = np.asarray(q, dtype=float).reshape(len(ARM_JOINTS))
+        lo, hi = self._limits.lower, self._limits.upper
+        if np.any(q < lo) or np.any(q > hi):
+            bad = [ARM_JOINTS[i] for i in np.flatnonzero((q < lo) | (q > hi))]
+            raise ValueError(f"joint positions outside their limits: {', '.join(bad)}")
+        self.data.qpos[self._arm_qadr] = q
+        self.data.qvel[self._arm_dadr] = 0.0
+        self.arm_command[:] = 0.0
+        self._hold_disk(self.disk_holder)
+
+    def place_head(self, head: str, pan_rad: float, tilt_rad: float) -> None:
+        """Put a pan-tilt head at an aim at once (and hold it there), as if it had been aimed and settled."""
+        m, d = self.model, self.data
+        self.aim_head(head, pan_rad, tilt_rad)
+        for joint in HEADS[head]:
+            d.qpos[m.jnt_qposadr[m.joint(joint).id]] = d.ctrl[self._head_act[joint]]
+            d.qvel[m.jnt_dofadr[m.joint(joint).id]] = 0.0
+        mujoco.mj_forward(m, d)
+
     def get_state(self) -> WorldState:
         d = self.data
         return WorldState(

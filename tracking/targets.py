@@ -42,7 +42,10 @@ def _meet(l1: np.ndarray, l2: np.ndarray) -> np.ndarray | None:
 class TargetDetector:
     """Finds every marker in a grey or RGB image."""
 
-    def __init__(self, samples_per_side: int = 24, step_px: float = 0.2) -> None:
+    def __init__(self, samples_per_side: int = 24, step_px: float = 0.2, max_residual_px: float = 0.3) -> None:
+        # Sides that are not straight to this much mean a grazing or partial view: the centre of such a
+        # quad was measured 2 px off (well-seen markers fit to 0.15 px or better).
+        self.max_residual = max_residual_px
         dictionary = cv2.aruco.getPredefinedDictionary(_DICTIONARY)
         self._detectors = []
         # A marker seen obliquely yields two nested candidate squares (plate and black square) close
@@ -79,6 +82,8 @@ class TargetDetector:
             if refined is None:
                 continue
             d = TargetDetection(int(tid), *refined)
+            if d.residual_px > self.max_residual:
+                continue
             # One id, one marker: of several candidates keep the one whose sides are straightest.
             if d.target_id not in best or d.residual_px < best[d.target_id].residual_px:
                 best[d.target_id] = d

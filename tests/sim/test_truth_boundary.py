@@ -24,6 +24,7 @@ MAY_TOUCH_TRUTH = {
     "sim/world_error.py",
     "sim/meters.py",
     "sim/accuracy.py",
+    "sim/experiment.py",
     "sim/render.py",
     "sim/mj.py",
     "sim/site.py",

@@ -76,11 +76,11 @@ def test_target_feature_is_picked_by_a_click_and_tracked_in_a_window(world, rend
 
     world.reset("home")
     cam = mujoco_camera(world.model, world.data, "ext_left")
-    f = catalogue.target(2)
+    f = catalogue.target(0)
     p = cam.project(feature_world(world, f)[0])[0]
     t = Target()
     assert t.initialise(renderer.render(world.data, "ext_left"), p + [5.0, -4.0])
-    assert t.state.target_id == 2
+    assert t.state.target_id == 0
     world.aim_head("left", np.radians(1.5), 0.0)
     world.step(300)
     s = t.track(renderer.render(world.data, "ext_left"))
@@ -90,7 +90,7 @@ def test_target_feature_is_picked_by_a_click_and_tracked_in_a_window(world, rend
     u, v = s.centre.astype(int)
     img[v - 20 : v + 21, u - 20 : u + 21] = 128
     s = t.track(img)
-    assert s.lost and "target 2: lost" in s.reason
+    assert s.lost and "target 0: lost" in s.reason
     world.reset("home")
 
 

@@ -1,0 +1,123 @@
+"""The control law, shared control, and the mapping from twist to joints (paper section 2.1).
+
+u = -J+ (k1 e + k2 integral(e)), J+ = J^T (J J^T)^-1 (the paper's non-square formula is a typo), with
+anti-windup and velocity saturation; operator commands enter through the null space of J, so they
+move only the degrees of freedom the task leaves free.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+def pinv_rows(J: np.ndarray, damping: float = 0.0) -> np.ndarray:
+    """J+ = J^T (J J^T + damping^2 I)^-1 for a wide or square J of full row rank."""
+    return J.T @ np.linalg.inv(J @ J.T + damping**2 * np.eye(J.shape[0]))
+
+
+def null_space_projector(J: np.ndarray) -> np.ndarray:
+    """I - J+ J: what moves nothing the task constrains."""
+    return np.eye(J.shape[1]) - pinv_rows(J) @ J
+
+
+def saturate(twist: np.ndarray, max_linear: float, max_angular: float) -> tuple[np.ndarray, bool]:
+    """Scale a twist down (direction kept) so neither its linear nor its angular speed exceeds a limit."""
+    k = max(np.linalg.norm(twist[:3]) / max_linear, np.linalg.norm(twist[3:]) / max_angular, 1.0)
+    return twist / k, k > 1.0
+
+
+@dataclass
+class PIRegulator:
+    """The paper's proportional-integral law on an image error, in units of pixels per second."""
+
+    k1: float = 2.0  # 1/s
+    k2: float = 0.5  # 1/s^2
+    max_linear: float = 0.05  # m/s
+    max_angular: float = 0.35  # rad/s
+    integral_limit: float = 20.0  # px s, per component
+    integral_zone_px: float = 5.0  # integrate only this close to the goal: far away, P alone is right
+    integral: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    def reset(self) -> None:
+        self.integral = np.zeros(0)
+
+    def __call__(self, e: np.ndarray, J: np.ndarray, dt: float, operator: np.ndarray | None = None) -> np.ndarray:
+        if self.integral.shape != e.shape:
+            self.integral = np.zeros_like(e)
+        Jp = pinv_rows(J)
+        u = -Jp @ (self.k1 * e + self.k2 * self.integral)
+        if operator is not None:
+            u = u + (np.eye(J.shape[1]) - Jp @ J) @ operator
+        u, saturated = saturate(u, self.max_linear, self.max_angular)
+        # anti-windup: integrate only near the goal, while the output is not saturated, and never past
+        # the limit (an integral wound up on the way in overshoots the goal and unwinds slowly)
+        if not saturated and np.max(np.abs(e)) < self.integral_zone_px:
+            self.integral = np.clip(self.integral + e * dt, -self.integral_limit, self.integral_limit)
+        return u
+
+
+def twist_to_joints(
+    J_arm: np.ndarray,
+    twist: np.ndarray,
+    q: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    damping: float = 0.01,
+    margin: float = np.radians(3.0),
+) -> tuple[np.ndarray, list[int]]:
+    """Joint velocities for a twist by damped least squares, with joints at their limits held.
+
+    A joint within ``margin`` of a limit and asked to go further is removed and the rest re-solved;
+    the indices of such joints are returned so the caller can report them.
+    """
+    active = np.ones(J_arm.shape[1], bool)
+    held: list[int] = []
+    for _ in range(J_arm.shape[1]):
+        Ja = J_arm[:, active]
+        qd = np.zeros(J_arm.shape[1])
+        qd[active] = Ja.T @ np.linalg.solve(Ja @ Ja.T + damping**2 * np.eye(6), twist)
+        blocked = [
+            i
+            for i in np.flatnonzero(active)
+            if (q[i] < lower[i] + margin and qd[i] < 0) or (q[i] > upper[i] - margin and qd[i] > 0)
+        ]
+        if not blocked:
+            return qd, held
+        active[blocked] = False
+        held += blocked
+    return np.zeros(J_arm.shape[1]), held
+
+
+@dataclass
+class Monitor:
+    """Convergence, divergence, stall and timeout of a servo, judged on the image error (pixels)."""
+
+    tolerance_px: float = 0.3
+    settle_cycles: int = 10
+    timeout_s: float = 30.0
+    stall_s: float = 4.0
+    divergence_factor: float = 3.0
+    _inside: int = 0
+    _initial: float | None = None
+    _best: float = np.inf
+    _best_t: float = 0.0
+
+    def update(self, e: np.ndarray, t: float) -> str | None:
+        """None while running; else 'converged' or a sentence naming the failure."""
+        err = float(np.max(np.abs(e))) if len(e) else 0.0
+        if self._initial is None:
+            self._initial, self._best, self._best_t = err, err, t
+        self._inside = self._inside + 1 if err < self.tolerance_px else 0
+        if self._inside >= self.settle_cycles:
+            return "converged"
+        if err > self.divergence_factor * max(self._initial, self.tolerance_px * 10):
+            return f"diverged: the image error grew from {self._initial:.1f} px to {err:.1f} px"
+        if err < 0.99 * self._best:
+            self._best, self._best_t = err, t
+        elif t - self._best_t > self.stall_s:
+            return f"stalled: the image error stayed at {err:.2f} px for {self.stall_s:.0f} s"
+        if t > self.timeout_s:
+            return f"timed out after {self.timeout_s:.0f} s with {err:.2f} px of image error left"
+        return None

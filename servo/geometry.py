@@ -1,0 +1,95 @@
+"""Projective geometry of the stereo rig (paper section 2.1), from the believed calibration only.
+
+Cameras are ``sim.camera.PinholeCamera`` objects (pure numpy: K, the world-from-camera rotation R
+and the centre c). Image points are pixels; image lines are homogeneous 3-vectors with (a, b) of
+unit norm, so l . (u, v, 1) is a signed distance in pixels.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sim.camera import PinholeCamera
+
+
+def skew(v: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def g(cam: PinholeCamera, P: np.ndarray) -> np.ndarray:
+    """Eq. (2): the pixel (u, v) of world point P."""
+    return cam.project(np.asarray(P, float)[None])[0]
+
+
+def dg_dP(cam: PinholeCamera, P: np.ndarray) -> np.ndarray:
+    """2 x 3 Jacobian of g with respect to the world point."""
+    Pc = cam.to_camera(np.asarray(P, float)[None])[0]
+    x, y, z = Pc
+    K = cam.K
+    # pixel = K[:2,:2] (x/z, y/z) + K[:2,2]; d(x/z, y/z)/dPc, then dPc/dP = Sigma
+    dn = np.array([[1 / z, 0.0, -x / z**2], [0.0, 1 / z, -y / z**2]])
+    return K[:2, :2] @ dn @ cam.Sigma
+
+
+def h(cam: PinholeCamera, L_point: np.ndarray, L_dir: np.ndarray) -> np.ndarray:
+    """Eq. (3): the normalised homogeneous image line of the world line (point, direction)."""
+    return cam.project_line(L_point, L_dir)
+
+
+def point_velocity_map(P: np.ndarray, origin: np.ndarray) -> np.ndarray:
+    """3 x 6 map from a twist (v at ``origin``, omega; world axes) to the velocity of the rigid point P."""
+    return np.hstack([np.eye(3), -skew(np.asarray(P, float) - origin)])
+
+
+def triangulate(c1: PinholeCamera, c2: PinholeCamera, p1: np.ndarray, p2: np.ndarray) -> np.ndarray:
+    """Linear (DLT) triangulation of one point seen at p1 and p2."""
+    P1, P2 = c1.projection_matrix, c2.projection_matrix
+    A = np.array([p1[0] * P1[2] - P1[0], p1[1] * P1[2] - P1[1], p2[0] * P2[2] - P2[0], p2[1] * P2[2] - P2[1]])
+    _, _, vt = np.linalg.svd(A)
+    X = vt[-1]
+    return X[:3] / X[3]
+
+
+def back_projected_plane(cam: PinholeCamera, l: np.ndarray) -> np.ndarray:
+    """The world plane (4-vector) through the camera centre that projects onto image line l."""
+    return cam.projection_matrix.T @ np.asarray(l, float)
+
+
+def triangulate_line(
+    c1: PinholeCamera, c2: PinholeCamera, l1: np.ndarray, l2: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The world line (point nearest the rig's midpoint, unit direction) seen as l1 and l2.
+
+    It is the meet of the two back-projected planes; near-parallel planes (a line through both
+    centres, i.e. along the baseline) make it ill determined, which ``line_conditioning`` reports.
+    """
+    a, b = back_projected_plane(c1, l1), back_projected_plane(c2, l2)
+    d = np.cross(a[:3], b[:3])
+    n = np.linalg.norm(d)
+    if n < 1e-12:
+        raise ValueError("the two image lines back-project to the same plane: the line lies along the baseline")
+    d /= n
+    # the point on both planes nearest the midpoint of the camera centres
+    m = (c1.c + c2.c) / 2
+    A = np.vstack([a[:3], b[:3], d])
+    rhs = np.array([-a[3], -b[3], d @ m])
+    return np.linalg.solve(A, rhs), d
+
+
+def line_conditioning(c1: PinholeCamera, c2: PinholeCamera, l1: np.ndarray, l2: np.ndarray) -> float:
+    """Sine of the angle between the two back-projected planes (0: the line's depth is unobservable)."""
+    a, b = back_projected_plane(c1, l1)[:3], back_projected_plane(c2, l2)[:3]
+    return float(np.linalg.norm(np.cross(a, b)) / (np.linalg.norm(a) * np.linalg.norm(b)))
+
+
+def E_matrix(c1: PinholeCamera, c2: PinholeCamera, P: np.ndarray) -> np.ndarray:
+    """3 x 4 E: keeps the three independent observations of a point in a stereo pair.
+
+    Four image coordinates see a three-dimensional point, so one combination is redundant (it
+    measures the epipolar constraint, which a point always satisfies). E is an orthonormal basis of
+    the 3-D space the stacked image Jacobian spans: E (p - q) is in pixels, and the component it
+    drops is the one along which a point cannot move.
+    """
+    J4 = np.vstack([dg_dP(c1, P), dg_dP(c2, P)])
+    U, _, _ = np.linalg.svd(J4, full_matrices=False)
+    return U.T

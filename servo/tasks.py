@@ -1,0 +1,186 @@
+"""Task encodings (paper section 2.1.1): errors in pixels and their Jacobians in the manipulator's twist.
+
+A task is a set of image-level constraints between features on the manipulator (which move with its
+twist) and features in the scene (which do not). Measurements are what the trackers report, per
+camera of the rig: image points by name and image lines by name. The Jacobian needs the robot
+points' 3-D positions, which come from triangulation with the believed calibration: calibration
+shapes the Jacobian, never the goal, so where the error is zero the task holds whatever the
+calibration.
+
+The twist is (v, omega) in world axes, v the velocity of ``origin`` (the tool point).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from servo.geometry import E_matrix, dg_dP, line_conditioning, point_velocity_map, triangulate
+from sim.camera import PinholeCamera
+
+MIN_POINT_SEPARATION_PX = 5.0
+MIN_PLANE_SINE = np.sin(np.radians(3.0))
+
+
+@dataclass
+class Measurement:
+    """What the trackers see in the rig's two images: points (u, v) and lines (a, b, c) by name."""
+
+    points: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+    lines: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Rig:
+    cams: tuple[PinholeCamera, PinholeCamera]  # believed cameras, at the current head encoders
+    names: tuple[str, str] = ("left", "right")
+
+    def point(self, m: Measurement, name: str) -> np.ndarray:
+        p1, p2 = m.points[name]
+        return triangulate(self.cams[0], self.cams[1], p1, p2)
+
+
+class Task:
+    """Base of every encoding: ``error`` (pixels), ``jacobian`` (rows x 6) and a well-posedness check."""
+
+    dof: int = 0
+    invariant: bool = True  # projectively invariant: verifiable exactly by a weakly calibrated rig
+
+    def error(self, m: Measurement) -> np.ndarray:
+        raise NotImplementedError
+
+    def jacobian(self, m: Measurement, rig: Rig, origin: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def check(self, m: Measurement, rig: Rig) -> str | None:
+        """A sentence saying why the task is ill posed with these features, or None."""
+        return None
+
+    def describe(self) -> str:
+        return type(self).__name__
+
+
+@dataclass
+class PointToPoint(Task):
+    """Positioning (3 DOF): bring the manipulator's point onto the goal point, E (g(P) - g(Q)) = 0."""
+
+    robot: str
+    goal: str
+    dof: int = 3
+
+    def error(self, m: Measurement, rig: Rig | None = None) -> np.ndarray:
+        p, q = m.points[self.robot], m.points[self.goal]
+        e4 = np.concatenate([p[0] - q[0], p[1] - q[1]])
+        if rig is None:
+            return e4
+        return E_matrix(*rig.cams, rig.point(m, self.robot)) @ e4
+
+    def jacobian(self, m: Measurement, rig: Rig, origin: np.ndarray) -> np.ndarray:
+        P = rig.point(m, self.robot)
+        J4 = np.vstack([dg_dP(rig.cams[0], P), dg_dP(rig.cams[1], P)])
+        return E_matrix(*rig.cams, P) @ J4 @ point_velocity_map(P, origin)
+
+    def check(self, m: Measurement, rig: Rig) -> str | None:
+        for name in (self.robot, self.goal):
+            if name not in m.points:
+                return f"{name} is not seen in both images"
+        P = rig.point(m, self.robot)
+        if any(c.depth(P[None])[0] <= 0 for c in rig.cams):
+            return f"{self.robot} triangulates behind a camera: the two picks are not the same point"
+        s = np.linalg.svd(np.vstack([dg_dP(c, P) for c in rig.cams]), compute_uv=False)
+        if s[2] < 1e-3 * s[0]:
+            return f"{self.robot}'s depth is unobservable from this rig (it lies near the baseline)"
+        return None
+
+    def describe(self) -> str:
+        return f"{self.robot} onto {self.goal}"
+
+
+@dataclass
+class PointOnLine(Task):
+    """The manipulator's point on a scene line: l_i . g_i(P) = 0 in each camera (2 constraints)."""
+
+    point: str
+    line: str
+    dof: int = 2
+
+    def error(self, m: Measurement, rig: Rig | None = None) -> np.ndarray:
+        p, l = m.points[self.point], m.lines[self.line]
+        return np.array([l[i][:2] @ p[i] + l[i][2] for i in range(2)])
+
+    def jacobian(self, m: Measurement, rig: Rig, origin: np.ndarray) -> np.ndarray:
+        P = rig.point(m, self.point)
+        G = point_velocity_map(P, origin)
+        l = m.lines[self.line]
+        return np.vstack([l[i][:2] @ dg_dP(rig.cams[i], P) @ G for i in range(2)])
+
+    def check(self, m: Measurement, rig: Rig) -> str | None:
+        if self.point not in m.points:
+            return f"{self.point} is not seen in both images"
+        if self.line not in m.lines:
+            return f"{self.line} is not seen in both images"
+        l1, l2 = m.lines[self.line]
+        if line_conditioning(*rig.cams, l1, l2) < MIN_PLANE_SINE:
+            return f"{self.line} is parallel to the camera baseline: depth along it is unobservable - pick another edge"
+        return None
+
+    def describe(self) -> str:
+        return f"{self.point} on {self.line}"
+
+
+@dataclass
+class Stack(Task):
+    """Several encodings servoed together; its DOF is the rank of the stacked Jacobian."""
+
+    tasks: list[Task]
+    name: str = "stack"
+
+    @property
+    def dof(self) -> int:  # type: ignore[override]
+        return sum(t.dof for t in self.tasks)
+
+    @property
+    def invariant(self) -> bool:  # type: ignore[override]
+        return all(t.invariant for t in self.tasks)
+
+    def error(self, m: Measurement, rig: Rig | None = None) -> np.ndarray:
+        return np.concatenate([t.error(m, rig) for t in self.tasks])
+
+    def jacobian(self, m: Measurement, rig: Rig, origin: np.ndarray) -> np.ndarray:
+        return np.vstack([t.jacobian(m, rig, origin) for t in self.tasks])
+
+    def check(self, m: Measurement, rig: Rig) -> str | None:
+        for t in self.tasks:
+            why = t.check(m, rig)
+            if why:
+                return why
+        # two points on one line must be distinct in both images, or the line through them is undefined
+        on_line: dict[str, list[str]] = {}
+        for t in self.tasks:
+            if isinstance(t, PointOnLine):
+                on_line.setdefault(t.line, []).append(t.point)
+        for line, pts in on_line.items():
+            for a in range(len(pts)):
+                for b in range(a + 1, len(pts)):
+                    for i, cam in enumerate(rig.names):
+                        d = np.linalg.norm(m.points[pts[a]][i] - m.points[pts[b]][i])
+                        if d < MIN_POINT_SEPARATION_PX:
+                            return (
+                                f"{pts[a]} and {pts[b]} coincide in the {cam} image ({d:.1f} px apart): "
+                                f"the line through them is undefined, so their alignment with {line} is too"
+                            )
+        return None
+
+    def describe(self) -> str:
+        return ", ".join(t.describe() for t in self.tasks)
+
+
+def regulator_6dof(P: str, R: str, S: str, L: str, M: str) -> Stack:
+    """Eq. (4): P and R on L, S on M: all six degrees of freedom."""
+    return Stack([PointOnLine(P, L), PointOnLine(R, L), PointOnLine(S, M)], name="6-DOF regulator")
+
+
+def alignment_4dof(P: str, R: str, L: str) -> Stack:
+    """P and R on L: four DOF; rotation about L and translation along it are left to the operator."""
+    return Stack([PointOnLine(P, L), PointOnLine(R, L)], name="4-DOF alignment")

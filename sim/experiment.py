@@ -1,0 +1,251 @@
+"""The experiment of the paper's claim: image-level servoing is as accurate as the images, whatever the
+calibration; look-then-move is as accurate as the calibration.
+
+Set-up and error meters know the truth (they place the arm and measure where things really are);
+the servo sees only what a SiteIO gives it. Tasks use the tool plate's targets P, R, S (ids 10-12)
+and the alignment fixture (13-16): L through A and B, M through C and D, Q where they cross.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from servo.geometry import triangulate
+from sim.calibration import Calibration, CalibrationError, CalibrationErrorMagnitudes, true_calibration
+from sim.catalogue import Catalogue, load_catalogue
+from sim.draws import random_unit
+from sim.executor import Executor, OperationResult
+from sim.kinematics import Kinematics
+from sim.meters import feature_world, point_line_distance, target_detectable
+from sim.operation import LineThrough, Meet, OperationSpec, TargetPoint
+from sim.render import Renderer, mujoco_camera
+from sim.site import SiteIO
+from sim.world import ARM_JOINTS, World
+from tracking.targets import TargetDetector
+
+SCENARIO = "home"
+RIG = ("ext_left", "ext_right")
+HEAD_TILT_DEG = -12.0  # both heads aimed a little down, so the whole fixture is in view
+FEATURES = (
+    TargetPoint("P", 10),
+    TargetPoint("R", 12),
+    TargetPoint("S", 11),
+    TargetPoint("A", 13),
+    TargetPoint("B", 14),
+    TargetPoint("C", 15),
+    TargetPoint("D", 16),
+    LineThrough("L", "A", "B"),
+    LineThrough("M", "C", "D"),
+    Meet("Q", "L", "M"),
+)
+ROLES = {"P": "P", "R": "R", "S": "S", "Q": "Q", "L": "L", "M": "M"}
+PLATE = {"P": 10, "R": 12, "S": 11}  # R 40 mm up the plate from P, S 40 mm across
+
+
+def spec(kind: str, **kw) -> OperationSpec:
+    return OperationSpec(kind, FEATURES, {k: v for k, v in ROLES.items()}, rig=RIG, **kw)
+
+
+# -- truth: where the features are -------------------------------------------------------------------
+def _centre(world: World, catalogue: Catalogue, tid: int) -> np.ndarray:
+    return feature_world(world, catalogue.target(tid))[0][0]
+
+
+def goal_lines(
+    world: World, catalogue: Catalogue
+) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray], np.ndarray]:
+    """True L, M (point, unit direction) and Q, the point where they cross."""
+    A, B, C, D = (_centre(world, catalogue, i) for i in (13, 14, 15, 16))
+    L = (A, (B - A) / np.linalg.norm(B - A))
+    M = (C, (D - C) / np.linalg.norm(D - C))
+    # closest point of the two lines (they cross by construction)
+    w = L[0] - M[0]
+    a, b, c = L[1] @ L[1], L[1] @ M[1], M[1] @ M[1]
+    d, e = L[1] @ w, M[1] @ w
+    s = (b * e - c * d) / (a * c - b * b)
+    return L, M, L[0] + s * L[1]
+
+
+def true_errors(world: World, catalogue: Catalogue, kind: str) -> tuple[float, float]:
+    """Task error in the true world: (mm, degrees)."""
+    (Lp, Lv), (Mp, Mv), Q = goal_lines(world, catalogue)
+    P, R, S = (_centre(world, catalogue, PLATE[k]) for k in "PRS")
+    if kind == "positioning":
+        return 1000 * float(np.linalg.norm(P - Q)), 0.0
+    dP, dR = point_line_distance(P, Lp, Lv), point_line_distance(R, Lp, Lv)
+    u = (R - P) / np.linalg.norm(R - P)
+    tilt = np.degrees(np.arccos(min(1.0, abs(u @ Lv))))
+    if kind == "alignment":
+        return 1000 * max(dP, dR), float(tilt)
+    dS = point_line_distance(S, Mp, Mv)
+    # orientation: the hand's rotation away from the one pose that satisfies all three constraints
+    _, R_goal = goal_palm_pose(world, catalogue)
+    R_now = world.body_pose("palm")[1]
+    return 1000 * max(dP, dR, dS), float(np.degrees(np.linalg.norm(pin.log3(R_now @ R_goal.T))))
+
+
+# -- placing the arm ---------------------------------------------------------------------------------
+def solve_ik(
+    kin: Kinematics, q0: np.ndarray, frame: str, pos: np.ndarray, R: np.ndarray, iters: int = 200
+) -> np.ndarray | None:
+    """Arm joints putting ``frame`` at (pos, R), by damped least squares from q0; None if unreached."""
+    q = q0.copy()
+    cols = kin.columns(ARM_JOINTS)
+    for _ in range(iters):
+        full = kin.q(dict(zip(ARM_JOINTS, q, strict=True)))
+        p, Rc = kin.frame_pose(full, frame)
+        err = np.concatenate([pos - p, pin.log3(R @ Rc.T)])
+        if np.linalg.norm(err[:3]) < 1e-7 and np.linalg.norm(err[3:]) < 1e-7:
+            return q
+        J = kin.jacobian(full, frame, ARM_JOINTS)
+        q = q + J.T @ np.linalg.solve(J @ J.T + 1e-6 * np.eye(6), err)
+        q = np.clip(q, kin.model.lowerPositionLimit[cols], kin.model.upperPositionLimit[cols])
+    return None
+
+
+def plate_points_in_palm(world: World, catalogue: Catalogue) -> np.ndarray:
+    p, R = world.body_pose("palm")
+    return np.array([R.T @ (_centre(world, catalogue, PLATE[k]) - p) for k in "PRS"])
+
+
+def goal_palm_pose(world: World, catalogue: Catalogue) -> tuple[np.ndarray, np.ndarray]:
+    """The palm pose that puts P, R on L and S on M exactly (true world)."""
+    (Lp, Lv), (Mp, Mv), _ = goal_lines(world, catalogue)
+    local = plate_points_in_palm(world, catalogue)
+    pos, R = world.body_pose("palm")
+    for _ in range(50):
+        pts = local @ R.T + pos
+        res, jac = [], []
+        for k, (X, (lp, lv)) in enumerate(zip(pts, [(Lp, Lv), (Lp, Lv), (Mp, Mv)], strict=True)):
+            perp = np.eye(3) - np.outer(lv, lv)
+            res.append(perp @ (X - lp))
+            r = R @ local[k]
+            jac.append(perp @ np.hstack([np.eye(3), -pin.skew(r)]))
+        res, jac = np.concatenate(res), np.vstack(jac)
+        dx = -np.linalg.lstsq(jac, res, rcond=None)[0]
+        pos = pos + dx[:3]
+        R = pin.exp3(dx[3:]) @ R
+        if np.linalg.norm(dx) < 1e-12:
+            break
+    return pos, R
+
+
+@dataclass
+class Trial:
+    seed: int
+    kind: str
+    magnitude: float
+    servo_mm: float
+    servo_deg: float
+    baseline_mm: float
+    status: str
+    reason: str
+    cycles: int
+    sim_time_s: float
+    start_offset_mm: float
+    start_offset_deg: float
+
+
+class Experiment:
+    """One world, renderer and catalogue reused across trials (the model is rebuilt per calibration)."""
+
+    def __init__(self) -> None:
+        self.world = World()
+        self.renderer = Renderer(self.world.model)
+        self.catalogue = load_catalogue()
+        self.truth = true_calibration(self.world.model)
+        self.true_kin = self.truth.kinematics
+        self.reset()
+        self.goal = goal_palm_pose(self.world, self.catalogue)
+        q_goal = solve_ik(self.true_kin, self.world.arm_q, "palm", *self.goal)
+        if q_goal is None:
+            raise RuntimeError("the fixture's goal pose is out of the arm's reach")
+        self.q_goal = q_goal
+        self.detector = TargetDetector()
+
+    def reset(self, q: np.ndarray | None = None) -> None:
+        self.world.reset(SCENARIO)
+        for head in ("left", "right"):
+            self.world.place_head(head, 0.0, np.radians(HEAD_TILT_DEG))
+        if q is not None:
+            self.world.place_arm(q)
+
+    def all_seen(self) -> bool:
+        for cam_name in RIG:
+            cam = mujoco_camera(self.world.model, self.world.data, cam_name)
+            for tid in range(10, 17):
+                if not target_detectable(self.world, cam, self.catalogue.target(tid)):
+                    return False
+        return True
+
+    def start_pose(self, rng: np.random.Generator) -> tuple[np.ndarray, float, float]:
+        """Arm joints 10-20 cm and 10-20 degrees from the goal, every target in view of both cameras."""
+        pos_g, R_g = self.goal
+        for _ in range(200):
+            d = random_unit(rng, 3) * rng.uniform(0.10, 0.20)
+            a = random_unit(rng, 3) * np.radians(rng.uniform(10, 20))
+            q = solve_ik(self.true_kin, self.q_goal, "palm", pos_g + d, pin.exp3(a) @ R_g)
+            if q is None:
+                continue
+            self.reset(q)
+            if self.all_seen():
+                return q, 1000 * float(np.linalg.norm(d)), float(np.degrees(np.linalg.norm(a)))
+        raise RuntimeError("no start pose with every target in view")
+
+    def site(self, believed: Calibration) -> SiteIO:
+        return SiteIO(self.world, self.renderer, believed)
+
+    def servo(self, kind: str, believed: Calibration, q_start: np.ndarray) -> OperationResult:
+        self.reset(q_start)
+        return Executor(self.site(believed)).run(spec(kind))
+
+    def look_then_move(self, believed: Calibration, q_start: np.ndarray) -> float:
+        """Baseline for positioning: triangulate Q and P with the believed rig, move P there open loop.
+
+        The move uses the believed kinematics for where P is on the hand and how joints move it; the
+        arm is placed exactly at the joints asked for (a perfect joint controller), so all of the
+        error is calibration. Returns the true final |P - Q| in mm.
+        """
+        self.reset(q_start)
+        site = self.site(believed)
+        frames = site.capture(RIG)
+        enc = site.encoders()
+        cams = [believed.camera(c, enc) for c in RIG]
+        found = [{d.target_id: d.centre for d in self.detector.detect(frames[c].image)} for c in RIG]
+        pts = {tid: triangulate(*cams, found[0][tid], found[1][tid]) for tid in range(10, 17)}
+        # Q from the triangulated fixture: where the believed lines AB and CD come closest
+        A, B, C, D = (pts[i] for i in (13, 14, 15, 16))
+        u, v = (B - A) / np.linalg.norm(B - A), (D - C) / np.linalg.norm(D - C)
+        w = A - C
+        a, b, c = u @ u, u @ v, v @ v
+        s = (b * (v @ w) - c * (u @ w)) / (a * c - b * b)
+        t = (a * (v @ w) - b * (u @ w)) / (a * c - b * b)
+        Q = (A + s * u + C + t * v) / 2
+        # P's place on the hand, as the believed model sees it at the start pose
+        kin = believed.kinematics
+        q_full = kin.q(enc)
+        p0, R0 = kin.frame_pose(q_full, "palm")
+        P_local = R0.T @ (pts[10] - p0)
+        q_arm = np.array([enc[j] for j in ARM_JOINTS])
+        target_pos = Q - R0 @ P_local  # keep the hand's orientation, move it so P lands on Q
+        q_new = solve_ik(kin, q_arm, "palm", target_pos, R0)
+        if q_new is None:
+            return float("nan")
+        self.world.place_arm(q_new)
+        return true_errors(self.world, self.catalogue, "positioning")[0]
+
+    def trial(self, seed: int, kind: str, magnitude: float = 1.0) -> Trial:
+        rng = np.random.default_rng(seed)
+        q0, dmm, ddeg = self.start_pose(rng)
+        mags = CalibrationErrorMagnitudes().scaled(magnitude)
+        believed = CalibrationError.sample(seed, mags).believed(self.truth)
+        base = self.look_then_move(believed, q0) if kind == "positioning" else float("nan")
+        r = self.servo(kind, believed, q0)
+        mm, deg = true_errors(self.world, self.catalogue, kind)
+        return Trial(seed, kind, magnitude, mm, deg, base, r.status, r.reason, r.cycles, r.sim_time_s, dmm, ddeg)
+
+    def close(self) -> None:
+        self.renderer.close()
