@@ -67,7 +67,18 @@ def _tracking() -> tuple[dict, list[tuple[str, str, str]]]:
     return bench_tracking()
 
 
-SECTIONS: dict[str, Callable[[], tuple[dict, list[tuple[str, str, str]]]]] = {"sim": bench_sim, "tracking": _tracking}
+def _servo() -> tuple[dict, list[tuple[str, str, str]]]:
+    from app.bench_servo import bench_servo
+
+    return bench_servo(plot_path=Path(SERVO_PLOT), log=lambda _line: None)
+
+
+SERVO_PLOT = "bench_servo.png"
+SECTIONS: dict[str, Callable[[], tuple[dict, list[tuple[str, str, str]]]]] = {
+    "sim": bench_sim,
+    "tracking": _tracking,
+    "servo": _servo,
+}
 
 
 def run_bench(sections: list[str], json_path: Path | None) -> dict:

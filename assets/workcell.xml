@@ -146,20 +146,20 @@
       </body>
       <!-- alignment fixture: four small targets (ids 13-16, black square 27 mm) in a plane through
            Q = (0, -0.16, 0.30) tilted 37 degrees up towards the external cameras, held by struts too
-           thin to draw. The line L through 13 and 14 runs up that plane to Q (a line along the
-           camera baseline would be unobservable in depth); the line M through 15 and 16 runs at 45
-           degrees to it and crosses it at Q, in free space: goals for the servo experiments that no
-           surface holds. -->
-      <body name="target_13" pos="0 -0.214 0.228" xyaxes="1 0 0 0 0.6 0.8">
+           thin to draw. The line L through 13 (above Q) and 14 (below) runs up that plane (a
+           line along the camera baseline would be unobservable in depth); the line M through 15 and
+           16 runs at 45 degrees to it. They cross at Q, between their targets (interpolated, not
+           extrapolated) and in free space: goals for the servo experiments that no surface holds. -->
+      <body name="target_13" pos="0 -0.076 0.412" xyaxes="1 0 0 0 0.6 0.8">
         <geom name="target_13" class="target" pos="0 0 0.001" size="0.018 0.018 0.001" material="target_13"/>
       </body>
-      <body name="target_14" pos="0 -0.256 0.172" xyaxes="1 0 0 0 0.6 0.8">
+      <body name="target_14" pos="0 -0.226 0.212" xyaxes="1 0 0 0 0.6 0.8">
         <geom name="target_14" class="target" pos="0 0 0.001" size="0.018 0.018 0.001" material="target_14"/>
       </body>
-      <body name="target_15" pos="0.084853 -0.210912 0.232118" xyaxes="1 0 0 0 0.6 0.8">
+      <body name="target_15" pos="-0.06364 -0.121816 0.350912" xyaxes="1 0 0 0 0.6 0.8">
         <geom name="target_15" class="target" pos="0 0 0.001" size="0.018 0.018 0.001" material="target_15"/>
       </body>
-      <body name="target_16" pos="0.13435 -0.24061 0.19252" xyaxes="1 0 0 0 0.6 0.8">
+      <body name="target_16" pos="0.091924 -0.215154 0.226461" xyaxes="1 0 0 0 0.6 0.8">
         <geom name="target_16" class="target" pos="0 0 0.001" size="0.018 0.018 0.001" material="target_16"/>
       </body>
       <body name="pedestal" pos="0 -0.18 0">

@@ -12,9 +12,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 
-def pinv_rows(J: np.ndarray, damping: float = 0.0) -> np.ndarray:
-    """J+ = J^T (J J^T + damping^2 I)^-1 for a wide or square J of full row rank."""
-    return J.T @ np.linalg.inv(J @ J.T + damping**2 * np.eye(J.shape[0]))
+def pinv_rows(J: np.ndarray, damping: float = 0.0, weights: np.ndarray | None = None) -> np.ndarray:
+    """J+ = W J^T (J W J^T + damping^2 I)^-1 for a wide or square J of full row rank.
+
+    With weights W (diagonal, per column) it is the solution of least W^-1-weighted norm.
+    """
+    JW = J.T if weights is None else weights[:, None] * J.T
+    return JW @ np.linalg.inv(J @ JW + damping**2 * np.eye(J.shape[0]))
 
 
 def null_space_projector(J: np.ndarray) -> np.ndarray:
@@ -33,11 +37,14 @@ class PIRegulator:
     """The paper's proportional-integral law on an image error, in units of pixels per second."""
 
     k1: float = 2.0  # 1/s
-    k2: float = 0.5  # 1/s^2
+    k2: float = 0.1  # 1/s^2
     max_linear: float = 0.05  # m/s
     max_angular: float = 0.35  # rad/s
     integral_limit: float = 20.0  # px s, per component
-    integral_zone_px: float = 5.0  # integrate only this close to the goal: far away, P alone is right
+    integral_zone_px: float = 1.0  # integrate only this close to the goal: far away, P alone is right
+    # A twist's least-norm solution weighs 1 rad/s like 1 m/s, so it would turn the hand to sweep a
+    # point across an image rather than move it; rotations cost as if at this lever arm instead.
+    rotation_length_m: float = 0.3
     integral: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     def reset(self) -> None:
@@ -46,7 +53,8 @@ class PIRegulator:
     def __call__(self, e: np.ndarray, J: np.ndarray, dt: float, operator: np.ndarray | None = None) -> np.ndarray:
         if self.integral.shape != e.shape:
             self.integral = np.zeros_like(e)
-        Jp = pinv_rows(J)
+        w = np.r_[np.ones(3), np.full(3, 1.0 / self.rotation_length_m**2)]
+        Jp = pinv_rows(J, weights=w)
         u = -Jp @ (self.k1 * e + self.k2 * self.integral)
         if operator is not None:
             u = u + (np.eye(J.shape[1]) - Jp @ J) @ operator
@@ -104,11 +112,18 @@ class Monitor:
     _best: float = np.inf
     _best_t: float = 0.0
 
-    def update(self, e: np.ndarray, t: float) -> str | None:
-        """None while running; else 'converged' or a sentence naming the failure."""
+    def update(self, e: np.ndarray, t: float, measured: bool = True) -> str | None:
+        """None while running; else 'converged' or a sentence naming the failure.
+
+        ``measured=False``: some feature was predicted this cycle, not seen, so the cycle cannot
+        count towards convergence (only the timeout still runs).
+        """
         err = float(np.max(np.abs(e))) if len(e) else 0.0
         if self._initial is None:
             self._initial, self._best, self._best_t = err, err, t
+        if not measured:
+            self._inside = 0
+            return f"timed out after {self.timeout_s:.0f} s" if t > self.timeout_s else None
         self._inside = self._inside + 1 if err < self.tolerance_px else 0
         if self._inside >= self.settle_cycles:
             return "converged"

@@ -66,7 +66,7 @@ def triangulate_line(
     a, b = back_projected_plane(c1, l1), back_projected_plane(c2, l2)
     d = np.cross(a[:3], b[:3])
     n = np.linalg.norm(d)
-    if n < 1e-12:
+    if n < 1e-9 * np.linalg.norm(a[:3]) * np.linalg.norm(b[:3]):
         raise ValueError("the two image lines back-project to the same plane: the line lies along the baseline")
     d /= n
     # the point on both planes nearest the midpoint of the camera centres

@@ -33,6 +33,24 @@ class OperationResult:
     joint_history: list[list[float]] = field(default_factory=list)
 
 
+def needed_features(spec: OperationSpec) -> tuple:
+    """The spec's features that its roles depend on, in order: only these are tracked."""
+    by_name = {f.name: f for f in spec.features}
+    need: set[str] = set()
+    todo = [spec.roles[r] for rs in ROLES[spec.kind] for r in rs]
+    if spec.operator_toward is not None:
+        todo.append(spec.operator_toward)
+    while todo:
+        n = todo.pop()
+        if n in need:
+            continue
+        need.add(n)
+        f = by_name[n]
+        if isinstance(f, LineThrough | Meet):
+            todo += [f.a, f.b]
+    return tuple(f for f in spec.features if f.name in need)
+
+
 def build_task(spec: OperationSpec) -> Task:
     r = spec.roles
     if spec.kind == "positioning":
@@ -58,14 +76,21 @@ class Executor:
         self._last: dict[tuple[str, str], np.ndarray] = {}
         self._hidden: dict[tuple[str, str], float] = {}
         self.max_hidden_s = 3.0
+        self.max_hidden_hand_s = 1.0
+        self._on_hand: dict[str, tuple[np.ndarray, dict[str, float], tuple[np.ndarray, np.ndarray]]] = {}
+        self.predicted = False
+        self.operator_gain = 1.0  # 1/s
 
     # -- measurement --------------------------------------------------------------------------------
-    def _measure(self, spec: OperationSpec, images: dict[str, np.ndarray], first: bool) -> Measurement | str:
+    def _measure(
+        self, spec: OperationSpec, images: dict[str, np.ndarray], first: bool, enc: dict[str, float], rig: Rig
+    ) -> Measurement | str:
         """Track every target feature in both images and evaluate the constructions; or say why not."""
         m = Measurement()
         values: dict[tuple[str, str], Value] = {}
+        features = needed_features(spec)
         for cam in spec.rig:
-            for f in spec.features:
+            for f in features:
                 key = (f.name, cam)
                 if isinstance(f, TargetPoint):
                     if first:
@@ -78,7 +103,10 @@ class Executor:
                     if s.lost:
                         seen = self._scene_fallback(spec, f, cam, images[cam])
                         if seen is None:
+                            seen = self._robot_fallback(spec, f, cam, images[cam], enc, rig)
+                        if seen is None:
                             return f"{f.name}: {s.reason} in {cam}"
+                        self.predicted = True
                         values[key] = seen
                     else:
                         self._hidden.pop(key, None)
@@ -90,7 +118,7 @@ class Executor:
                     values[key] = intersection(values[(f.a, cam)], values[(f.b, cam)])
                 if not values[key].ok:
                     return f"{f.name} in {cam}: {values[key].reason}"
-        for f in spec.features:
+        for f in features:
             a, b = values[(f.name, spec.rig[0])], values[(f.name, spec.rig[1])]
             if a.kind == "point":
                 pa, pb = finite(a.h), finite(b.h)
@@ -99,7 +127,50 @@ class Executor:
                 m.points[f.name] = (pa, pb)
             else:
                 m.lines[f.name] = (a.h, b.h)
+        # remember where the hand's points are on the hand, for the down-link when one is hidden
+        kin = self.site.believed.kinematics
+        p0, R0 = kin.frame_pose(kin.q(enc), TWIST_FRAME)
+        for f in features:
+            seen = all((f.name, c) not in self._hidden for c in spec.rig)
+            if isinstance(f, TargetPoint) and f.name in self._robot_names(spec) and f.name in m.points and seen:
+                X = rig.point(m, f.name)
+                self._on_hand[f.name] = (R0.T @ (X - p0), dict(enc), m.points[f.name])
         return m
+
+    @staticmethod
+    def _robot_names(spec: OperationSpec) -> set[str]:
+        return {spec.roles[r] for r in ROLES[spec.kind][0]}
+
+    def _robot_fallback(
+        self, spec: OperationSpec, f: TargetPoint, cam: str, image: np.ndarray, enc: dict[str, float], rig: Rig
+    ) -> Value | None:
+        """A hand target hidden for a moment (it passes behind a scene target): the hand predicts it.
+
+        Its place on the hand was estimated while it was seen; how far the hand has moved since
+        comes from the encoders through the believed kinematics and cameras. Only the motion since
+        then is predicted, so the model's errors enter in proportion to that motion, for at most
+        ``max_hidden_hand_s``. Cycles on a prediction never count towards convergence.
+        """
+        key = (f.name, cam)
+        if f.name not in self._robot_names(spec) or f.name not in self._on_hand:
+            return None
+        since = self._hidden.setdefault(key, self.site.time)
+        if self.site.time - since > self.max_hidden_hand_s:
+            return None
+        t = Target()
+        found = [d for d in t.detector.detect(image) if d.target_id == f.target_id]
+        if found and t.initialise(image, found[0].centre):
+            self._trackers[key] = t
+            self._hidden.pop(key, None)
+            return Value("point", np.array([*t.state.centre, 1.0]))
+        local, enc_then, seen = self._on_hand[f.name]
+        kin = self.site.believed.kinematics
+        i = spec.rig.index(cam)
+        then = self.site.believed.camera(cam, enc_then)
+        p_then, R_then = kin.frame_pose(kin.q(enc_then), TWIST_FRAME)
+        p_now, R_now = kin.frame_pose(kin.q(enc), TWIST_FRAME)
+        moved = rig.cams[i].project((p_now + R_now @ local)[None])[0] - then.project((p_then + R_then @ local)[None])[0]
+        return Value("point", np.array([*(seen[i] + moved), 1.0]))
 
     def _scene_fallback(self, spec: OperationSpec, f: TargetPoint, cam: str, image: np.ndarray) -> Value | None:
         """A scene target hidden for a moment (the hand passing in front): the scene does not move.
@@ -139,6 +210,7 @@ class Executor:
         self._trackers.clear()
         self._last.clear()
         self._hidden.clear()
+        self._on_hand.clear()
         t0 = self.site.time
         result = OperationResult(spec.kind, "failed")
         operator = None if spec.operator_twist is None else np.asarray(spec.operator_twist, float)
@@ -146,13 +218,14 @@ class Executor:
         try:
             while True:
                 frames = self.site.capture(spec.rig)
-                m = self._measure(spec, {c: f.image for c, f in frames.items()}, first=result.cycles == 0)
+                enc = self.site.encoders()
+                rig = self._rig(spec, enc)
+                self.predicted = False
+                m = self._measure(spec, {c: f.image for c, f in frames.items()}, result.cycles == 0, enc, rig)
                 if isinstance(m, str):
                     result.status = "rejected" if result.cycles == 0 else "failed"
                     result.reason = m
                     return result
-                enc = self.site.encoders()
-                rig = self._rig(spec, enc)
                 if result.cycles == 0:
                     why = task.check(m, rig)
                     if why:
@@ -176,11 +249,17 @@ class Executor:
                 result.cycles += 1
                 result.final_image_error_px = float(np.max(np.abs(e)))
                 result.error_history.append(result.final_image_error_px)
-                status = monitor.update(e, self.site.time - t0)
+                # a cycle on predicted features never counts towards convergence
+                status = monitor.update(e, self.site.time - t0, measured=not self.predicted)
                 if status is not None:
                     result.status = "converged" if status == "converged" else "failed"
                     result.reason = "" if status == "converged" else status
                     return result
+                if spec.operator_toward is not None:
+                    # what an operator does with the free DOF: push P towards the point they chose
+                    # (estimated like everything else, from the images and the believed rig)
+                    gap = rig.point(m, spec.operator_toward) - rig.point(m, spec.roles["P"])
+                    operator = np.r_[self.operator_gain * gap, np.zeros(3)]
                 twist = self.regulator(e, J, self.dt, operator)
                 q = kin.q(enc)
                 q_arm = np.array([enc[j] for j in self.joints])

@@ -28,7 +28,7 @@ from tracking.targets import TargetDetector
 
 SCENARIO = "home"
 RIG = ("ext_left", "ext_right")
-HEAD_TILT_DEG = -12.0  # both heads aimed a little down, so the whole fixture is in view
+HEAD_TILT_DEG = -4.0  # both heads aimed a little down, so the whole fixture is in view
 FEATURES = (
     TargetPoint("P", 10),
     TargetPoint("R", 12),
@@ -46,7 +46,11 @@ PLATE = {"P": 10, "R": 12, "S": 11}  # R 40 mm up the plate from P, S 40 mm acro
 
 
 def spec(kind: str, **kw) -> OperationSpec:
-    return OperationSpec(kind, FEATURES, {k: v for k, v in ROLES.items()}, rig=RIG, **kw)
+    kw.setdefault("tolerance_px", 0.12)
+    kw.setdefault("settle_cycles", 8)
+    if kind == "alignment":
+        kw.setdefault("operator_toward", "Q")  # the operator keeps the plate near Q along L
+    return OperationSpec(kind, FEATURES, dict(ROLES), rig=RIG, **kw)
 
 
 # -- truth: where the features are -------------------------------------------------------------------

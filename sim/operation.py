@@ -54,6 +54,8 @@ class OperationSpec:
     settle_cycles: int = 10
     timeout_s: float = 40.0
     operator_twist: tuple[float, ...] | None = None  # shared control: a twist for the free DOF
+    # shared control, steered: the operator drags the free DOF so P heads for this point feature
+    operator_toward: str | None = None
     frame_id: int | None = None  # the frame the features were picked on (for catch-up)
     extra: dict = field(default_factory=dict)
 
@@ -72,6 +74,8 @@ class OperationSpec:
                 out.append(f"a {self.kind} needs a feature for {role}")
             elif self.roles[role] not in names:
                 out.append(f"{role} names {self.roles[role]!r}, which is not among the features")
+        if self.operator_toward is not None and self.operator_toward not in names:
+            out.append(f"operator_toward names {self.operator_toward!r}, which is not among the features")
         defined: set[str] = set()
         for f in self.features:
             if isinstance(f, LineThrough | Meet):

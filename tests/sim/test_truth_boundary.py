@@ -37,6 +37,7 @@ MAY_TOUCH_TRUTH = {
     "app/camera_check.py",
     "app/bench.py",
     "app/bench_tracking.py",
+    "app/bench_servo.py",
 }
 
 

@@ -50,14 +50,14 @@ def test_wholly_visible_targets_are_found(detections):
     assert not missed, missed
 
 
-def test_external_pair_sees_seven_targets_in_common(detections):
+def test_external_pair_sees_six_targets_in_common(detections):
     for scenario in ("home", "floppy", "oru"):
         seen = [
             {r[2] for r in detections if r[0] == scenario and r[1] == cam and r[4] is not None}
             for cam in RIGS["external"]
         ]
-        # eight correspondences feed the fundamental matrix of the paper's section 3.1
-        assert len(seen[0] & seen[1]) >= 7, (scenario, seen)
+        # with their corners, six targets give 30 correspondences for the fundamental matrix (3.1)
+        assert len(seen[0] & seen[1]) >= 6, (scenario, seen)
 
 
 def test_occluded_target_is_not_reported(world, renderer):

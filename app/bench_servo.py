@@ -1,0 +1,175 @@
+"""`teleservo bench servo`: the paper's claim measured, servo beside look-then-move, and the servo step.
+
+Each trial: a seeded believed calibration at a magnitude (1 = focal 10 %, principal point 10 px,
+camera rotation 3 deg, position 30 mm, joint zeros 1 deg), a start pose 10-20 cm and 10-20 deg from
+the goal, the task servoed on rendered images to convergence, and the error measured in the true
+world. The baseline triangulates with the same believed calibration and moves there open loop.
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from servo.control import PIRegulator
+from servo.tasks import Measurement, Rig, regulator_6dof
+from sim.camera import Intrinsics, PinholeCamera
+from sim.experiment import Experiment, Trial
+
+KINDS = ("positioning", "alignment", "insertion")
+
+
+def _look_at(c: np.ndarray, target: np.ndarray) -> np.ndarray:
+    z = (target - c) / np.linalg.norm(target - c)
+    x = np.cross(z, [0.0, 0.0, 1.0])
+    x /= np.linalg.norm(x)
+    return np.column_stack([x, np.cross(z, x), z])
+
+
+def _measurement() -> tuple[Measurement, Rig, np.ndarray]:
+    """The external rig and the fixture task's features, projected exactly: arithmetic only."""
+    K = Intrinsics.from_fovy(50.0, 640, 480)
+    aim = np.array([0.0, -0.1, 0.25])
+    cams = tuple(
+        PinholeCamera(K, _look_at(c, aim), c) for c in (np.array([-0.2, -0.42, 0.5]), np.array([0.2, -0.42, 0.5]))
+    )
+    rig = Rig(cams)
+    m = Measurement()
+    for name, P in {"P": [0.01, -0.15, 0.28], "R": [0.01, -0.126, 0.312], "S": [0.05, -0.15, 0.28]}.items():
+        m.points[name] = tuple(c.project(np.array([P]))[0] for c in cams)
+    Q = np.array([0.0, -0.16, 0.30])
+    m.lines["L"] = tuple(c.project_line(Q, np.array([0.0, 0.6, 0.8])) for c in cams)
+    m.lines["M"] = tuple(c.project_line(Q, np.array([1.0, -0.6, -0.8])) for c in cams)
+    return m, rig, np.array([0.0, -0.08, 0.3])
+
+
+def servo_step_us(repeats: int = 2000) -> float:
+    """One 6-DOF cycle's arithmetic: the stacked Jacobian of eq. (4) and the PI solve."""
+    m, rig, origin = _measurement()
+    task = regulator_6dof("P", "R", "S", "L", "M")
+    reg = PIRegulator()
+    for _ in range(20):
+        reg(task.error(m, rig), task.jacobian(m, rig, origin), 0.04)
+    t = time.perf_counter()
+    for _ in range(repeats):
+        reg(task.error(m, rig), task.jacobian(m, rig, origin), 0.04)
+    return 1e6 * (time.perf_counter() - t) / repeats
+
+
+def plot(trials: list[Trial], path: Path) -> None:
+    """Final true positioning error against calibration-error magnitude, both methods, log scale."""
+    W, H, pad = 720, 480, 70
+    img = np.full((H, W, 3), 255, np.uint8)
+    pts = [t for t in trials if t.kind == "positioning"]
+    mags = sorted({t.magnitude for t in pts})
+    lo, hi = -2.0, 2.0  # log10 mm
+
+    def xy(m, mm):
+        x = pad + (W - 2 * pad) * (m - mags[0]) / max(mags[-1] - mags[0], 1e-9)
+        y = H - pad - (H - 2 * pad) * (np.clip(np.log10(max(mm, 1e-3)), lo, hi) - lo) / (hi - lo)
+        return int(x), int(y)
+
+    cv2.rectangle(img, (pad, pad), (W - pad, H - pad), (0, 0, 0), 1)
+    for e in range(int(lo), int(hi) + 1):
+        y = xy(mags[0], 10.0**e)[1]
+        cv2.line(img, (pad - 5, y), (W - pad, y), (220, 220, 220), 1)
+        cv2.putText(img, f"{10.0**e:g}", (8, y + 5), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1)
+    for m in mags:
+        x = xy(m, 1)[0]
+        cv2.putText(img, f"{m:g}x", (x - 12, H - pad + 22), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1)
+    for key, colour, label in (
+        ("servo_mm", (200, 80, 0), "visual servo"),
+        ("baseline_mm", (0, 0, 200), "look-then-move"),
+    ):
+        med = [statistics.median([getattr(t, key) for t in pts if t.magnitude == m]) for m in mags]
+        line = [xy(m, v) for m, v in zip(mags, med, strict=True)]
+        for t in pts:
+            cv2.circle(img, xy(t.magnitude, getattr(t, key)), 2, colour, -1)
+        cv2.polylines(img, [np.array(line)], False, colour, 2)
+        cv2.putText(img, label, (line[-1][0] - 130, line[-1][1] - 10), cv2.FONT_HERSHEY_SIMPLEX, 0.5, colour, 1)
+    cv2.putText(
+        img,
+        "final true positioning error (mm) vs calibration error (x default)",
+        (pad, 40),
+        cv2.FONT_HERSHEY_SIMPLEX,
+        0.55,
+        (0, 0, 0),
+        1,
+    )
+    cv2.imwrite(str(path), img)
+
+
+def bench_servo(
+    seeds: int = 10, magnitudes: tuple[float, ...] = (0.0, 1.0, 2.0), plot_path: Path | None = None, log=print
+) -> tuple[dict, list[tuple[str, str, str]]]:
+    ex = Experiment()
+    trials: list[Trial] = []
+    t0 = time.time()
+    for mag in magnitudes:
+        kinds = KINDS if mag == 1.0 else ("positioning",)
+        for seed in range(seeds if mag == 1.0 else max(3, seeds // 3)):
+            for kind in kinds:
+                tr = ex.trial(seed, kind, mag)
+                trials.append(tr)
+                log(json.dumps(tr.__dict__))
+    ex.close()
+    at1 = [t for t in trials if t.magnitude == 1.0]
+    ok = [t for t in at1 if t.status == "converged"]
+
+    def med(kind, key):
+        v = [getattr(t, key) for t in ok if t.kind == kind]
+        return float(statistics.median(v)) if v else float("nan")
+
+    base = [t.baseline_mm for t in at1 if t.kind == "positioning"]
+    result = {
+        "servo_step_us": servo_step_us(),
+        "positioning_error_mm": med("positioning", "servo_mm"),
+        "alignment_error_mm": med("alignment", "servo_mm"),
+        "insertion_error_mm": med("insertion", "servo_mm"),
+        "insertion_error_deg": med("insertion", "servo_deg"),
+        "baseline_positioning_error_mm": float(statistics.median(base)),
+        "success_rate": len(ok) / len(at1),
+        "servo_trials": len(trials),
+        "servo_convergence_s": float(statistics.median([t.sim_time_s for t in ok])) if ok else float("nan"),
+        "servo_cycles": float(statistics.median([t.cycles for t in ok])) if ok else float("nan"),
+    }
+    if plot_path is not None:
+        plot(trials, plot_path)
+    rows = [("servo step, 6-DOF Jacobian + solve", f"{result['servo_step_us']:.0f} us", "goal 100 us")]
+    for mag in magnitudes:
+        p = [t for t in trials if t.magnitude == mag and t.kind == "positioning" and t.status == "converged"]
+        if p:
+            s, b = statistics.median(t.servo_mm for t in p), statistics.median(t.baseline_mm for t in p)
+            rows.append(
+                (
+                    f"positioning at {mag:g}x calibration error",
+                    f"{s:.3f} mm",
+                    f"look-then-move {b:.2f} mm ({b / s:.0f}x worse), {len(p)} trials",
+                )
+            )
+    for kind in KINDS:
+        k = [t for t in ok if t.kind == kind]
+        if k:
+            rows.append(
+                (
+                    f"{kind} at 1x",
+                    f"{med(kind, 'servo_mm'):.3f} mm",
+                    f"{med(kind, 'servo_deg'):.3f} deg, {statistics.median(t.sim_time_s for t in k):.1f} s, "
+                    f"{statistics.median(t.cycles for t in k):.0f} cycles",
+                )
+            )
+    fails = [t for t in at1 if t.status != "converged"]
+    rows.append(
+        (
+            "success at 1x",
+            f"{100 * result['success_rate']:.0f} %",
+            f"{len(at1)} trials; " + ("; ".join(f"{t.kind} seed {t.seed}: {t.reason}" for t in fails) or "no failures"),
+        )
+    )
+    rows.append(("wall time", f"{time.time() - t0:.0f} s", ""))
+    return result, rows

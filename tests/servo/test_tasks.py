@@ -1,0 +1,169 @@
+"""Task encodings, the control law and shared control, on a synthetic rig with exact measurements."""
+
+import numpy as np
+import pytest
+
+from servo.control import Monitor, PIRegulator, null_space_projector, pinv_rows, twist_to_joints
+from servo.geometry import E_matrix, h, skew
+from servo.tasks import Measurement, PointOnLine, PointToPoint, Rig, alignment_4dof, regulator_6dof
+from sim.camera import Intrinsics, PinholeCamera
+
+
+def look_at(c, target, up=(0, 0, 1)):
+    z = np.asarray(target, float) - c
+    z /= np.linalg.norm(z)
+    x = np.cross(z, up)
+    x /= np.linalg.norm(x)
+    return np.column_stack([x, np.cross(z, x), z])
+
+
+K = Intrinsics.from_fovy(50.0, 640, 480)
+C1, C2 = np.array([-0.2, -0.42, 0.5]), np.array([0.2, -0.42, 0.5])
+AIM = np.array([0.0, -0.1, 0.25])
+RIG = Rig((PinholeCamera(K, look_at(C1, AIM), C1), PinholeCamera(K, look_at(C2, AIM), C2)))
+ORIGIN = np.array([0.0, -0.08, 0.3])
+ROBOT = {"P": np.array([0.01, -0.15, 0.28]), "R": np.array([0.01, -0.126, 0.312]), "S": np.array([0.05, -0.15, 0.28])}
+L = (np.array([0.0, -0.16, 0.30]), np.array([0.0, 0.6, 0.8]))
+M = (np.array([0.0, -0.16, 0.30]), np.array([1.0, -0.6, -0.8]) / np.sqrt(2.0))
+Q = np.array([0.0, -0.16, 0.30])
+
+
+def moved(twist, dt=1.0):
+    """The robot points after a small rigid motion (twist about ORIGIN for dt)."""
+    v, w = twist[:3] * dt, twist[3:] * dt
+    th = np.linalg.norm(w)
+    Rm = (
+        np.eye(3)
+        if th < 1e-15
+        else np.eye(3) + np.sin(th) / th * skew(w) + (1 - np.cos(th)) / th**2 * skew(w) @ skew(w)
+    )
+    return {k: ORIGIN + v + Rm @ (p - ORIGIN) for k, p in ROBOT.items()}
+
+
+def measure(robot, rig=RIG):
+    m = Measurement()
+    for k, p in {**robot, "Q": Q}.items():
+        m.points[k] = tuple(c.project(p[None])[0] for c in rig.cams)
+    m.lines["L"] = tuple(h(c, *L) for c in rig.cams)
+    m.lines["M"] = tuple(h(c, *M) for c in rig.cams)
+    return m
+
+
+TASKS = [
+    PointToPoint("P", "Q"),
+    PointOnLine("P", "L"),
+    alignment_4dof("P", "R", "L"),
+    regulator_6dof("P", "R", "S", "L", "M"),
+]
+
+
+@pytest.mark.parametrize("task", TASKS, ids=lambda t: t.describe())
+def test_task_jacobian_matches_finite_differences_of_the_image_error(task):
+    J = task.jacobian(measure(ROBOT), RIG, ORIGIN)
+    eps = 1e-6
+    # positioning: E is held where the point is (at the goal p = q, so its own variation drops out)
+    rig = None if isinstance(task, PointToPoint) else RIG
+    num = np.column_stack(
+        [
+            (task.error(measure(moved(d)), rig) - task.error(measure(moved(-d)), rig)) / (2 * eps)
+            for d in np.eye(6) * eps
+        ]
+    )
+    if rig is None:
+        num = E_matrix(*RIG.cams, ROBOT["P"]) @ num
+    assert np.allclose(J, num, rtol=1e-5, atol=1e-3)
+    assert J.shape == (task.dof, 6)
+
+
+def test_the_6dof_regulator_is_full_rank_and_the_alignment_leaves_two_free():
+    assert np.linalg.matrix_rank(regulator_6dof("P", "R", "S", "L", "M").jacobian(measure(ROBOT), RIG, ORIGIN)) == 6
+    J = alignment_4dof("P", "R", "L").jacobian(measure(ROBOT), RIG, ORIGIN)
+    assert np.linalg.matrix_rank(J) == 4
+
+
+def test_shared_control_moves_only_the_free_degrees_of_freedom():
+    task = alignment_4dof("P", "R", "L")
+    m = measure(ROBOT)
+    J = task.jacobian(m, RIG, ORIGIN)
+    reg = PIRegulator(k2=0.0, max_linear=10.0, max_angular=10.0)
+    u_op = np.array([0.01, 0.02, -0.01, 0.1, -0.05, 0.02])
+    u = reg(np.zeros(4), J, 0.04, operator=u_op)
+    assert np.linalg.norm(u) > 1e-3  # the operator's command does something...
+    assert np.abs(J @ u).max() < 1e-9  # ...and nothing the task constrains moves
+    N = null_space_projector(J)
+    assert np.allclose(N @ N, N) and np.linalg.matrix_rank(N, tol=1e-6) == 2
+
+
+def test_a_line_along_the_baseline_is_rejected_with_the_reason():
+    along = (Q, C2 - C1)
+    m = measure(ROBOT)
+    m.lines["L"] = tuple(h(c, *along) for c in RIG.cams)
+    why = PointOnLine("P", "L").check(m, RIG)
+    assert why and "parallel to the camera baseline" in why and "pick another edge" in why
+
+
+def test_coincident_points_on_one_line_are_rejected_with_the_reason():
+    robot = dict(ROBOT)
+    robot["R"] = robot["P"] + np.array([0.0005, 0.0, 0.0])
+    why = alignment_4dof("P", "R", "L").check(measure(robot), RIG)
+    assert why and "P and R coincide in the left image" in why and "undefined" in why
+
+
+def test_pi_law_converges_a_miscalibrated_loop_to_zero_image_error():
+    """Integrate the loop with a wrong Jacobian (cameras 3 deg off): it still goes to zero error."""
+    bad = Rig(
+        tuple(
+            PinholeCamera(
+                Intrinsics.from_fovy(46.0, 640, 480),
+                c.R
+                @ look_at(np.zeros(3), [0.05, 0, 1], up=(0, -1, 0)).T
+                @ look_at(np.zeros(3), [0, 0, 1], up=(0, -1, 0)),
+                c.c + 0.03,
+            )
+            for c in RIG.cams
+        )
+    )
+    task = regulator_6dof("P", "R", "S", "L", "M")
+    reg = PIRegulator()
+    global ROBOT
+    saved = dict(ROBOT)
+    try:
+        e0 = np.abs(task.error(measure(ROBOT), RIG)).max()
+        for _ in range(800):
+            m = measure(ROBOT)
+            u = reg(task.error(m, bad), task.jacobian(m, bad, ORIGIN), 0.04)
+            ROBOT = moved(u, 0.04)
+        assert e0 > 20.0 and np.abs(task.error(measure(ROBOT), RIG)).max() < 0.01
+    finally:
+        ROBOT = saved
+
+
+def test_pseudo_inverse_is_a_right_inverse():
+    J = np.random.default_rng(0).normal(size=(4, 6))
+    assert np.allclose(J @ pinv_rows(J), np.eye(4))
+    w = np.array([1, 1, 1, 0.1, 0.1, 0.1])
+    assert np.allclose(J @ pinv_rows(J, weights=w), np.eye(4))
+
+
+def test_joints_at_their_limits_are_held_and_reported():
+    J = np.random.default_rng(1).normal(size=(6, 6))
+    lo, hi = -np.ones(6), np.ones(6)
+    q = np.zeros(6)
+    q[2] = 0.99  # within the margin of its upper limit
+    twist = J @ np.array([0, 0, 1.0, 0, 0, 0])  # asks joint 3 to go up
+    qd, held = twist_to_joints(J, twist, q, lo, hi)
+    assert held == [2] and qd[2] == 0.0
+
+
+def test_monitor_reports_each_outcome_in_a_sentence():
+    m = Monitor(tolerance_px=0.5, settle_cycles=3, timeout_s=10, stall_s=2)
+    assert [m.update(np.array([e]), t) for t, e in enumerate([5.0, 0.4, 0.3, 0.2])][-1] == "converged"
+    m = Monitor()
+    m.update(np.array([10.0]), 0.0)
+    assert m.update(np.array([40.0]), 0.1).startswith("diverged")
+    m = Monitor(stall_s=1.0)
+    m.update(np.array([3.0]), 0.0)
+    assert m.update(np.array([3.0]), 1.5).startswith("stalled")
+    m = Monitor(timeout_s=1.0, stall_s=5.0)
+    out = [m.update(np.array([5.0 - t]), t) for t in (0.0, 0.5, 1.2)]
+    assert out[-1].startswith("timed out")
