@@ -156,7 +156,7 @@
       <body name="target_14" pos="0 -0.226 0.212" xyaxes="1 0 0 0 0.6 0.8">
         <geom name="target_14" class="target" pos="0 0 0.001" size="0.018 0.018 0.001" material="target_14"/>
       </body>
-      <body name="target_15" pos="-0.06364 -0.121816 0.350912" xyaxes="1 0 0 0 0.6 0.8">
+      <body name="target_15" pos="-0.084853 -0.109088 0.367882" xyaxes="1 0 0 0 0.6 0.8">
         <geom name="target_15" class="target" pos="0 0 0.001" size="0.018 0.018 0.001" material="target_15"/>
       </body>
       <body name="target_16" pos="0.091924 -0.215154 0.226461" xyaxes="1 0 0 0 0.6 0.8">

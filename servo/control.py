@@ -53,7 +53,7 @@ class PIRegulator:
     def __call__(self, e: np.ndarray, J: np.ndarray, dt: float, operator: np.ndarray | None = None) -> np.ndarray:
         if self.integral.shape != e.shape:
             self.integral = np.zeros_like(e)
-        w = np.r_[np.ones(3), np.full(3, 1.0 / self.rotation_length_m**2)]
+        w = np.array([1.0, 1.0, 1.0, *([self.rotation_length_m**-2] * 3)])
         Jp = pinv_rows(J, weights=w)
         u = -Jp @ (self.k1 * e + self.k2 * self.integral)
         if operator is not None:

@@ -23,12 +23,11 @@ def g(cam: PinholeCamera, P: np.ndarray) -> np.ndarray:
 
 def dg_dP(cam: PinholeCamera, P: np.ndarray) -> np.ndarray:
     """2 x 3 Jacobian of g with respect to the world point."""
-    Pc = cam.to_camera(np.asarray(P, float)[None])[0]
-    x, y, z = Pc
-    K = cam.K
-    # pixel = K[:2,:2] (x/z, y/z) + K[:2,2]; d(x/z, y/z)/dPc, then dPc/dP = Sigma
-    dn = np.array([[1 / z, 0.0, -x / z**2], [0.0, 1 / z, -y / z**2]])
-    return K[:2, :2] @ dn @ cam.Sigma
+    x, y, z = (np.asarray(P, float) - cam.c) @ cam.R
+    fx, fy = cam.intrinsics.fx, cam.intrinsics.fy
+    # pixel = (fx x/z + cx, fy y/z + cy); d(x/z, y/z)/dPc, then dPc/dP = Sigma = R^T
+    dn = np.array([[fx / z, 0.0, -fx * x / z**2], [0.0, fy / z, -fy * y / z**2]])
+    return dn @ cam.R.T
 
 
 def h(cam: PinholeCamera, L_point: np.ndarray, L_dir: np.ndarray) -> np.ndarray:
@@ -38,16 +37,22 @@ def h(cam: PinholeCamera, L_point: np.ndarray, L_dir: np.ndarray) -> np.ndarray:
 
 def point_velocity_map(P: np.ndarray, origin: np.ndarray) -> np.ndarray:
     """3 x 6 map from a twist (v at ``origin``, omega; world axes) to the velocity of the rigid point P."""
-    return np.hstack([np.eye(3), -skew(np.asarray(P, float) - origin)])
+    x, y, z = np.asarray(P, float) - origin
+    return np.array([[1.0, 0, 0, 0, z, -y], [0, 1.0, 0, -z, 0, x], [0, 0, 1.0, y, -x, 0]])
 
 
-def triangulate(c1: PinholeCamera, c2: PinholeCamera, p1: np.ndarray, p2: np.ndarray) -> np.ndarray:
-    """Linear (DLT) triangulation of one point seen at p1 and p2."""
-    P1, P2 = c1.projection_matrix, c2.projection_matrix
+def triangulate(
+    c1: PinholeCamera, c2: PinholeCamera, p1: np.ndarray, p2: np.ndarray, P: tuple[np.ndarray, np.ndarray] | None = None
+) -> np.ndarray:
+    """Linear (DLT) triangulation of one point seen at p1 and p2 (projection matrices may be given).
+
+    The four DLT equations in (X, Y, Z, 1) solved by least squares: the same point as the SVD
+    solution for consistent pixels, and a 3 x 3 solve instead of a 4 x 4 SVD.
+    """
+    P1, P2 = P if P is not None else (c1.projection_matrix, c2.projection_matrix)
     A = np.array([p1[0] * P1[2] - P1[0], p1[1] * P1[2] - P1[1], p2[0] * P2[2] - P2[0], p2[1] * P2[2] - P2[1]])
-    _, _, vt = np.linalg.svd(A)
-    X = vt[-1]
-    return X[:3] / X[3]
+    A3 = A[:, :3]
+    return np.linalg.solve(A3.T @ A3, -A3.T @ A[:, 3])
 
 
 def back_projected_plane(cam: PinholeCamera, l: np.ndarray) -> np.ndarray:

@@ -29,6 +29,7 @@ class Measurement:
 
     points: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
     lines: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+    cache: dict = field(default_factory=dict, repr=False)  # triangulations, per rig
 
 
 @dataclass(frozen=True)
@@ -36,9 +37,16 @@ class Rig:
     cams: tuple[PinholeCamera, PinholeCamera]  # believed cameras, at the current head encoders
     names: tuple[str, str] = ("left", "right")
 
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_P", (self.cams[0].projection_matrix, self.cams[1].projection_matrix))
+
     def point(self, m: Measurement, name: str) -> np.ndarray:
-        p1, p2 = m.points[name]
-        return triangulate(self.cams[0], self.cams[1], p1, p2)
+        """The point's 3-D estimate, triangulated once per measurement and rig."""
+        key = (name, id(self))
+        if key not in m.cache:
+            p1, p2 = m.points[name]
+            m.cache[key] = triangulate(self.cams[0], self.cams[1], p1, p2, self._P)
+        return m.cache[key]
 
 
 class Task:
@@ -113,7 +121,7 @@ class PointOnLine(Task):
         P = rig.point(m, self.point)
         G = point_velocity_map(P, origin)
         l = m.lines[self.line]
-        return np.vstack([l[i][:2] @ dg_dP(rig.cams[i], P) @ G for i in range(2)])
+        return np.array([l[0][:2] @ dg_dP(rig.cams[0], P), l[1][:2] @ dg_dP(rig.cams[1], P)]) @ G
 
     def check(self, m: Measurement, rig: Rig) -> str | None:
         if self.point not in m.points:
