@@ -67,24 +67,24 @@ def _tracking() -> tuple[dict, list[tuple[str, str, str]]]:
     return bench_tracking()
 
 
-def _servo() -> tuple[dict, list[tuple[str, str, str]]]:
+def _servo(seeds: int = 10) -> tuple[dict, list[tuple[str, str, str]]]:
     from app.bench_servo import bench_servo
 
-    return bench_servo(plot_path=Path(SERVO_PLOT), log=lambda _line: None)
+    return bench_servo(seeds=seeds, plot_path=Path(SERVO_PLOT), log=lambda _line: None)
 
 
 SERVO_PLOT = "bench_servo.png"
-SECTIONS: dict[str, Callable[[], tuple[dict, list[tuple[str, str, str]]]]] = {
+SECTIONS: dict[str, Callable[..., tuple[dict, list[tuple[str, str, str]]]]] = {
     "sim": bench_sim,
     "tracking": _tracking,
     "servo": _servo,
 }
 
 
-def run_bench(sections: list[str], json_path: Path | None) -> dict:
+def run_bench(sections: list[str], json_path: Path | None, seeds: int = 10) -> dict:
     results: dict = {}
     for name in sections or list(SECTIONS):
-        values, rows = SECTIONS[name]()
+        values, rows = SECTIONS[name](seeds) if name == "servo" else SECTIONS[name]()
         results.update(values)
         print(f"[{name}]")
         for what, ours, ref in rows:

@@ -27,6 +27,7 @@ def main(argv: list[str] | None = None) -> int:
     b = sub.add_parser("bench", help="benchmarks against the paper's figures and peers")
     b.add_argument("sections", nargs="*", choices=[[], *SECTIONS], metavar="SECTION", help=", ".join(SECTIONS))
     b.add_argument("--json", type=Path, default=None)
+    b.add_argument("--seeds", type=int, default=10, help="servo: seeds at the default calibration error")
 
     args = p.parse_args(argv)
     if args.command == "serve":
@@ -41,5 +42,7 @@ def main(argv: list[str] | None = None) -> int:
     elif args.command == "bench":
         from app.bench import run_bench
 
-        run_bench(list(args.sections), args.json)
+        if args.seeds < 1:
+            p.error("--seeds must be at least 1")
+        run_bench(list(args.sections), args.json, seeds=args.seeds)
     return 0

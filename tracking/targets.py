@@ -116,7 +116,8 @@ class TargetDetector:
             rows = np.arange(len(k))
             y0, y1, y2 = grad[rows, k - 1], grad[rows, k], grad[rows, k + 1]
             denom = y0 - 2 * y1 + y2
-            frac = np.where(np.abs(denom) > 1e-9, 0.5 * (y0 - y2) / denom, 0.0)
+            ok = np.abs(denom) > 1e-9
+            frac = np.where(ok, 0.5 * (y0 - y2) / np.where(ok, denom, 1.0), 0.0)
             s = offsets[0] + (k + 0.5 + frac) * self._step  # diff sits between samples
             edge = base + s[:, None] * n
             fit = _fit_line(edge)
