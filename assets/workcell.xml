@@ -159,7 +159,7 @@
       <body name="target_15" pos="-0.084853 -0.109088 0.367882" xyaxes="1 0 0 0 0.6 0.8">
         <geom name="target_15" class="target" pos="0 0 0.001" size="0.018 0.018 0.001" material="target_15"/>
       </body>
-      <body name="target_16" pos="0.091924 -0.215154 0.226461" xyaxes="1 0 0 0 0.6 0.8">
+      <body name="target_16" pos="0.113137 -0.227882 0.20949" xyaxes="1 0 0 0 0.6 0.8">
         <geom name="target_16" class="target" pos="0 0 0.001" size="0.018 0.018 0.001" material="target_16"/>
       </body>
       <body name="pedestal" pos="0 -0.18 0">
@@ -267,16 +267,16 @@
                       <camera name="palm_right" pos="0.03 -0.04 0.025" xyaxes="1 0 0 0 -0.98481 0.17365" fovy="70"/>
                       <!-- tool plate: three small targets (ids 10-12) above the palm, facing the external
                            cameras (tilted 37 degrees up), clear of the fingers: the manipulator's points P, R
-                           (40 mm along the plate) and S (40 mm up it); massless, so the arm stays as tuned -->
+                           (70 mm up the plate) and S (70 mm across it); massless, so the arm stays as tuned -->
                       <body name="tool_plate" pos="-0.06 0 -0.05" xyaxes="0 1 0 0.6 0 -0.8">
-                        <geom name="tool_plate" type="box" pos="0.02 0.02 -0.002" size="0.038 0.038 0.001" material="panel" contype="0" conaffinity="0" mass="0"/>
+                        <geom name="tool_plate" type="box" pos="0.035 0.035 -0.002" size="0.053 0.053 0.001" material="panel" contype="0" conaffinity="0" mass="0"/>
                         <body name="target_10" pos="0 0 0">
                           <geom name="target_10" class="target" pos="0 0 0.001" size="0.018 0.018 0.001" material="target_10" mass="0"/>
                         </body>
-                        <body name="target_11" pos="0.04 0 0">
+                        <body name="target_11" pos="0.07 0 0">
                           <geom name="target_11" class="target" pos="0 0 0.001" size="0.018 0.018 0.001" material="target_11" mass="0"/>
                         </body>
-                        <body name="target_12" pos="0 0.04 0">
+                        <body name="target_12" pos="0 0.07 0">
                           <geom name="target_12" class="target" pos="0 0 0.001" size="0.018 0.018 0.001" material="target_12" mass="0"/>
                         </body>
                       </body>

@@ -42,7 +42,7 @@ FEATURES = (
     Meet("Q", "L", "M"),
 )
 ROLES = {"P": "P", "R": "R", "S": "S", "Q": "Q", "L": "L", "M": "M"}
-PLATE = {"P": 10, "R": 12, "S": 11}  # R 40 mm up the plate from P, S 40 mm across
+PLATE = {"P": 10, "R": 12, "S": 11}  # R 70 mm up the plate from P, S 70 mm across
 
 
 def spec(kind: str, **kw) -> OperationSpec:
@@ -178,11 +178,15 @@ class Experiment:
             self.world.place_arm(q)
 
     def all_seen(self) -> bool:
+        """Every task target in view of both cameras and found by the detector (as an operator checks)."""
         for cam_name in RIG:
             cam = mujoco_camera(self.world.model, self.world.data, cam_name)
             for tid in range(10, 17):
                 if not target_detectable(self.world, cam, self.catalogue.target(tid)):
                     return False
+            found = {d.target_id for d in self.detector.detect(self.renderer.render(self.world.data, cam_name))}
+            if not set(range(10, 17)) <= found:
+                return False
         return True
 
     def start_pose(self, rng: np.random.Generator) -> tuple[np.ndarray, float, float]:
@@ -219,7 +223,10 @@ class Experiment:
         enc = site.encoders()
         cams = [believed.camera(c, enc) for c in RIG]
         found = [{d.target_id: d.centre for d in self.detector.detect(frames[c].image)} for c in RIG]
-        pts = {tid: triangulate(*cams, found[0][tid], found[1][tid]) for tid in range(10, 17)}
+        needed = (10, 13, 14, 15, 16)
+        if not all(tid in f for f in found for tid in needed):
+            return float("nan")
+        pts = {tid: triangulate(*cams, found[0][tid], found[1][tid]) for tid in needed}
         # Q from the triangulated fixture: where the believed lines AB and CD come closest
         A, B, C, D = (pts[i] for i in (13, 14, 15, 16))
         u, v = (B - A) / np.linalg.norm(B - A), (D - C) / np.linalg.norm(D - C)
