@@ -13,9 +13,9 @@ import numpy as np
 
 from servo.control import Monitor, PIRegulator, twist_to_joints
 from servo.tasks import Measurement, PointToPoint, Rig, Task, alignment_4dof, regulator_6dof
-from sim.operation import ROLES, LineThrough, Meet, OperationSpec, TargetPoint
+from sim.operation import ROLES, LineThrough, Meet, Midpoint, OperationSpec, TargetPoint
 from sim.site import SiteIO
-from tracking.network import Value, finite, intersection, line_through
+from tracking.network import Value, finite, intersection, line_through, midpoint
 from tracking.targets import Target
 
 TWIST_FRAME = "palm"  # the twist's reference point: the palm's origin
@@ -30,6 +30,7 @@ class OperationResult:
     sim_time_s: float = 0.0
     final_image_error_px: float = float("nan")
     error_history: list[float] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
     joint_history: list[list[float]] = field(default_factory=list)
 
 
@@ -46,7 +47,7 @@ def needed_features(spec: OperationSpec) -> tuple:
             continue
         need.add(n)
         f = by_name[n]
-        if isinstance(f, LineThrough | Meet):
+        if isinstance(f, LineThrough | Meet | Midpoint):
             todo += [f.a, f.b]
     return tuple(f for f in spec.features if f.name in need)
 
@@ -116,6 +117,8 @@ class Executor:
                     values[key] = line_through(values[(f.a, cam)], values[(f.b, cam)])
                 elif isinstance(f, Meet):
                     values[key] = intersection(values[(f.a, cam)], values[(f.b, cam)])
+                elif isinstance(f, Midpoint):
+                    values[key] = midpoint(values[(f.a, cam)], values[(f.b, cam)])
                 if not values[key].ok:
                     return f"{f.name} in {cam}: {values[key].reason}"
         for f in features:
@@ -212,7 +215,7 @@ class Executor:
         self._hidden.clear()
         self._on_hand.clear()
         t0 = self.site.time
-        result = OperationResult(spec.kind, "failed")
+        result = OperationResult(spec.kind, "failed", warnings=spec.invariance_warnings())
         operator = None if spec.operator_twist is None else np.asarray(spec.operator_twist, float)
         sigma0 = None
         try:

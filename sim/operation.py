@@ -41,7 +41,19 @@ class Meet:
     b: str
 
 
-Feature = TargetPoint | LineThrough | Meet
+@dataclass(frozen=True)
+class Midpoint:
+    """The image midpoint of two points. Not projectively invariant: under perspective the image
+    midpoint is not the image of the 3-D midpoint, so a task on it cannot be verified precisely by a
+    weakly calibrated rig (Hespanha, Dodds, Hager, Morse 1999); the executor warns."""
+
+    name: str
+    a: str
+    b: str
+
+
+Feature = TargetPoint | LineThrough | Meet | Midpoint
+PROJECTIVE = (TargetPoint, LineThrough, Meet)  # constructions a projective change of view preserves
 
 
 @dataclass(frozen=True)
@@ -78,9 +90,18 @@ class OperationSpec:
             out.append(f"operator_toward names {self.operator_toward!r}, which is not among the features")
         defined: set[str] = set()
         for f in self.features:
-            if isinstance(f, LineThrough | Meet):
+            if isinstance(f, LineThrough | Meet | Midpoint):
                 for x in (f.a, f.b):
                     if x not in defined:
                         out.append(f"{f.name} is built on {x!r}, which is not defined before it")
             defined.add(f.name)
         return out
+
+    def invariance_warnings(self) -> list[str]:
+        """Sentences for each feature whose construction is not projectively invariant."""
+        return [
+            f"{f.name} is a midpoint: not projectively invariant, so the rig cannot verify this task "
+            "precisely whatever the servo does (use intersections and lines through points instead)"
+            for f in self.features
+            if not isinstance(f, PROJECTIVE)
+        ]

@@ -99,3 +99,17 @@ def test_a_lost_track_stops_the_arm_with_the_reason(ex, start, believed):
     assert np.all(ex.world.arm_command == 0.0)
     ex.world.step(100)
     assert np.abs(ex.world.arm_qdot).max() < 1e-3  # and it stays stopped
+
+
+def test_a_task_on_a_midpoint_warns_that_it_is_not_projectively_invariant(ex, start, believed):
+    from sim.operation import Midpoint
+
+    s = spec("positioning")
+    mid = OperationSpec(
+        "positioning", (*s.features, Midpoint("Qm", "A", "B")), {**s.roles, "Q": "Qm"}, rig=s.rig, timeout_s=0.2
+    )
+    assert spec("positioning").invariance_warnings() == []
+    assert any("not projectively invariant" in w for w in mid.invariance_warnings())
+    ex.reset(start)
+    r = Executor(ex.site(believed)).run(mid)
+    assert any("Qm is a midpoint" in w for w in r.warnings)
