@@ -13,7 +13,8 @@ per-call overhead, not arithmetic, is what a Python tracker pays for.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -334,25 +335,44 @@ class EdgeSegment:
             reason=reason,
         )
 
-    def _update(self, grey_shape: tuple[int, ...], m: EdgeMeasurement, i: int) -> EdgeState:
-        win = self._advance(self.window, m, i)
-        c = float(m.contrast[i]) * self.polarity
+    def _update(
+        self,
+        shape: tuple[int, ...],
+        off: float,
+        slope: float,
+        contrast: float,
+        inliers: float,
+        border: float,
+        rms: float,
+    ) -> EdgeState:
+        """Move the window onto the measured edge (plain floats: this runs once per edge per frame)."""
+        w = self.window
+        ca, sa = math.cos(w.angle), math.sin(w.angle)
+        cx, cy = float(w.centre[0]) + off * ca, float(w.centre[1]) + off * sa
+        phi = w.angle - math.atan(slope)
+        c = contrast * self.polarity
         reason = ""
         if c < 0.5 * self.reference_contrast:
             reason = f"{self.name}: lost: contrast fell from {self.reference_contrast:.0f} to {c:.0f} grey levels"
-        elif m.inliers[i] < 0.5:
-            reason = f"{self.name}: lost: only {m.inliers[i]:.0%} of rows see the edge"
+        elif inliers < 0.5:
+            reason = f"{self.name}: lost: only {inliers:.0%} of rows see the edge"
         elif c > 2.0 * self.reference_contrast:
             reason = f"{self.name}: lost: contrast jumped from {self.reference_contrast:.0f} to {c:.0f} (another edge)"
-        elif m.at_border[i] > 0.3:
+        elif border > 0.3:
             reason = f"{self.name}: lost: the edge moved beyond the +-{self.geometry.search} px search"
-        elif not win.inside(grey_shape):
-            reason = f"{self.name}: lost: the edge left the image"
+        else:
+            win = Window(np.array([cx, cy]), phi, w.width, w.height)
+            if not win.inside(shape):
+                reason = f"{self.name}: lost: the edge left the image"
         if reason:
-            self.state = EdgeState(**{**self.state.__dict__, "lost": True, "reason": reason})
+            self.state = replace(self.state, lost=True, reason=reason)
             return self.state
         self.window = win
-        self.state = self._state(win, m, i)
+        theta = phi + math.pi / 2
+        nx, ny = -math.sin(theta), math.cos(theta)
+        self.state = EdgeState(
+            np.array([cx, cy]), theta, np.array([nx, ny, -(nx * cx + ny * cy)]), contrast, inliers, rms
+        )
         return self.state
 
 
@@ -369,6 +389,15 @@ def track_edges(grey: np.ndarray, edges: list[EdgeSegment]) -> list[EdgeState]:
         groups.setdefault(e.geometry, []).append(i)
     for geometry, idx in groups.items():
         m = measure_edges(grey, geometry, [edges[i].window for i in idx], np.array([edges[i].polarity for i in idx]))
-        for j, i in enumerate(idx):
-            out[i] = edges[i]._update(grey.shape, m, j)
+        cols = zip(
+            m.offset.tolist(),
+            m.slope.tolist(),
+            m.contrast.tolist(),
+            m.inliers.tolist(),
+            m.at_border.tolist(),
+            m.residual.tolist(),
+            strict=True,
+        )
+        for i, row in zip(idx, cols, strict=True):
+            out[i] = edges[i]._update(grey.shape, *row)
     return out
