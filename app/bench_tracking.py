@@ -6,12 +6,10 @@ where things are); the trackers themselves see only the rendered images.
 
 from __future__ import annotations
 
-import statistics
-import time
-
 import cv2
 import numpy as np
 
+from app.bench import _median_ms
 from sim.accuracy import rendered_corner_errors, rendered_edge_errors, rendered_ssd_errors
 from sim.catalogue import load_catalogue
 from sim.meters import feature_world
@@ -28,14 +26,7 @@ PAPER_SSD_MS = 70.0  # 20 x 20 SSD localisation
 
 
 def _median_us(fn, repeats: int, warmup: int = 5) -> float:
-    for _ in range(warmup):
-        fn()
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return 1e6 * statistics.median(times)
+    return 1000 * _median_ms(fn, repeats, warmup)
 
 
 def _edge_windows(world: World, catalogue, cam_name: str, geometry: EdgeGeometry, n: int) -> list:

@@ -12,6 +12,7 @@ The twist is (v, omega) in world axes, v the velocity of ``origin`` (the tool po
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -49,17 +50,17 @@ class Rig:
         return m.cache[key]
 
 
-class Task:
+class Task(ABC):
     """Base of every encoding: ``error`` (pixels), ``jacobian`` (rows x 6) and a well-posedness check."""
 
     dof: int = 0
     invariant: bool = True  # projectively invariant: verifiable exactly by a weakly calibrated rig
 
-    def error(self, m: Measurement) -> np.ndarray:
-        raise NotImplementedError
+    @abstractmethod
+    def error(self, m: Measurement, rig: Rig | None = None) -> np.ndarray: ...
 
-    def jacobian(self, m: Measurement, rig: Rig, origin: np.ndarray) -> np.ndarray:
-        raise NotImplementedError
+    @abstractmethod
+    def jacobian(self, m: Measurement, rig: Rig, origin: np.ndarray) -> np.ndarray: ...
 
     def check(self, m: Measurement, rig: Rig) -> str | None:
         """A sentence saying why the task is ill posed with these features, or None."""

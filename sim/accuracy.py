@@ -22,6 +22,19 @@ EDGE_LABELS = ("drive.edge.", "oru.marking.")
 CORNER_LABELS = ("drive.corner.", "oru.corner.")
 
 
+def _views(world: World, renderer: Renderer):
+    """Every camera of every scenario: (scenario, camera name, true camera, image)."""
+    for scenario in SCENARIOS:
+        world.reset(scenario)
+        for cam_name in CAMERA_NAMES:
+            yield (
+                scenario,
+                cam_name,
+                mujoco_camera(world.model, world.data, cam_name),
+                renderer.render(world.data, cam_name),
+            )
+
+
 def line_error(state, p: np.ndarray, d: np.ndarray) -> tuple[float, float]:
     """Distance (px) of a tracked edge's point from the true image line, and the angle (degrees)."""
     l = line_through(p, d)
@@ -37,35 +50,31 @@ def rendered_edge_errors(
     """
     rng = np.random.default_rng(seed)
     rows = []
-    for scenario in SCENARIOS:
-        world.reset(scenario)
-        for cam_name in CAMERA_NAMES:
-            cam = mujoco_camera(world.model, world.data, cam_name)
-            img = renderer.render(world.data, cam_name)
-            for f in catalogue.of_kind("edge"):
-                if not f.label.startswith(EDGE_LABELS):
+    for scenario, cam_name, cam, img in _views(world, renderer):
+        for f in catalogue.of_kind("edge"):
+            if not f.label.startswith(EDGE_LABELS):
+                continue
+            P, _ = feature_world(world, f)
+            if np.any(cam.depth(P) <= 0):
+                continue
+            uv = cam.project(P)
+            length = np.linalg.norm(uv[1] - uv[0])
+            d = (uv[1] - uv[0]) / length
+            half = (geometry.length / 2 + 2) / length
+            for t in (0.3, 0.5, 0.7):
+                if t - half < 0.05 or t + half > 0.95:
                     continue
-                P, _ = feature_world(world, f)
-                if np.any(cam.depth(P) <= 0):
+                span = [P[0] + s * (P[1] - P[0]) for s in np.linspace(t - half, t + half, 7)]
+                if not all(visible_from(world, cam.c, X) for X in span):
                     continue
-                uv = cam.project(P)
-                length = np.linalg.norm(uv[1] - uv[0])
-                d = (uv[1] - uv[0]) / length
-                half = (geometry.length / 2 + 2) / length
-                for t in (0.3, 0.5, 0.7):
-                    if t - half < 0.05 or t + half > 0.95:
-                        continue
-                    span = [P[0] + s * (P[1] - P[0]) for s in np.linspace(t - half, t + half, 7)]
-                    if not all(visible_from(world, cam.c, X) for X in span):
-                        continue
-                    if not np.all(cam.in_image(cam.project(np.array([span[0], span[-1]])), 15)):
-                        continue
-                    p = cam.project(P[0] + t * (P[1] - P[0]))
-                    n = np.array([-d[1], d[0]])
-                    e = EdgeSegment(geometry)
-                    click = p + rng.choice([-3.0, 3.0]) * n
-                    v = e.initialise(img, click, np.arctan2(d[1], d[0]) + np.radians(rng.choice([-3.0, 3.0])))
-                    rows.append((scenario, cam_name, f.label, t, line_error(e.track(img), p, d) if v else v.reason))
+                if not np.all(cam.in_image(cam.project(np.array([span[0], span[-1]])), 15)):
+                    continue
+                p = cam.project(P[0] + t * (P[1] - P[0]))
+                n = np.array([-d[1], d[0]])
+                e = EdgeSegment(geometry)
+                click = p + rng.choice([-3.0, 3.0]) * n
+                v = e.initialise(img, click, np.arctan2(d[1], d[0]) + np.radians(rng.choice([-3.0, 3.0])))
+                rows.append((scenario, cam_name, f.label, t, line_error(e.track(img), p, d) if v else v.reason))
     return rows
 
 
@@ -75,25 +84,19 @@ def rendered_corner_errors(
     """Box corners clicked within 1.5 px: rows of scenario, camera, label, error px or the reject reason."""
     rng = np.random.default_rng(seed)
     rows = []
-    for scenario in SCENARIOS:
-        world.reset(scenario)
-        for cam_name in CAMERA_NAMES:
-            cam = mujoco_camera(world.model, world.data, cam_name)
-            img = renderer.render(world.data, cam_name)
-            for f in catalogue.of_kind("corner"):
-                if not f.label.startswith(CORNER_LABELS):
-                    continue
-                P, _ = feature_world(world, f)
-                if cam.depth(P[0]) <= 0 or not visible_from(world, cam.c, P[0]):
-                    continue
-                p = cam.project(P)[0]
-                if not cam.in_image(p[None], 30)[0]:
-                    continue
-                c = Corner()
-                v = c.initialise(img, p + rng.uniform(-1.5, 1.5, 2))
-                rows.append(
-                    (scenario, cam_name, f.label, float(np.linalg.norm(c.track(img).point - p)) if v else v.reason)
-                )
+    for scenario, cam_name, cam, img in _views(world, renderer):
+        for f in catalogue.of_kind("corner"):
+            if not f.label.startswith(CORNER_LABELS):
+                continue
+            P, _ = feature_world(world, f)
+            if cam.depth(P[0]) <= 0 or not visible_from(world, cam.c, P[0]):
+                continue
+            p = cam.project(P)[0]
+            if not cam.in_image(p[None], 30)[0]:
+                continue
+            c = Corner()
+            v = c.initialise(img, p + rng.uniform(-1.5, 1.5, 2))
+            rows.append((scenario, cam_name, f.label, float(np.linalg.norm(c.track(img).point - p)) if v else v.reason))
     return rows
 
 

@@ -160,12 +160,9 @@ class Executor:
         since = self._hidden.setdefault(key, self.site.time)
         if self.site.time - since > self.max_hidden_hand_s:
             return None
-        t = Target()
-        found = [d for d in t.detector.detect(image) if d.target_id == f.target_id]
-        if found and t.initialise(image, found[0].centre):
-            self._trackers[key] = t
-            self._hidden.pop(key, None)
-            return Value("point", np.array([*t.state.centre, 1.0]))
+        again = self._redetect(key, f, image)
+        if again is not None:
+            return Value("point", np.array([*again, 1.0]))
         local, enc_then, seen = self._on_hand[f.name]
         kin = self.site.believed.kinematics
         i = spec.rig.index(cam)
@@ -189,13 +186,20 @@ class Executor:
         since = self._hidden.setdefault(key, self.site.time)
         if self.site.time - since > self.max_hidden_s:
             return None
+        again = self._redetect(key, f, image)
+        if again is not None:
+            self._last[key] = again
+        return Value("point", np.array([*self._last[key], 1.0]))
+
+    def _redetect(self, key: tuple[str, str], f: TargetPoint, image: np.ndarray) -> np.ndarray | None:
+        """Search the whole image for a hidden target; on success it is tracked again from there."""
         t = Target()
         found = [d for d in t.detector.detect(image) if d.target_id == f.target_id]
-        if found and t.initialise(image, found[0].centre):
-            self._trackers[key] = t
-            self._hidden.pop(key, None)
-            self._last[key] = t.state.centre
-        return Value("point", np.array([*self._last[key], 1.0]))
+        if not (found and t.initialise(image, found[0].centre)):
+            return None
+        self._trackers[key] = t
+        self._hidden.pop(key, None)
+        return t.state.centre
 
     def _rig(self, spec: OperationSpec, encoders: dict[str, float]) -> Rig:
         b = self.site.believed
