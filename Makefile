@@ -6,11 +6,12 @@ STAMP := $(VENV)/.installed
 
 .PHONY: serve test sysdeps install bench cameras lint clean
 
-# Mesa's EGL and llvmpipe for offscreen rendering on a machine with no GPU or screen (Debian packages).
+# Mesa's EGL and llvmpipe for offscreen rendering on a machine with no GPU or screen, and Chromium for
+# the browser test (Debian packages).
 sysdeps:
-	@if ! ldconfig -p | grep -q libEGL_mesa; then \
-		if [ "$$(id -u)" = 0 ]; then apt-get update && apt-get install -y --no-install-recommends libegl1 libegl-mesa0 libgl1-mesa-dri libgles2 libglib2.0-0; \
-		else echo "install Mesa EGL: sudo apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri libgles2"; exit 1; fi; \
+	@if ! ldconfig -p | grep -q libEGL_mesa || ! command -v chromium >/dev/null; then \
+		if [ "$$(id -u)" = 0 ]; then apt-get update && apt-get install -y --no-install-recommends libegl1 libegl-mesa0 libgl1-mesa-dri libgles2 libglib2.0-0 chromium; \
+		else echo "install: sudo apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri libgles2 chromium"; exit 1; fi; \
 	fi
 
 $(STAMP): pyproject.toml
