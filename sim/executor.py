@@ -81,6 +81,10 @@ class Executor:
         self._on_hand: dict[str, tuple[np.ndarray, dict[str, float], tuple[np.ndarray, np.ndarray]]] = {}
         self.predicted = False
         self.operator_gain = 1.0  # 1/s
+        # The wrist reads the hand's weight (a few N) when free and up to about 15 N more while the
+        # hand accelerates; this much more, held for contact_cycles, is contact.
+        self.contact_limit_n = 20.0
+        self.contact_cycles = 5
 
     # -- measurement --------------------------------------------------------------------------------
     def _measure(
@@ -222,6 +226,8 @@ class Executor:
         result = OperationResult(spec.kind, "failed", warnings=spec.invariance_warnings())
         operator = None if spec.operator_twist is None else np.asarray(spec.operator_twist, float)
         sigma0 = None
+        force0 = np.asarray(self.site.sensors().wrist_force, float)
+        pushing = 0
         try:
             while True:
                 frames = self.site.capture(spec.rig)
@@ -251,6 +257,14 @@ class Executor:
                     result.reason = (
                         "stopped near a visual singularity: the task's weakest direction lost 90% of its "
                         "image gain on the way"
+                    )
+                    return result
+                push = float(np.linalg.norm(np.asarray(self.site.sensors().wrist_force, float) - force0))
+                pushing = pushing + 1 if push > self.contact_limit_n else 0
+                if pushing >= self.contact_cycles:
+                    result.reason = (
+                        f"stopped: the hand met an obstacle (the wrist force rose by {push:.0f} N); "
+                        "the straight path to the goal is blocked - start from elsewhere"
                     )
                     return result
                 result.cycles += 1

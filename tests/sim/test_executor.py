@@ -113,3 +113,12 @@ def test_a_task_on_a_midpoint_warns_that_it_is_not_projectively_invariant(ex, st
     ex.reset(start)
     r = Executor(ex.site(believed)).run(mid)
     assert any("Qm is a midpoint" in w for w in r.warnings)
+
+
+def test_a_blocked_path_stops_the_arm_on_the_wrist_force(ex):
+    # from this start the straight way to the insertion pose runs the fingers into the drive
+    q0, _, _ = ex.start_pose(np.random.default_rng(21))
+    ex.reset(q0)
+    r = Executor(ex.site(CalibrationError.sample(21).believed(ex.truth))).run(spec("insertion"))
+    assert r.status == "failed" and "met an obstacle" in r.reason and "wrist force" in r.reason
+    assert np.all(ex.world.arm_command == 0.0)
