@@ -137,3 +137,38 @@ def test_a_click_snaps_to_the_nearest_edge_in_any_direction(rng):
 def test_a_click_far_from_any_edge_gets_the_radius_in_its_reason():
     v = EdgeSegment().at_click(half_plane(np.array([80.0, 10.0]), 0.0), np.array([80.0, 60.0]))
     assert not v and "no edge with contrast above 12 grey levels within 12 px of the click" in v.reason
+
+
+def test_a_rendered_edge_is_held_while_the_camera_pans_and_lost_when_it_jumps(world, renderer, catalogue):
+    from sim.meters import feature_world
+    from sim.render import mujoco_camera
+
+    world.reset("floppy")
+    f = catalogue["drive.edge.side_front_right"]
+
+    def truth():
+        cam = mujoco_camera(world.model, world.data, "ext_left")
+        P, _ = feature_world(world, f)
+        uv = cam.project(P)
+        return uv[0] + 0.5 * (uv[1] - uv[0]), (uv[1] - uv[0]) / np.linalg.norm(uv[1] - uv[0])
+
+    p, d = truth()
+    e = EdgeSegment(EdgeGeometry(length=40))
+    assert e.initialise(renderer.render(world.data, "ext_left"), p, np.arctan2(d[1], d[0]))
+    moved = 0.0
+    for k in range(1, 5):
+        world.aim_head("left", np.radians(0.6 * k), 0.0)
+        world.step(150)
+        p1, d = truth()
+        moved = max(moved, abs((p1 - p) @ np.array([-d[1], d[0]])))
+        s = e.track(renderer.render(world.data, "ext_left"))
+        assert not s.lost, s.reason
+        assert line_error(s, p1, d)[0] < 0.1
+    assert moved > 10.0  # it moved across itself by more than the search range in all
+    world.aim_head("left", np.radians(6.0), 0.0)  # a jump of ~30 px in one frame
+    world.step(600)
+    s = e.track(renderer.render(world.data, "ext_left"))
+    p2, d = truth()
+    assert line_error(e.state, p2, d)[0] > 20.0  # it really jumped beyond the +-10 px search...
+    assert s.lost and "lost" in s.reason  # ...and the tracker says so instead of locking elsewhere
+    world.reset("floppy")
