@@ -183,9 +183,8 @@ class Executor:
         (the rigid scene's down-link) and the whole image is searched for it again each cycle; a
         manipulator's feature has no such stand-in, nor does one hidden longer than ``max_hidden_s``.
         """
-        robot_names = {spec.roles[r] for r in ROLES[spec.kind][0]}
         key = (f.name, cam)
-        if f.name in robot_names or key not in self._last:
+        if f.name in self._robot_names(spec) or key not in self._last:
             return None
         since = self._hidden.setdefault(key, self.site.time)
         if self.site.time - since > self.max_hidden_s:
