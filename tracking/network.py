@@ -181,3 +181,35 @@ class FeatureNetwork:
             n.value = n.compute(values)
             values[n.name] = n.value
         return values
+
+
+class RigidGroup:
+    """Points that move together in the image (a marker's corners, a plate's targets): the down-link.
+
+    Their positions at initialisation are the reference. Each frame, the members that tracked give a
+    least-squares affine map from the reference (a planar group's small motions between frames are
+    affine to first order); members that did not are predicted through it, so their trackers can be
+    re-seeded where the group says they are. Fewer than three seen members, or seen members in a
+    line, predict nothing.
+    """
+
+    def __init__(self, reference: dict[str, np.ndarray]) -> None:
+        if len(reference) < 3:
+            raise ValueError("a rigid group needs at least three members")
+        self.reference = {k: np.asarray(v, float) for k, v in reference.items()}
+
+    def predict(self, seen: dict[str, np.ndarray]) -> tuple[dict[str, np.ndarray], str]:
+        """Positions of every member, the unseen ones predicted; and a reason when it cannot."""
+        names = [k for k in seen if k in self.reference]
+        if len(names) < 3:
+            return {}, f"only {len(names)} members seen: at least three are needed to predict the rest"
+        X = np.array([[*self.reference[k], 1.0] for k in names])
+        Y = np.array([seen[k] for k in names])
+        if np.linalg.matrix_rank(X, tol=1e-6 * np.abs(X).max()) < 3:
+            return {}, "the members seen lie on one line: the group's motion across it is unknown"
+        A, *_ = np.linalg.lstsq(X, Y, rcond=None)
+        out = {k: np.asarray(seen[k], float) for k in names}
+        for k, ref in self.reference.items():
+            if k not in out:
+                out[k] = np.array([*ref, 1.0]) @ A
+        return out, ""

@@ -115,3 +115,23 @@ def test_network_builds_the_slot_line_from_tracked_edges():
     # edge windows: 0.05 degrees of edge angle is 0.2 px there
     assert np.allclose(values["V1"].uv, [40 + 30 / np.tan(0.15), 60.0], atol=0.5)
     assert abs(values["L"].h @ [200.0, 60.0, 1.0]) < 0.05
+
+
+def test_a_rigid_group_predicts_a_hidden_member_from_the_others(rng):
+    from tracking.network import RigidGroup
+
+    ref = {k: rng.uniform(100, 300, 2) for k in "abcde"}
+    g = RigidGroup(ref)
+    a, s, t = np.radians(7.0), 1.03, np.array([4.2, -3.1])
+    R = s * np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+    now = {k: R @ v + t for k, v in ref.items()}
+    seen = {k: v for k, v in now.items() if k != "c"}
+    pred, why = g.predict(seen)
+    assert not why and np.linalg.norm(pred["c"] - now["c"]) < 1e-9
+    _, why = g.predict({k: now[k] for k in "ab"})
+    assert "at least three" in why
+    line = RigidGroup(
+        {"a": np.array([0.0, 0.0]), "b": np.array([1.0, 1.0]), "c": np.array([2.0, 2.0]), "d": np.array([0.0, 5.0])}
+    )
+    _, why = line.predict({k: np.array([float(i), float(i)]) for i, k in enumerate("abc")})
+    assert "on one line" in why
