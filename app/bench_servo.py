@@ -18,17 +18,10 @@ import numpy as np
 
 from servo.control import PIRegulator
 from servo.tasks import Measurement, Rig, regulator_6dof
-from sim.camera import Intrinsics, PinholeCamera
+from sim.camera import Intrinsics, PinholeCamera, look_at
 from sim.experiment import Experiment, Trial
 
 KINDS = ("positioning", "alignment", "insertion")
-
-
-def _look_at(c: np.ndarray, target: np.ndarray) -> np.ndarray:
-    z = (target - c) / np.linalg.norm(target - c)
-    x = np.cross(z, [0.0, 0.0, 1.0])
-    x /= np.linalg.norm(x)
-    return np.column_stack([x, np.cross(z, x), z])
 
 
 def _measurement() -> tuple[Measurement, Rig, np.ndarray]:
@@ -36,7 +29,7 @@ def _measurement() -> tuple[Measurement, Rig, np.ndarray]:
     K = Intrinsics.from_fovy(50.0, 640, 480)
     aim = np.array([0.0, -0.1, 0.25])
     cams = tuple(
-        PinholeCamera(K, _look_at(c, aim), c) for c in (np.array([-0.2, -0.42, 0.5]), np.array([0.2, -0.42, 0.5]))
+        PinholeCamera(K, look_at(c, aim), c) for c in (np.array([-0.2, -0.42, 0.5]), np.array([0.2, -0.42, 0.5]))
     )
     rig = Rig(cams)
     m = Measurement()

@@ -42,6 +42,15 @@ def normalize_line(l: np.ndarray) -> np.ndarray:
     return l / n
 
 
+def look_at(centre: np.ndarray, target: np.ndarray, up: tuple[float, float, float] = (0.0, 0.0, 1.0)) -> np.ndarray:
+    """World-from-camera rotation (OpenCV axes) of a camera at ``centre`` looking at ``target``."""
+    z = np.asarray(target, float) - np.asarray(centre, float)
+    z /= np.linalg.norm(z)
+    x = np.cross(z, up)
+    x /= np.linalg.norm(x)
+    return np.column_stack([x, np.cross(z, x), z])
+
+
 @dataclass(frozen=True)
 class PinholeCamera:
     intrinsics: Intrinsics

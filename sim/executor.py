@@ -98,12 +98,8 @@ class Executor:
             for f in features:
                 key = (f.name, cam)
                 if isinstance(f, TargetPoint):
-                    if first:
-                        t = Target()
-                        found = [d for d in t.detector.detect(images[cam]) if d.target_id == f.target_id]
-                        if not found or not t.initialise(images[cam], found[0].centre):
-                            return f"{f.name} (target {f.target_id}) is not seen by {cam}"
-                        self._trackers[key] = t
+                    if first and self._redetect(key, f, images[cam]) is None:
+                        return f"{f.name} (target {f.target_id}) is not seen by {cam}"
                     s = self._trackers[key].track(images[cam])
                     if s.lost:
                         seen = self._scene_fallback(spec, f, cam, images[cam])

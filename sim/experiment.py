@@ -58,6 +58,16 @@ def _centre(world: World, catalogue: Catalogue, tid: int) -> np.ndarray:
     return feature_world(world, catalogue.target(tid))[0][0]
 
 
+def crossing(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray) -> np.ndarray:
+    """Where the lines AB and CD cross: the midpoint of their closest points (they may miss a little)."""
+    u, v = (B - A) / np.linalg.norm(B - A), (D - C) / np.linalg.norm(D - C)
+    w = A - C
+    b, d, e = u @ v, u @ w, v @ w
+    s = (b * e - d) / (1 - b * b)
+    t = (e - b * d) / (1 - b * b)
+    return (A + s * u + C + t * v) / 2
+
+
 def goal_lines(
     world: World, catalogue: Catalogue
 ) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray], np.ndarray]:
@@ -65,12 +75,7 @@ def goal_lines(
     A, B, C, D = (_centre(world, catalogue, i) for i in (13, 14, 15, 16))
     L = (A, (B - A) / np.linalg.norm(B - A))
     M = (C, (D - C) / np.linalg.norm(D - C))
-    # closest point of the two lines (they cross by construction)
-    w = L[0] - M[0]
-    a, b, c = L[1] @ L[1], L[1] @ M[1], M[1] @ M[1]
-    d, e = L[1] @ w, M[1] @ w
-    s = (b * e - c * d) / (a * c - b * b)
-    return L, M, L[0] + s * L[1]
+    return L, M, crossing(A, B, C, D)
 
 
 def true_errors(world: World, catalogue: Catalogue, kind: str) -> tuple[float, float]:
@@ -228,13 +233,7 @@ class Experiment:
             return float("nan")
         pts = {tid: triangulate(*cams, found[0][tid], found[1][tid]) for tid in needed}
         # Q from the triangulated fixture: where the believed lines AB and CD come closest
-        A, B, C, D = (pts[i] for i in (13, 14, 15, 16))
-        u, v = (B - A) / np.linalg.norm(B - A), (D - C) / np.linalg.norm(D - C)
-        w = A - C
-        a, b, c = u @ u, u @ v, v @ v
-        s = (b * (v @ w) - c * (u @ w)) / (a * c - b * b)
-        t = (a * (v @ w) - b * (u @ w)) / (a * c - b * b)
-        Q = (A + s * u + C + t * v) / 2
+        Q = crossing(*(pts[i] for i in (13, 14, 15, 16)))
         # P's place on the hand, as the believed model sees it at the start pose
         kin = believed.kinematics
         q_full = kin.q(enc)

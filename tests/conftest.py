@@ -1,3 +1,5 @@
+import socket
+
 import numpy as np
 import pytest
 
@@ -26,3 +28,11 @@ def renderer(world):
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)
+
+
+@pytest.fixture
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that nothing listens on."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]

@@ -1,7 +1,6 @@
 """The teleservo command: camera check images, bench JSON, and refusing bad arguments."""
 
 import json
-import socket
 import threading
 import time
 
@@ -67,14 +66,8 @@ def test_unknown_bench_section_is_refused(capsys):
     assert "invalid choice" in capsys.readouterr().err
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def test_workstation_jogs_joints_through_the_limited_velocity_path():
-    ws = Workstation("127.0.0.1", free_port(), "floppy")
+def test_workstation_jogs_joints_through_the_limited_velocity_path(free_port):
+    ws = Workstation("127.0.0.1", free_port, "floppy")
     thread = threading.Thread(target=ws.run, daemon=True)
     thread.start()
     try:

@@ -5,7 +5,6 @@ finding them in the rendered DOM proves the page connected to the server and bui
 """
 
 import shutil
-import socket
 import subprocess
 import threading
 import time
@@ -13,12 +12,6 @@ import time
 from app.serve import Workstation
 
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"  # installed by `make` (Debian package)
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 LABELS = ("teleservo", "Scenario", "Cameras", "Arm joints (deg)", "gripper opening (mm)", "Camera heads")
@@ -44,8 +37,8 @@ def dump_dom(url: str, profile) -> subprocess.CompletedProcess:
     )
 
 
-def test_the_page_loads_connects_and_shows_the_workcell_controls(tmp_path):
-    port = free_port()
+def test_the_page_loads_connects_and_shows_the_workcell_controls(tmp_path, free_port):
+    port = free_port
     ws = Workstation("127.0.0.1", port, "floppy")
     thread = threading.Thread(target=ws.run, daemon=True)
     thread.start()

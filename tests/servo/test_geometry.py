@@ -7,16 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from servo.geometry import E_matrix, dg_dP, g, h, point_velocity_map, triangulate, triangulate_line
-from sim.camera import Intrinsics, PinholeCamera
-
-
-def look_at(c, target, up=(0, 0, 1)):
-    z = np.asarray(target, float) - c
-    z /= np.linalg.norm(z)
-    x = np.cross(z, up)
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
-    return np.column_stack([x, y, z])
+from sim.camera import Intrinsics, PinholeCamera, look_at
 
 
 def make_rig():
