@@ -7,15 +7,17 @@ believed calibration; the remote site and the local predictive model run it unch
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from servo.control import Monitor, PIRegulator, twist_to_joints
 from servo.tasks import Measurement, PointToPoint, Rig, Task, alignment_4dof, regulator_6dof
-from sim.operation import ROLES, LineThrough, Meet, Midpoint, OperationSpec, TargetPoint
-from sim.site import SiteIO
+from sim.operation import ROLES, LineThrough, Meet, Midpoint, OperationSpec, PatternPoint, TargetPoint
+from sim.site import Frame, SiteIO
 from tracking.network import Value, finite, intersection, line_through, midpoint
+from tracking.ssd import SSDPattern
 from tracking.targets import Target
 
 TWIST_FRAME = "palm"  # the twist's reference point: the palm's origin
@@ -73,7 +75,7 @@ class Executor:
         lo = kin.model.lowerPositionLimit[kin.columns(self.joints)]
         hi = kin.model.upperPositionLimit[kin.columns(self.joints)]
         self._limits = (np.asarray(lo), np.asarray(hi))
-        self._trackers: dict[tuple[str, str], Target] = {}
+        self._trackers: dict[tuple[str, str], Target | SSDPattern] = {}
         self._last: dict[tuple[str, str], np.ndarray] = {}
         self._hidden: dict[tuple[str, str], float] = {}
         self.max_hidden_s = 3.0
@@ -85,6 +87,10 @@ class Executor:
         # hand accelerates; this much more, held for contact_cycles, is contact.
         self.contact_limit_n = 20.0
         self.contact_cycles = 5
+        self._spec: OperationSpec | None = None
+        self.operator_twist: np.ndarray | None = None  # shared control: set between cycles
+        self.record_joints = False
+        self.last_measurement: Measurement | None = None
 
     # -- measurement --------------------------------------------------------------------------------
     def _measure(
@@ -113,6 +119,11 @@ class Executor:
                         self._hidden.pop(key, None)
                         self._last[key] = s.centre
                         values[key] = Value("point", np.array([*s.centre, 1.0]))
+                elif isinstance(f, PatternPoint):
+                    s = self._trackers[key].track(images[cam])
+                    if s.lost:
+                        return f"{f.name}: {s.reason}"
+                    values[key] = Value("point", np.array([*s.centre, 1.0]))
                 elif isinstance(f, LineThrough):
                     values[key] = line_through(values[(f.a, cam)], values[(f.b, cam)])
                 elif isinstance(f, Meet):
@@ -135,7 +146,12 @@ class Executor:
         p0, R0 = kin.frame_pose(kin.q(enc), TWIST_FRAME)
         for f in features:
             seen = all((f.name, c) not in self._hidden for c in spec.rig)
-            if isinstance(f, TargetPoint) and f.name in self._robot_names(spec) and f.name in m.points and seen:
+            if (
+                isinstance(f, TargetPoint | PatternPoint)
+                and f.name in self._robot_names(spec)
+                and f.name in m.points
+                and seen
+            ):
                 X = rig.point(m, f.name)
                 self._on_hand[f.name] = (R0.T @ (X - p0), dict(enc), m.points[f.name])
         return m
@@ -205,86 +221,170 @@ class Executor:
         return Rig((b.camera(spec.rig[0], encoders), b.camera(spec.rig[1], encoders)), spec.rig)
 
     # -- the loop -------------------------------------------------------------------------------------
-    def run(self, spec: OperationSpec, record_joints: bool = False) -> OperationResult:
+    @property
+    def running(self) -> bool:
+        return self._spec is not None
+
+    @property
+    def progress(self) -> OperationResult | None:
+        """The running operation's result so far (cycles, error history), or None when idle."""
+        return self._result if self.running else None
+
+    @property
+    def limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """The arm's joint position limits (believed model), in the order of ``joints``."""
+        return self._limits
+
+    def begin(self, spec: OperationSpec, history: Sequence[Mapping[str, Frame]] = ()) -> OperationResult | None:
+        """Start ``spec``; returns its result at once when it is rejected before any motion.
+
+        ``history`` is the site's frames from the one the spec's features were picked on up to now.
+        Pattern points are found on that frame and followed forward through the rest (catch-up), so
+        whatever moved while the spec was in flight does not break their initialisation.
+        """
+        if self.running:
+            return OperationResult(spec.kind, "rejected", f"a {self._spec.kind} is still running: abort it first")
         problems = spec.problems()
         if problems:
             return OperationResult(spec.kind, "rejected", "; ".join(problems))
-        task = build_task(spec)
-        kin = self.site.believed.kinematics
-        monitor = Monitor(spec.tolerance_px, spec.settle_cycles, spec.timeout_s)
         self.regulator.reset()
         self._trackers.clear()
         self._last.clear()
         self._hidden.clear()
         self._on_hand.clear()
-        t0 = self.site.time
-        result = OperationResult(spec.kind, "failed", warnings=spec.invariance_warnings())
-        operator = None if spec.operator_twist is None else np.asarray(spec.operator_twist, float)
-        sigma0 = None
-        force0 = np.asarray(self.site.sensors().wrist_force, float)
-        pushing = 0
+        why = self._catch_up(spec, history)
+        if why:
+            return OperationResult(spec.kind, "rejected", why)
+        self._spec = spec
+        self._task = build_task(spec)
+        self._monitor = Monitor(spec.tolerance_px, spec.settle_cycles, spec.timeout_s)
+        self._t0 = self.site.time
+        self._result = OperationResult(spec.kind, "failed", warnings=spec.invariance_warnings())
+        self.operator_twist = None if spec.operator_twist is None else np.asarray(spec.operator_twist, float)
+        self._sigma0 = None
+        self._force0 = np.asarray(self.site.sensors().wrist_force, float)
+        self._pushing = 0
+        return None
+
+    def _catch_up(self, spec: OperationSpec, history: Sequence[Mapping[str, Frame]]) -> str:
+        patterns = [f for f in needed_features(spec) if isinstance(f, PatternPoint)]
+        if not patterns:
+            return ""
+        if not history or history[0][spec.rig[0]].index != spec.frame_id:
+            oldest = history[0][spec.rig[0]].index if history else None
+            held = f"the oldest held is {oldest}" if oldest is not None else "none are held"
+            return f"frame {spec.frame_id} the features were picked on is no longer held ({held}): pick them again"
+        for f in patterns:
+            for cam in spec.rig:
+                # two levels reach the few pixels a frame moves, and let a click sit 22 px from the border
+                p = SSDPattern(levels=2, name=f"{f.name} in {cam}")
+                ok = p.initialise(history[0][cam].image, np.asarray(f.click(cam), float))
+                if not ok:
+                    return f"on frame {spec.frame_id}: {ok.reason}"
+                self._trackers[(f.name, cam)] = p
+        for frames in history[1:]:
+            for f in patterns:
+                for cam in spec.rig:
+                    s = self._trackers[(f.name, cam)].track(frames[cam].image)
+                    if s.lost:
+                        return f"while catching up to the present (frame {frames[cam].index}): {s.reason}"
+        return ""
+
+    def abort(self, reason: str) -> OperationResult | None:
+        """Stop the running operation now (the arm is commanded to rest in this call)."""
+        if not self.running:
+            return None
+        self._result.status, self._result.reason = "aborted", reason
+        return self._end()
+
+    def _end(self) -> OperationResult:
+        self.site.stop()
+        r = self._result
+        r.sim_time_s = self.site.time - self._t0
+        self._spec = None
+        self.last_measurement = None
+        return r
+
+    def _stop(self, status: str, reason: str) -> OperationResult:
+        self._result.status, self._result.reason = status, reason
+        return self._end()
+
+    def cycle(self, frames: Mapping[str, Frame] | None = None) -> OperationResult | None:
+        """One control cycle on ``frames`` (captured now when not given); the result once it ended.
+
+        The caller lets ``dt`` pass between cycles, with the command of this one applied.
+        """
+        spec, task, result = self._spec, self._task, self._result
+        kin = self.site.believed.kinematics
+        frames = frames if frames is not None else self.site.capture(spec.rig)
+        enc = self.site.encoders()
+        rig = self._rig(spec, enc)
+        self.predicted = False
+        first = result.cycles == 0
+        m = self._measure(spec, {c: frames[c].image for c in spec.rig}, first, enc, rig)
+        if isinstance(m, str):
+            return self._stop("rejected" if first else "failed", m)
+        self.last_measurement = m
+        if first:
+            why = task.check(m, rig)
+            if why:
+                return self._stop("rejected", why)
+        e = task.error(m, rig)
+        J = task.jacobian(m, rig, kin.point(kin.q(enc), TWIST_FRAME))
+        sigma = np.linalg.svd(J, compute_uv=False)
+        if self._sigma0 is None:
+            self._sigma0 = sigma[-1]
+            if self._sigma0 < 1e-6 * sigma[0]:
+                return self._stop(
+                    "rejected", "the features constrain fewer directions than the task needs (J is singular)"
+                )
+        elif sigma[-1] < 0.1 * self._sigma0:
+            return self._stop(
+                "failed",
+                "stopped near a visual singularity: the task's weakest direction lost 90% of its image gain on the way",
+            )
+        push = float(np.linalg.norm(np.asarray(self.site.sensors().wrist_force, float) - self._force0))
+        self._pushing = self._pushing + 1 if push > self.contact_limit_n else 0
+        if self._pushing >= self.contact_cycles:
+            return self._stop(
+                "failed",
+                f"stopped: the hand met an obstacle (the wrist force rose by {push:.0f} N); "
+                "the straight path to the goal is blocked - start from elsewhere",
+            )
+        result.cycles += 1
+        result.final_image_error_px = float(np.max(np.abs(e)))
+        result.error_history.append(result.final_image_error_px)
+        # a cycle on predicted features never counts towards convergence
+        status = self._monitor.update(e, self.site.time - self._t0, measured=not self.predicted)
+        if status is not None:
+            return self._stop("converged", "") if status == "converged" else self._stop("failed", status)
+        operator = self.operator_twist
+        if spec.operator_toward is not None:
+            # what an operator does with the free DOF: push P towards the point they chose
+            # (estimated like everything else, from the images and the believed rig)
+            gap = rig.point(m, spec.operator_toward) - rig.point(m, spec.roles["P"])
+            operator = np.r_[self.operator_gain * gap, np.zeros(3)]
+        twist = self.regulator(e, J, self.dt, operator)
+        q = kin.q(enc)
+        q_arm = np.array([enc[j] for j in self.joints])
+        J_arm = kin.jacobian(q, TWIST_FRAME, self.joints)
+        qdot, _held = twist_to_joints(J_arm, twist, q_arm, *self._limits)
+        self.site.command_joint_velocity(qdot)
+        if self.record_joints:
+            result.joint_history.append(q_arm.tolist())
+        return None
+
+    def run(self, spec: OperationSpec, record_joints: bool = False) -> OperationResult:
+        """Run ``spec`` to its end on this site, letting the site's time pass between cycles."""
+        self.record_joints = record_joints
         try:
-            while True:
-                frames = self.site.capture(spec.rig)
-                enc = self.site.encoders()
-                rig = self._rig(spec, enc)
-                self.predicted = False
-                m = self._measure(spec, {c: f.image for c, f in frames.items()}, result.cycles == 0, enc, rig)
-                if isinstance(m, str):
-                    result.status = "rejected" if result.cycles == 0 else "failed"
-                    result.reason = m
-                    return result
-                if result.cycles == 0:
-                    why = task.check(m, rig)
-                    if why:
-                        result.status, result.reason = "rejected", why
-                        return result
-                e = task.error(m, rig)
-                J = task.jacobian(m, rig, kin.point(kin.q(enc), TWIST_FRAME))
-                sigma = np.linalg.svd(J, compute_uv=False)
-                if sigma0 is None:
-                    sigma0 = sigma[-1]
-                    if sigma0 < 1e-6 * sigma[0]:
-                        result.status = "rejected"
-                        result.reason = "the features constrain fewer directions than the task needs (J is singular)"
-                        return result
-                elif sigma[-1] < 0.1 * sigma0:
-                    result.reason = (
-                        "stopped near a visual singularity: the task's weakest direction lost 90% of its "
-                        "image gain on the way"
-                    )
-                    return result
-                push = float(np.linalg.norm(np.asarray(self.site.sensors().wrist_force, float) - force0))
-                pushing = pushing + 1 if push > self.contact_limit_n else 0
-                if pushing >= self.contact_cycles:
-                    result.reason = (
-                        f"stopped: the hand met an obstacle (the wrist force rose by {push:.0f} N); "
-                        "the straight path to the goal is blocked - start from elsewhere"
-                    )
-                    return result
-                result.cycles += 1
-                result.final_image_error_px = float(np.max(np.abs(e)))
-                result.error_history.append(result.final_image_error_px)
-                # a cycle on predicted features never counts towards convergence
-                status = monitor.update(e, self.site.time - t0, measured=not self.predicted)
-                if status is not None:
-                    result.status = "converged" if status == "converged" else "failed"
-                    result.reason = "" if status == "converged" else status
-                    return result
-                if spec.operator_toward is not None:
-                    # what an operator does with the free DOF: push P towards the point they chose
-                    # (estimated like everything else, from the images and the believed rig)
-                    gap = rig.point(m, spec.operator_toward) - rig.point(m, spec.roles["P"])
-                    operator = np.r_[self.operator_gain * gap, np.zeros(3)]
-                twist = self.regulator(e, J, self.dt, operator)
-                q = kin.q(enc)
-                q_arm = np.array([enc[j] for j in self.joints])
-                J_arm = kin.jacobian(q, TWIST_FRAME, self.joints)
-                qdot, _held = twist_to_joints(J_arm, twist, q_arm, *self._limits)
-                self.site.command_joint_velocity(qdot)
-                if record_joints:
-                    result.joint_history.append(q_arm.tolist())
-                self.site.advance(self.dt)
+            done = self.begin(spec)
+            while done is None:
+                done = self.cycle()
+                if done is None:
+                    self.site.advance(self.dt)
+            return done
         finally:
-            self.site.stop()
-            result.sim_time_s = self.site.time - t0
+            self.record_joints = False
+            if self.running:  # an exception mid-cycle: never leave the arm moving
+                self.abort("stopped by an error in the executor")

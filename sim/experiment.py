@@ -204,7 +204,14 @@ class Experiment:
             if q is None:
                 continue
             self.reset(q)
-            if self.all_seen():
+            if not self.all_seen():
+                continue
+            # the heads settle under gravity by a few hundredths of a pixel: a target that this
+            # loses was on the edge of being hidden, and an operator would not pick it
+            self.world.step(round(0.5 / self.world.timestep))
+            seen = self.all_seen()
+            self.reset(q)
+            if seen:
                 return q, 1000 * float(np.linalg.norm(d)), float(np.degrees(np.linalg.norm(a)))
         raise RuntimeError("no start pose with every target in view")
 

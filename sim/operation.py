@@ -1,15 +1,17 @@
 """The operation spec: what crosses the link when the operator dispatches a servo operation.
 
-Data only. Features are named; a feature is a target's centre (tracked in both images), or an
-image construction on named features: the line through two points, the point where two lines meet.
+Data only. Features are named; a feature is a target's centre (found by its identity in both
+images), a pattern point (a textured spot the operator clicked in each image, on the frame the spec
+names), or an image construction on named features: the line through two points, the point where two
+lines meet, a midpoint.
 The spec names which features are the manipulator's and which are the goal's; the roles decide the
 task encoding (paper section 2.1.1).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Literal
+from dataclasses import asdict, dataclass, field, fields
+from typing import Any, Literal
 
 OperationKind = Literal["positioning", "alignment", "insertion"]
 
@@ -25,6 +27,24 @@ ROLES: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
 class TargetPoint:
     name: str
     target_id: int
+
+
+@dataclass(frozen=True)
+class PatternPoint:
+    """A textured spot clicked at (u, v) in each camera of the rig, on the spec's frame.
+
+    It has no identity to search for, so the remote must find it on that very frame and follow it
+    forward to the present (catch-up) before it can servo on it.
+    """
+
+    name: str
+    at: tuple[tuple[str, float, float], ...]  # (camera, u, v)
+
+    def click(self, camera: str) -> tuple[float, float] | None:
+        for c, u, v in self.at:
+            if c == camera:
+                return (u, v)
+        return None
 
 
 @dataclass(frozen=True)
@@ -52,8 +72,9 @@ class Midpoint:
     b: str
 
 
-Feature = TargetPoint | LineThrough | Meet | Midpoint
-PROJECTIVE = (TargetPoint, LineThrough, Meet)  # constructions a projective change of view preserves
+Feature = TargetPoint | PatternPoint | LineThrough | Meet | Midpoint
+PROJECTIVE = (TargetPoint, PatternPoint, LineThrough, Meet)  # what a projective change of view preserves
+_FEATURE_TYPES = {c.__name__: c for c in (TargetPoint, PatternPoint, LineThrough, Meet, Midpoint)}
 
 
 @dataclass(frozen=True)
@@ -86,6 +107,13 @@ class OperationSpec:
                 out.append(f"a {self.kind} needs a feature for {role}")
             elif self.roles[role] not in names:
                 out.append(f"{role} names {self.roles[role]!r}, which is not among the features")
+        for f in self.features:
+            if isinstance(f, PatternPoint):
+                missing = [c for c in self.rig if f.click(c) is None]
+                if missing:
+                    out.append(f"{f.name} has no click in {', '.join(missing)}")
+                if self.frame_id is None:
+                    out.append(f"{f.name} was clicked on an image, but the spec names no frame it was picked on")
         if self.operator_toward is not None and self.operator_toward not in names:
             out.append(f"operator_toward names {self.operator_toward!r}, which is not among the features")
         defined: set[str] = set()
@@ -105,3 +133,37 @@ class OperationSpec:
             for f in self.features
             if not isinstance(f, PROJECTIVE)
         ]
+
+    # -- the wire form ------------------------------------------------------------------------------
+    def to_message(self) -> dict[str, Any]:
+        d = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "features"}
+        d["rig"] = list(self.rig)
+        d["features"] = [{"type": type(f).__name__, **asdict(f)} for f in self.features]
+        return d
+
+    @classmethod
+    def from_message(cls, d: dict[str, Any]) -> OperationSpec:
+        """The spec a message describes; ValueError with the reason when it describes none."""
+        if not isinstance(d, dict):
+            raise ValueError("an operation spec must be a table of fields")
+        known = {f.name for f in fields(cls)}
+        unknown = set(d) - known
+        if unknown:
+            raise ValueError(f"unknown fields in the operation spec: {', '.join(sorted(unknown))}")
+        try:
+            feats = []
+            for e in d.get("features", ()):
+                e = dict(e)
+                kind = _FEATURE_TYPES.get(e.pop("type", None))
+                if kind is None:
+                    raise ValueError(f"unknown feature type in {e}; known: {', '.join(_FEATURE_TYPES)}")
+                if kind is PatternPoint:
+                    e["at"] = tuple((str(c), float(u), float(v)) for c, u, v in e.get("at", ()))
+                feats.append(kind(**e))
+            kw = {k: v for k, v in d.items() if k != "features"}
+            kw["rig"] = tuple(kw.get("rig", ("ext_left", "ext_right")))
+            if kw.get("operator_twist") is not None:
+                kw["operator_twist"] = tuple(float(x) for x in kw["operator_twist"])
+            return cls(features=tuple(feats), **kw)
+        except TypeError as e:
+            raise ValueError(f"malformed operation spec: {e}") from None

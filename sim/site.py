@@ -13,7 +13,7 @@ import numpy as np
 
 from sim.calibration import Calibration
 from sim.render import CAMERA_NAMES, Renderer
-from sim.world import ARM_JOINTS, CommandReport, LimitEvent, Sensors, World
+from sim.world import ARM_JOINTS, HEADS, CommandReport, LimitEvent, Sensors, World
 
 
 @dataclass(frozen=True)
@@ -39,6 +39,11 @@ class SiteIO:
     def arm_joints(self) -> tuple[str, ...]:
         """The arm's joints, in the order joint-velocity commands take them."""
         return ARM_JOINTS
+
+    @property
+    def heads(self) -> tuple[str, ...]:
+        """The pan-tilt camera heads ``aim_head`` takes."""
+        return tuple(HEADS)
 
     @property
     def time(self) -> float:

@@ -28,6 +28,7 @@ MAY_TOUCH_TRUTH = {
     "sim/render.py",
     "sim/mj.py",
     "sim/site.py",
+    "sim/linked.py",
     "sim/assets.py",
     "sim/kinematics.py",
     "sim/calibration.py",

@@ -1,0 +1,164 @@
+"""The ground station's end of the link: commands out, telemetry in, and what the link is doing.
+
+Everything it knows of the remote is what arrived: the latest telemetry and images (each a downlink
+delay old), operation results, the remote's notes. It keeps the remote alive with heartbeats and
+measures the link: the downlink delay of each message, the uplink delay the remote reports, the round
+trip of acknowledged commands, and the age of the freshest telemetry.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import cv2
+import numpy as np
+
+from sim.link.log import Record, SessionLog
+from sim.link.protocol import Endpoint, Message
+from sim.operation import OperationSpec
+
+
+@dataclass
+class RemoteImage:
+    camera: str
+    frame: int  # the remote's frame id: what a spec picked on this image names
+    sim_time_s: float
+    arrived: float
+    jpeg: bytes
+
+    def decode(self) -> np.ndarray:
+        img = cv2.imdecode(np.frombuffer(self.jpeg, np.uint8), cv2.IMREAD_COLOR)
+        return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+
+
+@dataclass
+class Dispatched:
+    op: int
+    spec: OperationSpec
+    sent: float
+    started: float | None = None  # when the remote's "started" arrived
+    result: dict[str, Any] | None = None
+    result_arrived: float | None = None
+
+
+@dataclass
+class LinkState:
+    up: bool
+    downlink_delay_s: float | None
+    uplink_delay_s: float | None
+    round_trip_s: float | None
+    telemetry_age_s: float | None
+    unacknowledged: int
+
+    def describe(self) -> str:
+        def s(x: float | None) -> str:
+            return "-" if x is None else f"{x:.2f} s"
+
+        return (
+            f"link {'up' if self.up else 'DOWN'} · downlink {s(self.downlink_delay_s)} · "
+            f"uplink {s(self.uplink_delay_s)} · round trip {s(self.round_trip_s)} · "
+            f"telemetry age {s(self.telemetry_age_s)} · {self.unacknowledged} command(s) unacknowledged"
+        )
+
+
+@dataclass
+class GroundLink:
+    endpoint: Endpoint
+    heartbeat_s: float = 1.0
+    silence_s: float = 5.0
+    log: SessionLog | None = None
+    telemetry: dict[str, Any] | None = None
+    telemetry_sent: float | None = None
+    images: dict[str, RemoteImage] = field(default_factory=dict)
+    operations: dict[int, Dispatched] = field(default_factory=dict)
+    notes: list[tuple[float, str]] = field(default_factory=list)
+    uplink_delay_s: float | None = None
+
+    def __post_init__(self) -> None:
+        self._next_op = 1
+        self._next_heartbeat = 0.0
+
+    @property
+    def clock(self):
+        return self.endpoint.clock
+
+    # -- commands -------------------------------------------------------------------------------------
+    def _send(self, kind: str, body: dict[str, Any] | None = None, reliable: bool = True) -> None:
+        self.endpoint.send(kind, body, reliable)
+        if self.log is not None and kind != "heartbeat":
+            now = self.clock.now()
+            self.log.write(Record(now, "up", kind, now, body or {}))
+
+    def dispatch(self, spec: OperationSpec) -> int:
+        op = self._next_op
+        self._next_op += 1
+        self.operations[op] = Dispatched(op, spec, self.clock.now())
+        self._send("dispatch", {"op": op, "spec": spec.to_message()})
+        return op
+
+    def abort(self) -> None:
+        self._send("abort")
+
+    def estop(self) -> None:
+        self._send("estop")
+
+    def reset(self) -> None:
+        self._send("reset")
+
+    def velocity(self, twist: np.ndarray, duration_s: float = 0.5) -> None:
+        self._send("velocity", {"twist": np.asarray(twist, float).tolist(), "duration_s": float(duration_s)})
+
+    def aim(self, head: str, pan_rad: float, tilt_rad: float) -> None:
+        self._send("aim", {"head": head, "pan": float(pan_rad), "tilt": float(tilt_rad)})
+
+    def gripper(self, opening_m: float) -> None:
+        self._send("gripper", {"opening_m": float(opening_m)})
+
+    # -- what arrives ---------------------------------------------------------------------------------
+    def poll(self) -> list[Message]:
+        now = self.clock.now()
+        if now >= self._next_heartbeat:
+            self._next_heartbeat = now + self.heartbeat_s
+            self._send("heartbeat", reliable=False)
+        got = self.endpoint.poll()
+        for m in got:
+            self._take(m)
+            if self.log is not None:
+                self.log.write(Record(m.received, "down", m.kind, m.time, m.body))
+        return got
+
+    def _take(self, m: Message) -> None:
+        b = m.body
+        if m.kind == "telemetry":
+            self.telemetry, self.telemetry_sent = b, m.time
+        elif m.kind == "image":
+            self.images[b["camera"]] = RemoteImage(b["camera"], b["frame"], b["sim_time_s"], m.received, b["jpeg"])
+        elif m.kind == "heartbeat":
+            self.uplink_delay_s = b.get("uplink_delay_s")
+        elif m.kind == "started" and b["op"] in self.operations:
+            self.operations[b["op"]].started = m.received
+        elif m.kind == "result" and b["op"] in self.operations:
+            d = self.operations[b["op"]]
+            d.result, d.result_arrived = b, m.received
+        elif m.kind == "note":
+            self.notes.append((m.received, b["text"]))
+
+    def result(self, op: int) -> dict[str, Any] | None:
+        return self.operations[op].result
+
+    def state(self) -> LinkState:
+        now = self.clock.now()
+        heard = self.endpoint.last_heard
+        down, up = self.endpoint.stats.last_delay_s, self.uplink_delay_s
+        rtt = self.endpoint.stats.rtt_s
+        if rtt is None and down is not None and up is not None:
+            rtt = down + up
+        return LinkState(
+            up=heard is not None and now - heard <= self.silence_s,
+            downlink_delay_s=down,
+            uplink_delay_s=up,
+            round_trip_s=rtt,
+            telemetry_age_s=None if self.telemetry_sent is None else now - self.telemetry_sent,
+            unacknowledged=self.endpoint.unacknowledged,
+        )

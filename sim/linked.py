@@ -1,0 +1,73 @@
+"""Both sites and the link between them in one program, on one simulated clock (headless runs).
+
+Each step is one remote control cycle: the remote ticks (its world advances by one cycle), the link's
+clock advances by the same amount, the ground station reads what has arrived and sends heartbeats,
+and the local predictive model, when there is one, runs its own cycle. Nothing passes between the two
+sites but bytes on the link.
+"""
+
+from __future__ import annotations
+
+import secrets
+from collections.abc import Callable
+from pathlib import Path
+
+from sim.calibration import Calibration
+from sim.link.channel import LinkSettings
+from sim.link.clock import SimClock
+from sim.link.ground import GroundLink
+from sim.link.log import SessionLog
+from sim.link.protocol import Endpoint
+from sim.link.transport import in_process
+from sim.remote import RemoteConfig, RemoteSite
+from sim.render import Renderer
+from sim.site import SiteIO
+from sim.world import World
+
+
+class LinkedSites:
+    def __init__(
+        self,
+        world: World,
+        believed: Calibration,
+        link: LinkSettings,
+        config: RemoteConfig | None = None,
+        seed: int = 0,
+        renderer: Renderer | None = None,
+        log_path: str | Path | None = None,
+        local=None,
+    ) -> None:
+        self.clock = SimClock()
+        self.settings = link
+        key = secrets.token_bytes(32)  # in-process: both ends are built here, so is their key
+        g, r = in_process(link, self.clock, seed)
+        self.ground = GroundLink(Endpoint(key, self.clock, g))
+        if log_path is not None:
+            self.ground.log = SessionLog(log_path, {"link": link.summary()})
+        site = SiteIO(world, renderer or Renderer(world.model), believed)
+        self.remote = RemoteSite(site, Endpoint(key, self.clock, r), config)
+        self.local = local
+        self.dt = self.remote.dt
+
+    def step(self) -> None:
+        self.remote.tick()
+        self.clock.advance(self.dt)
+        self.ground.poll()
+        if self.local is not None:
+            self.local.step(self.ground)
+
+    def run_until(self, done: Callable[[], bool], timeout_s: float) -> bool:
+        """Step until ``done()`` holds or ``timeout_s`` of link time has passed; whether it held."""
+        end = self.clock.now() + timeout_s
+        while self.clock.now() < end:
+            self.step()
+            if done():
+                return True
+        return False
+
+    def run_for(self, seconds: float) -> None:
+        self.run_until(lambda: False, seconds)
+
+    def close(self) -> None:
+        if self.ground.log is not None:
+            self.ground.log.close()

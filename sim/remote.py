@@ -1,0 +1,295 @@
+"""The remote site: the true world, its cameras, and the on-board controller, behind the link.
+
+It gets only what crosses the link: operation specs, aborts, the e-stop and its reset, operator
+velocities, camera and gripper commands. A dispatched operation runs to its end here, its loop closed
+at camera rate with no delay. Every cycle the site renders its cameras into a ring buffer longer than
+the round trip, so a spec picked on an old frame is initialised on that frame and caught up.
+
+Safety: the e-stop latches (motion is commanded to rest in the cycle that receives it, and nothing
+moves until an explicit reset); a ground station silent for ``silence_timeout_s`` stops all motion
+and says so; every refused command is answered with the reason.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import cv2
+import numpy as np
+
+from servo.control import twist_to_joints
+from sim.executor import TWIST_FRAME, Executor, OperationResult
+from sim.link.protocol import Endpoint, Message
+from sim.operation import OperationSpec
+from sim.site import Frame, SiteIO
+
+
+@dataclass(frozen=True)
+class RemoteConfig:
+    rate_hz: float = 25.0  # control cycles, and stereo frames into the ring buffer
+    buffer_s: float = 16.0  # the ring buffer: longer than the longest round trip we fly with
+    cameras: tuple[str, ...] = ("ext_left", "ext_right")
+    telemetry_hz: float = 5.0
+    image_hz: float = 2.0  # telemetry images per camera per second, at most
+    jpeg_quality: int = 75
+    image_budget_bytes_per_s: float = 200_000.0  # the downlink share that images may use
+    heartbeat_s: float = 1.0
+    silence_timeout_s: float = 5.0
+    max_jog_speed: float = 0.05  # m/s and rad/s: operator velocities beyond this are clipped
+
+    def summary(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class _Jog:
+    twist: np.ndarray
+    until: float
+
+
+def _jpeg(image: np.ndarray, quality: int) -> bytes:
+    ok, buf = cv2.imencode(".jpg", cv2.cvtColor(image, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, quality])
+    if not ok:
+        raise RuntimeError("JPEG encoding failed")
+    return buf.tobytes()
+
+
+class RemoteSite:
+    """Call :meth:`tick` once per control cycle; it lets one cycle of the world's time pass."""
+
+    def __init__(self, site: SiteIO, endpoint: Endpoint, config: RemoteConfig | None = None) -> None:
+        self.config = config or RemoteConfig()
+        self.site = site
+        self.executor = Executor(self.site, self.config.rate_hz)
+        self.link = endpoint
+        self.clock = endpoint.clock
+        self.dt = 1.0 / self.config.rate_hz
+        self.ring: deque[dict[str, Frame]] = deque(maxlen=max(1, round(self.config.buffer_s * self.config.rate_hz)))
+        self.estop = False
+        self.silent = False
+        self.operation_id: int | None = None
+        self.results: dict[int, OperationResult] = {}
+        self.notes: list[str] = []  # what the site said to the ground, in order
+        self._jog: _Jog | None = None
+        self._next_telemetry = self._next_heartbeat = self._next_image = 0.0
+        self._image_tokens = self.config.image_budget_bytes_per_s  # a one-second burst
+        self._last_tick = self.clock.now()
+        self.images_sent = 0
+        self.image_bytes_sent = 0
+        self.cycles = 0
+        self.arrivals: dict[int, float] = {}  # operation id -> when its dispatch arrived
+        self.stopped_at: dict[str, float] = {}  # estop / silence -> when motion was commanded to rest
+
+    # -- one control cycle ----------------------------------------------------------------------------
+    def tick(self) -> None:
+        now = self.clock.now()
+        for m in self.link.poll():
+            self._handle(m, now)
+        self._watch_silence(now)
+        frames = self.site.capture(self.config.cameras)
+        self.ring.append(frames)
+        if self.estop or self.silent:
+            self.site.stop()
+        elif self.executor.running:
+            if self._jog is not None and now > self._jog.until:
+                self._jog = None
+            self.executor.operator_twist = None if self._jog is None else self._jog.twist
+            done = self.executor.cycle(frames)
+            if done is not None:
+                self._finished(done)
+        else:
+            self._apply_jog(now)
+        self._telemetry(now, frames)
+        self.site.advance(self.dt)
+        self.cycles += 1
+
+    def _finished(self, result: OperationResult) -> None:
+        op = self.operation_id
+        self.operation_id = None
+        self.results[op] = result
+        self.link.send("result", {"op": op, **_result_body(result), "joints": self.site.encoders()})
+
+    def _say(self, text: str) -> None:
+        self.notes.append(text)
+        self.link.send("note", {"text": text, "sim_time_s": self.site.time})
+
+    # -- commands -------------------------------------------------------------------------------------
+    def _handle(self, m: Message, now: float) -> None:
+        b = m.body
+        try:
+            if m.kind == "dispatch":
+                self._dispatch(int(b["op"]), b["spec"], now)
+            elif m.kind == "abort":
+                self._jog = None
+                if self.executor.running:
+                    self._finished(self.executor.abort("aborted by the operator"))
+            elif m.kind == "estop":
+                self._estop(now)
+            elif m.kind == "reset":
+                if self.estop:
+                    self.estop = False
+                    self._say("e-stop reset: the arm may move again")
+            elif m.kind == "velocity":
+                self._velocity(b, now)
+            elif m.kind == "aim":
+                self._aim(b)
+            elif m.kind == "gripper":
+                if self.estop:
+                    self._say("gripper command refused: the e-stop is latched")
+                else:
+                    self.site.set_gripper(float(b["opening_m"]))
+        except (KeyError, TypeError, ValueError) as e:
+            self._say(f"{m.kind} command refused: malformed ({e})")
+
+    def _dispatch(self, op: int, spec_msg: dict, now: float) -> None:
+        self.arrivals[op] = now
+        try:
+            spec = OperationSpec.from_message(spec_msg)
+        except ValueError as e:
+            return self._refuse(op, "?", str(e))
+        if self.estop:
+            return self._refuse(op, spec.kind, "the e-stop is latched: reset it before dispatching")
+        if self.silent:
+            return self._refuse(op, spec.kind, "the link was lost: motion stays stopped until it is back")
+        history: list[dict[str, Frame]] = []
+        if spec.frame_id is not None:
+            history = [f for f in self.ring if next(iter(f.values())).index >= spec.frame_id]
+        self._jog = None
+        rejected = self.executor.begin(spec, history)
+        if rejected is not None:
+            self.results[op] = rejected
+            self.link.send("result", {"op": op, **_result_body(rejected), "joints": self.site.encoders()})
+            return None
+        self.operation_id = op
+        self.link.send("started", {"op": op, "sim_time_s": self.site.time, "caught_up_frames": len(history)})
+        return None
+
+    def _refuse(self, op: int, kind: str, reason: str) -> None:
+        r = OperationResult(kind, "rejected", reason)
+        self.results[op] = r
+        self.link.send("result", {"op": op, **_result_body(r), "joints": self.site.encoders()})
+
+    def _estop(self, now: float) -> None:
+        self.estop = True
+        self._jog = None
+        self.site.stop()
+        self.stopped_at["estop"] = now
+        if self.executor.running:
+            self._finished(self.executor.abort("emergency stop"))
+        self._say("E-STOP latched: motion stopped; send a reset to move again")
+
+    def _velocity(self, b: dict, now: float) -> None:
+        if self.estop or self.silent:
+            return self._say("operator velocity ignored: motion is stopped (e-stop or lost link)")
+        twist = np.asarray(b["twist"], float).reshape(6)
+        if not np.all(np.isfinite(twist)):
+            raise ValueError("the twist is not finite")
+        lim = self.config.max_jog_speed
+        twist = np.clip(twist, -lim, lim)
+        self._jog = _Jog(twist, now + min(float(b.get("duration_s", 0.5)), 2.0))
+        return None
+
+    def _apply_jog(self, now: float) -> None:
+        if self._jog is None or now > self._jog.until:
+            if self._jog is not None:
+                self.site.stop()
+            self._jog = None
+            return
+        kin = self.site.believed.kinematics
+        enc = self.site.encoders()
+        q_arm = np.array([enc[j] for j in self.site.arm_joints])
+        J = kin.jacobian(kin.q(enc), TWIST_FRAME, self.site.arm_joints)
+        qdot, _ = twist_to_joints(J, self._jog.twist, q_arm, *self.executor.limits)
+        self.site.command_joint_velocity(qdot)
+
+    def _aim(self, b: dict) -> None:
+        head = str(b["head"])
+        if head not in self.site.heads:
+            raise ValueError(f"no camera head {head!r}; heads: {', '.join(self.site.heads)}")
+        if self.executor.running:
+            return self._say("camera head command refused: the heads hold still while an operation servoes")
+        if self.estop:
+            return self._say("camera head command refused: the e-stop is latched")
+        self.site.aim_head(head, float(b["pan"]), float(b["tilt"]))
+        return None
+
+    # -- safety on silence ------------------------------------------------------------------------------
+    def _watch_silence(self, now: float) -> None:
+        heard = self.link.last_heard
+        quiet = now - (heard if heard is not None else self._started_at)
+        if quiet > self.config.silence_timeout_s and not self.silent:
+            self.silent = True
+            self._jog = None
+            self.site.stop()
+            self.stopped_at["silence"] = now
+            if self.executor.running:
+                self._finished(self.executor.abort(f"the ground station was silent for {quiet:.1f} s: motion stopped"))
+            self._say(f"link lost: nothing heard for {quiet:.1f} s; motion stopped")
+        elif heard is not None and now - heard <= self.config.silence_timeout_s and self.silent:
+            self.silent = False
+            self._say("link back: commands are accepted again")
+
+    @property
+    def _started_at(self) -> float:
+        return self.link.session[0]
+
+    # -- telemetry ---------------------------------------------------------------------------------------
+    def _telemetry(self, now: float, frames: dict[str, Frame]) -> None:
+        c = self.config
+        if now >= self._next_heartbeat:
+            self._next_heartbeat = now + c.heartbeat_s
+            up = self.link.stats.last_delay_s
+            self.link.send("heartbeat", {"uplink_delay_s": up, "estop": self.estop}, reliable=False)
+        self._image_tokens = min(
+            c.image_budget_bytes_per_s, self._image_tokens + (now - self._last_tick) * c.image_budget_bytes_per_s
+        )
+        self._last_tick = now
+        if now >= self._next_telemetry:
+            self._next_telemetry = now + 1.0 / c.telemetry_hz
+            self.link.send("telemetry", self.state(), reliable=False)
+        if now >= self._next_image and self._image_tokens > 0:
+            self._next_image = now + 1.0 / c.image_hz
+            for cam, f in frames.items():
+                data = _jpeg(f.image, c.jpeg_quality)
+                self._image_tokens -= len(data)
+                self.images_sent += 1
+                self.image_bytes_sent += len(data)
+                self.link.send(
+                    "image", {"camera": cam, "frame": f.index, "sim_time_s": f.time, "jpeg": data}, reliable=False
+                )
+
+    def state(self) -> dict[str, Any]:
+        """What the ground may know of the site now: encoders, sensors, the operation and its features."""
+        s = self.site.sensors()
+        ex = self.executor
+        tracked = {}
+        if ex.running and ex.last_measurement is not None:
+            tracked = {n: [p[:2].tolist() for p in pair] for n, pair in ex.last_measurement.points.items()}
+        return {
+            "sim_time_s": self.site.time,
+            "joints": self.site.encoders(),
+            "wrist_force": np.asarray(s.wrist_force, float).tolist(),
+            "ranges": dict(s.ranges),
+            "estop": self.estop,
+            "silent": self.silent,
+            "operation": self.operation_id,
+            "cycles": ex.progress.cycles if ex.running else 0,
+            "image_error_px": ex.progress.error_history[-20:] if ex.running else [],
+            "tracked": tracked,
+            "frame": next(iter(self.ring[-1].values())).index if self.ring else None,
+        }
+
+
+def _result_body(r: OperationResult) -> dict[str, Any]:
+    return {
+        "kind": r.kind,
+        "status": r.status,
+        "reason": r.reason,
+        "cycles": r.cycles,
+        "sim_time_s": r.sim_time_s,
+        "final_image_error_px": r.final_image_error_px,
+        "error_history": r.error_history,
+        "warnings": r.warnings,
+    }

@@ -1,0 +1,191 @@
+"""The remote site behind a delayed link: autonomous completion, e-stop, silence, catch-up.
+
+The true world is rendered and tracked on the remote; the ground station only sends specs and
+commands and reads what arrives. Errors are measured in the true world.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from sim.calibration import CalibrationError
+from sim.experiment import Experiment, spec, true_errors
+from sim.link.channel import DirectionSettings, LinkSettings
+from sim.linked import LinkedSites
+from sim.operation import LineThrough, Meet, PatternPoint, TargetPoint
+from sim.remote import RemoteConfig
+from tracking.targets import TargetDetector
+
+
+@pytest.fixture(scope="module")
+def ex():
+    e = Experiment()
+    yield e
+    e.close()
+
+
+@pytest.fixture(scope="module")
+def start(ex):
+    return ex.start_pose(np.random.default_rng(0))[0]
+
+
+@pytest.fixture(scope="module")
+def believed(ex):
+    return CalibrationError.sample(0).believed(ex.truth)
+
+
+def linked(ex, believed, start, link: LinkSettings, **kw) -> LinkedSites:
+    ex.reset(start)
+    return LinkedSites(ex.world, believed, link, renderer=ex.renderer, **kw)
+
+
+JITTERY = LinkSettings(DirectionSettings(2.5, jitter_s=1.5), DirectionSettings(2.5, jitter_s=1.5))  # 5-8 s
+
+
+@pytest.mark.parametrize(
+    "link",
+    [LinkSettings.symmetric(0.0), LinkSettings.symmetric(1.28), LinkSettings.symmetric(3.5), JITTERY],
+    ids=["0s", "2.56s", "7s", "jittery-5-8s"],
+)
+def test_the_remote_completes_a_positioning_on_its_own_behind_the_delay(ex, believed, start, link):
+    ls = linked(ex, believed, start, link)
+    op = ls.ground.dispatch(spec("positioning"))
+    assert ls.run_until(lambda: ls.ground.result(op) is not None, 60.0)
+    r, d = ls.ground.result(op), ls.ground.operations[op]
+    assert r["status"] == "converged", r["reason"]
+    mm, _ = true_errors(ex.world, ex.catalogue, "positioning")
+    assert mm < 0.35
+    # the delays were real: it started an uplink delay after dispatch, and its end reached the ground
+    # a round trip plus the servo's own time after the operator sent it
+    up_min, down_min = link.uplink.delay_s, link.downlink.delay_s
+    assert d.started - d.sent >= up_min + down_min - 1e-9
+    assert d.result_arrived - d.sent >= up_min + down_min + r["sim_time_s"] - 0.05
+    assert (
+        d.result_arrived - d.sent
+        <= link.uplink.delay_s
+        + link.uplink.jitter_s
+        + r["sim_time_s"]
+        + (link.downlink.delay_s + link.downlink.jitter_s)
+        + 2 * ls.dt
+    )
+    state = ls.ground.state()
+    assert state.up and state.telemetry_age_s < link.downlink.delay_s + link.downlink.jitter_s + 0.5
+
+
+def _moving(ls: LinkedSites, cycles: int) -> None:
+    assert ls.run_until(lambda: ls.remote.executor.running and ls.remote.executor.progress.cycles >= cycles, 20.0)
+
+
+def test_an_estop_stops_the_arm_within_one_cycle_and_stays_latched_until_reset(ex, believed, start):
+    ls = linked(ex, believed, start, LinkSettings.symmetric(1.0))
+    op = ls.ground.dispatch(spec("positioning"))
+    _moving(ls, 15)
+    speed = np.linalg.norm(ex.world.arm_qdot)
+    assert speed > 0.02  # it really was moving
+    ls.ground.estop()
+    assert ls.run_until(lambda: ls.remote.estop, 5.0)
+    # the tick that received it commanded rest and let one cycle pass: the arm is at rest
+    assert np.all(ex.world.arm_command == 0.0)
+    assert np.linalg.norm(ex.world.arm_qdot) < 0.02 * speed
+    ls.run_until(lambda: ls.ground.result(op) is not None, 5.0)
+    assert ls.ground.result(op)["status"] == "aborted" and ls.ground.result(op)["reason"] == "emergency stop"
+    q_stopped = ex.world.arm_q.copy()
+    op2 = ls.ground.dispatch(spec("positioning"))
+    ls.ground.velocity(np.r_[0.05, 0, 0, 0, 0, 0], 1.0)
+    assert ls.run_until(lambda: ls.ground.result(op2) is not None, 5.0)
+    assert ls.ground.result(op2)["status"] == "rejected" and "e-stop is latched" in ls.ground.result(op2)["reason"]
+    ls.run_for(1.5)
+    assert np.abs(ex.world.arm_q - q_stopped).max() < 1e-3  # nothing moved it while latched
+    ls.ground.reset()
+    assert ls.run_until(lambda: not ls.remote.estop, 5.0)
+    op3 = ls.ground.dispatch(spec("positioning"))
+    assert ls.run_until(lambda: ls.ground.operations[op3].started is not None, 5.0)
+    assert any("E-STOP latched" in t for _, t in ls.ground.notes)
+
+
+def test_a_silent_ground_station_stops_the_arm_within_the_timeout_and_one_cycle(ex, believed, start):
+    ls = linked(ex, believed, start, LinkSettings.symmetric(1.0))
+    op = ls.ground.dispatch(spec("positioning"))
+    _moving(ls, 10)
+    remote = ls.remote
+    while not remote.silent:  # the ground station falls silent: nothing more leaves it
+        remote.tick()
+        ls.clock.advance(ls.dt)
+        assert ls.clock.now() < 30.0
+    heard = remote.link.last_heard
+    assert remote.stopped_at["silence"] - heard <= remote.config.silence_timeout_s + ls.dt + 1e-9
+    assert np.linalg.norm(ex.world.arm_qdot) < 1e-3
+    assert remote.results[op].status == "aborted" and "silent" in remote.results[op].reason
+    # when it speaks again, the remote says so and the arm may be commanded again
+    assert ls.run_until(lambda: not remote.silent, 5.0)
+    assert any("link lost" in t for t in remote.notes) and any("link back" in t for t in remote.notes)
+
+
+FIXTURE = ("target_13", "target_14", "target_15", "target_16")
+
+
+def test_features_picked_on_an_old_frame_are_caught_up_while_the_fixture_moves(ex, believed, start):
+    """The operator clicks the fixture's targets on a delayed image; while the spec flies up, the
+    fixture slides 35 mm. The remote finds the clicks on the frame they were made on and tracks them
+    to the present, so P goes where the fixture is now."""
+    ls = linked(ex, believed, start, LinkSettings.symmetric(2.0))
+    moved = np.array([-0.035, 0.0, 0.0])  # 35 mm sideways, in its own plane
+    body = [ex.world.model.body(n).id for n in FIXTURE]
+    original = ex.world.model.body_pos[body].copy()
+    try:
+        assert ls.run_until(lambda: {"ext_left", "ext_right"} <= set(ls.ground.images), 5.0)
+        ims = ls.ground.images
+        assert ims["ext_left"].frame == ims["ext_right"].frame
+        frame = ims["ext_left"].frame
+        det = TargetDetector()
+        clicks = {}
+        for cam in ("ext_left", "ext_right"):
+            found = {d.target_id: d.centre for d in det.detect(ims[cam].decode())}
+            clicks[cam] = {tid: found[tid] for tid in (13, 14, 15, 16)}
+        pattern = {
+            n: PatternPoint(n, tuple((c, *map(float, clicks[c][tid])) for c in clicks))
+            for n, tid in zip("ABCD", (13, 14, 15, 16), strict=True)
+        }
+        s = spec("positioning")
+        feats = (TargetPoint("P", 10), *pattern.values(), LineThrough("L", "A", "B"), LineThrough("M", "C", "D"))
+        s = replace(s, features=(*feats, Meet("Q", "L", "M")), frame_id=frame)
+        op = ls.ground.dispatch(s)
+        # the fixture slides while the spec is in flight (2 s up) and stops before it arrives
+        n = round(1.5 / ls.dt)
+        for _ in range(n):
+            ex.world.model.body_pos[body] += moved / n
+            ls.step()
+        assert ls.run_until(lambda: ls.ground.result(op) is not None, 40.0)
+        r = ls.ground.result(op)
+        assert r["status"] == "converged", r["reason"]
+        # far enough that a pattern initialised at the click on the present frame would miss it
+        now = ls.remote.ring[-1]["ext_left"].image
+        now_at = {d.target_id: d.centre for d in det.detect(now)}
+        assert min(np.linalg.norm(now_at[t] - clicks["ext_left"][t]) for t in (13, 14, 15, 16)) > 20.0
+        mm, _ = true_errors(ex.world, ex.catalogue, "positioning")  # against the fixture where it is now
+        assert mm < 0.35
+    finally:
+        ex.world.model.body_pos[body] = original
+
+
+def test_a_spec_picked_on_a_frame_no_longer_held_is_rejected_with_the_reason(ex, believed, start):
+    ls = linked(ex, believed, start, LinkSettings.symmetric(1.5), config=RemoteConfig(buffer_s=1.0))
+    assert ls.run_until(lambda: "ext_left" in ls.ground.images, 5.0)
+    frame = ls.ground.images["ext_left"].frame
+    s = replace(spec("positioning"), frame_id=frame)
+    s = replace(
+        s,
+        features=(
+            *s.features[:3],
+            PatternPoint("A", (("ext_left", 300.0, 200.0), ("ext_right", 300.0, 200.0))),
+            *s.features[4:],
+        ),
+    )
+    op = ls.ground.dispatch(s)
+    assert ls.run_until(lambda: ls.ground.result(op) is not None, 10.0)
+    r = ls.ground.result(op)
+    assert r["status"] == "rejected"
+    assert f"frame {frame} the features were picked on is no longer held" in r["reason"]
