@@ -22,6 +22,16 @@ def main(argv: list[str] | None = None) -> int:
     c.add_argument("--scenario", choices=tuple(SCENARIOS), default="floppy")
     c.add_argument("--believed-seed", type=int, default=None, help="also draw a believed calibration (default errors)")
 
+    r = sub.add_parser("remote", help="run the remote site in its own process, listening for a ground station")
+    r.add_argument("--listen", required=True, help="ZeroMQ address, e.g. tcp://127.0.0.1:5555")
+    r.add_argument("--key-file", type=Path, default=None, help="shared link key (default: $TELESERVO_LINK_KEY)")
+    r.add_argument("--scene", choices=("fixture", *SCENARIOS), default="fixture")
+    r.add_argument("--seed", type=int, default=0, help="start pose and believed-calibration seed")
+    r.add_argument("--uplink-delay", type=float, default=0.0, help="seconds added to every command's flight")
+    r.add_argument("--uplink-jitter", type=float, default=0.0)
+    r.add_argument("--uplink-loss", type=float, default=0.0)
+    r.add_argument("--rate", type=float, default=25.0, help="control cycles and stereo frames per second")
+
     from app.bench import SECTIONS
 
     b = sub.add_parser("bench", help="benchmarks against the paper's figures and peers")
@@ -34,6 +44,24 @@ def main(argv: list[str] | None = None) -> int:
         from app.serve import serve
 
         serve(args.host, args.port, args.scenario)
+    elif args.command == "remote":
+        from sim.link.channel import DirectionSettings
+        from sim.remote import RemoteConfig
+        from sim.remote_process import RemoteSetup, serve_remote
+
+        try:
+            uplink = DirectionSettings(args.uplink_delay, args.uplink_jitter, args.uplink_loss)
+            setup = RemoteSetup(
+                args.listen,
+                args.scene,
+                args.seed,
+                uplink=uplink,
+                key_file=args.key_file,
+                config=RemoteConfig(rate_hz=args.rate),
+            )
+            serve_remote(setup)
+        except ValueError as e:
+            p.error(str(e))
     elif args.command == "cameras":
         from app.camera_check import write_camera_check
 

@@ -12,6 +12,8 @@ and says so; every refused command is answered with the reason.
 
 from __future__ import annotations
 
+import threading
+import time
 from collections import deque
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -81,6 +83,8 @@ class RemoteSite:
         self.cycles = 0
         self.arrivals: dict[int, float] = {}  # operation id -> when its dispatch arrived
         self.stopped_at: dict[str, float] = {}  # estop / silence -> when motion was commanded to rest
+        self.realtime_factor: float | None = None  # site time per wall second, when run in real time
+        self.loop_hz: float | None = None
 
     # -- one control cycle ----------------------------------------------------------------------------
     def tick(self) -> None:
@@ -279,6 +283,9 @@ class RemoteSite:
             "image_error_px": ex.progress.error_history[-20:] if ex.running else [],
             "tracked": tracked,
             "frame": next(iter(self.ring[-1].values())).index if self.ring else None,
+            "realtime_factor": self.realtime_factor,
+            "loop_hz": self.loop_hz,
+            "link_rejections": len(self.link.events),
         }
 
 
@@ -293,3 +300,27 @@ def _result_body(r: OperationResult) -> dict[str, Any]:
         "error_history": r.error_history,
         "warnings": r.warnings,
     }
+
+
+def run_realtime(remote: RemoteSite, stop: threading.Event, window: int = 50) -> None:
+    """Tick at the control rate on the wall clock until ``stop`` is set.
+
+    A tick that overruns its period is not made up in a burst: the site's time then runs slower
+    than the wall clock, and ``realtime_factor`` (site seconds per wall second over the last
+    ``window`` ticks) says by how much.
+    """
+    marks: deque[tuple[float, float]] = deque(maxlen=window)
+    next_t = time.monotonic()
+    while not stop.is_set():
+        remote.tick()
+        now = time.monotonic()
+        marks.append((now, remote.site.time))
+        if len(marks) > 1:
+            (w0, s0), (w1, s1) = marks[0], marks[-1]
+            remote.realtime_factor = (s1 - s0) / (w1 - w0)
+            remote.loop_hz = (len(marks) - 1) / (w1 - w0)
+        next_t += remote.dt
+        if next_t > now:
+            time.sleep(next_t - now)
+        else:
+            next_t = now

@@ -49,9 +49,11 @@ class ZmqCarrier:
         self.socket.setsockopt(zmq.LINGER, 0)
         self.socket.setsockopt(zmq.SNDHWM, 1000)
         if bind:
-            self.socket.bind(address)
+            self.socket.bind(address)  # "tcp://host:*" picks a free port: see ``address``
+            self.address = self.socket.getsockopt_string(zmq.LAST_ENDPOINT)
         else:
             self.socket.connect(address)
+            self.address = address
         self.line = DelayLine(incoming, clock, seed)
 
     def send(self, wire: bytes) -> None:

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
 from sim.link.channel import DirectionSettings, LinkSettings
 from sim.link.clock import SimClock
 from sim.link.protocol import Endpoint, load_key
-from sim.link.transport import in_process
+from sim.link.transport import ZmqCarrier, in_process
 
 KEY = b"a shared key of the test, 32 b.."
 
@@ -35,9 +37,41 @@ class Tap:
         return out
 
 
+_SOCKETS: list[ZmqCarrier] = []
+
+
+@pytest.fixture(params=["in-process", "socket"], autouse=True)
+def transport(request):
+    """Every test here runs on both carriers: the protocol cannot tell them apart."""
+    global TRANSPORT
+    TRANSPORT = request.param
+    yield request.param
+    while _SOCKETS:
+        _SOCKETS.pop().close()
+
+
+def _connected(g: ZmqCarrier, r: ZmqCarrier) -> None:
+    """Wait until the TCP connection stands (a bound socket with no peer yet has nowhere to send)."""
+    deadline = time.monotonic() + 5.0
+    while time.monotonic() < deadline:
+        r.socket.send(b"")
+        if g.socket.poll(20):
+            break
+    else:
+        raise RuntimeError("the test sockets did not connect")
+    while g.socket.poll(50):
+        g.socket.recv()
+
+
 def pair(settings: LinkSettings, seed: int = 0, key_remote: bytes = KEY):
     clock = SimClock()
-    g, r = in_process(settings, clock, seed)
+    if TRANSPORT == "in-process":
+        g, r = in_process(settings, clock, seed)
+    else:
+        g = ZmqCarrier("tcp://127.0.0.1:*", True, settings.downlink, clock, seed)
+        r = ZmqCarrier(g.address, False, settings.uplink, clock, seed + 1)
+        _SOCKETS.extend((g, r))
+        _connected(g, r)
     ground = Endpoint(KEY, clock, Tap(g))
     clock.advance(0.001)
     remote = Endpoint(key_remote, clock, Tap(r))
@@ -47,6 +81,8 @@ def pair(settings: LinkSettings, seed: int = 0, key_remote: bytes = KEY):
 def run(clock: SimClock, ground: Endpoint, remote: Endpoint, seconds: float, dt: float = 0.05):
     got_remote, got_ground = [], []
     for _ in range(round(seconds / dt)):
+        if TRANSPORT == "socket":
+            time.sleep(0.001)  # the bytes cross a real socket: give them the moment that takes
         clock.advance(dt)
         got_remote += remote.poll()
         got_ground += ground.poll()
@@ -61,6 +97,8 @@ def test_every_command_arrives_exactly_once_and_in_order_through_loss_duplicatio
     for i in range(200):
         sent.append(ground.send("velocity", {"i": i}))
         for _ in range(int(rng.integers(0, 3))):
+            if TRANSPORT == "socket":
+                time.sleep(0.001)
             clock.advance(0.05)
             got += remote.poll()
             ground.poll()
@@ -72,7 +110,7 @@ def test_every_command_arrives_exactly_once_and_in_order_through_loss_duplicatio
     assert ground.unacknowledged == 0
     assert [m.body["i"] for m in got] == list(range(200))
     assert [m.seq for m in got] == sent
-    line = ground.carrier.inner.out
+    line = ground.carrier.inner.out if TRANSPORT == "in-process" else remote.carrier.inner.line
     assert line.lost > 20 and line.duplicated > 20  # the link really was that bad
     assert any(e.kind == "duplicate" for e in remote.events)  # duplicates seen and refused
     assert ground.stats.retransmissions > 0

@@ -29,6 +29,7 @@ MAY_TOUCH_TRUTH = {
     "sim/mj.py",
     "sim/site.py",
     "sim/linked.py",
+    "sim/remote_process.py",
     "sim/assets.py",
     "sim/kinematics.py",
     "sim/calibration.py",

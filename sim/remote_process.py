@@ -1,0 +1,70 @@
+"""The remote site as its own process: `teleservo remote --listen ADDR`.
+
+Builds the true world (a scenario, or the fixture experiment's start pose for a seed), the believed
+calibration the on-board controller was given before launch (sampled from the same seed the ground
+station uses), and a socket end of the link; then runs the site in real time until interrupted.
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from sim.calibration import CalibrationError, CalibrationErrorMagnitudes, true_calibration
+from sim.link.channel import DirectionSettings
+from sim.link.clock import WallClock
+from sim.link.protocol import Endpoint, load_key
+from sim.link.transport import ZmqCarrier
+from sim.remote import RemoteConfig, RemoteSite, run_realtime
+from sim.render import Renderer
+from sim.site import SiteIO
+from sim.world import World
+
+SCENES = ("fixture", "home", "floppy", "oru")
+
+
+@dataclass(frozen=True)
+class RemoteSetup:
+    listen: str
+    scene: str = "fixture"
+    seed: int = 0
+    calibration_scale: float = 1.0
+    uplink: DirectionSettings = field(default_factory=lambda: DirectionSettings(delay_s=0.0))
+    config: RemoteConfig = field(default_factory=RemoteConfig)
+    key_file: Path | None = None
+
+
+def build_world(scene: str, seed: int) -> tuple[World, Renderer]:
+    if scene == "fixture":
+        from sim.experiment import Experiment
+
+        ex = Experiment()
+        ex.start_pose(np.random.default_rng(seed))  # leaves the world at that start pose
+        return ex.world, ex.renderer
+    world = World()
+    world.reset(scene, seed=seed)
+    return world, Renderer(world.model)
+
+
+def serve_remote(setup: RemoteSetup, stop: threading.Event | None = None) -> None:
+    key = load_key(setup.key_file)
+    world, renderer = build_world(setup.scene, setup.seed)
+    mags = CalibrationErrorMagnitudes().scaled(setup.calibration_scale)
+    believed = CalibrationError.sample(setup.seed, mags).believed(true_calibration(world.model))
+    clock = WallClock()
+    carrier = ZmqCarrier(setup.listen, True, setup.uplink, clock, setup.seed)
+    remote = RemoteSite(SiteIO(world, renderer, believed), Endpoint(key, clock, carrier), setup.config)
+    stop = stop or threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    print(f"teleservo remote site on {carrier.address} (scene {setup.scene}, seed {setup.seed})", flush=True)
+    try:
+        run_realtime(remote, stop)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        remote.site.stop()
+        carrier.close()
