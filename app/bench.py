@@ -73,11 +73,18 @@ def _servo(seeds: int = 10) -> tuple[dict, list[tuple[str, str, str]]]:
     return bench_servo(seeds=seeds, plot_path=Path(SERVO_PLOT), log=lambda _line: None)
 
 
+def _link() -> tuple[dict, list[tuple[str, str, str]]]:
+    from app.bench_link import bench_link
+
+    return bench_link()
+
+
 SERVO_PLOT = "bench_servo.png"
 SECTIONS: dict[str, Callable[..., tuple[dict, list[tuple[str, str, str]]]]] = {
     "sim": bench_sim,
     "tracking": _tracking,
     "servo": _servo,
+    "link": _link,
 }
 
 

@@ -32,6 +32,11 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--uplink-loss", type=float, default=0.0)
     r.add_argument("--rate", type=float, default=25.0, help="control cycles and stereo frames per second")
 
+    rp = sub.add_parser("replay", help="print what the operator saw during a logged session, and when")
+    rp.add_argument("log", type=Path)
+    rp.add_argument("--images", type=Path, default=None, help="also write each image as it arrived")
+    rp.add_argument("--telemetry", action="store_true", help="list every telemetry message too")
+
     from app.bench import SECTIONS
 
     b = sub.add_parser("bench", help="benchmarks against the paper's figures and peers")
@@ -62,6 +67,14 @@ def main(argv: list[str] | None = None) -> int:
             serve_remote(setup)
         except ValueError as e:
             p.error(str(e))
+    elif args.command == "replay":
+        from app.replay import replay
+
+        try:
+            replay(args.log, args.images, args.telemetry)
+        except (OSError, ValueError) as e:
+            print(f"teleservo replay: {e}")
+            return 2
     elif args.command == "cameras":
         from app.camera_check import write_camera_check
 

@@ -197,14 +197,14 @@ class Experiment:
     def start_pose(self, rng: np.random.Generator) -> tuple[np.ndarray, float, float]:
         """Arm joints 10-20 cm and 10-20 degrees from the goal, every target in view of both cameras."""
         pos_g, R_g = self.goal
-        for _ in range(200):
+        for _ in range(1000):
             d = random_unit(rng, 3) * rng.uniform(0.10, 0.20)
             a = random_unit(rng, 3) * np.radians(rng.uniform(10, 20))
             q = solve_ik(self.true_kin, self.q_goal, "palm", pos_g + d, pin.exp3(a) @ R_g)
             if q is None:
                 continue
             self.reset(q)
-            if not self.all_seen():
+            if self.world.arm_contacts() or not self.all_seen():
                 continue
             # the heads settle under gravity by a few hundredths of a pixel: a target that this
             # loses was on the edge of being hidden, and an operator would not pick it

@@ -86,9 +86,10 @@ class Kinematics:
         return self.model.existFrame(name)
 
     # --- functions over model and data -----------------------------------------------------------
-    def frame_pose(self, q: np.ndarray, frame: str) -> tuple[np.ndarray, np.ndarray]:
-        """World position and rotation of a frame (body, site or camera)."""
-        fid = self.model.getFrameId(frame)
+    def frame_pose(self, q: np.ndarray, frame: str, body: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """World position and rotation of a frame (body, site or camera); ``body`` picks the body
+        where a joint has the same name."""
+        fid = self.model.getFrameId(frame, pin.FrameType.BODY) if body else self.model.getFrameId(frame)
         pin.forwardKinematics(self.model, self.data, q)
         M = pin.updateFramePlacement(self.model, self.data, fid)
         return M.translation.copy(), M.rotation.copy()

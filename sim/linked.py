@@ -56,6 +56,12 @@ class LinkedSites:
         if self.local is not None:
             self.local.step(self.ground)
 
+    def dispatch(self, spec) -> int:
+        """Send ``spec`` to the remote and start predicting it on the local model at once."""
+        if self.local is not None:
+            self.local.dispatch(spec)
+        return self.ground.dispatch(spec)
+
     def run_until(self, done: Callable[[], bool], timeout_s: float) -> bool:
         """Step until ``done()`` holds or ``timeout_s`` of link time has passed; whether it held."""
         end = self.clock.now() + timeout_s

@@ -43,7 +43,13 @@ class Renderer:
     pinhole model puts them (the k-pixel block of pixel i is centred on k*i + (k-1)/2).
     """
 
-    def __init__(self, model: mujoco.MjModel, size: tuple[int, int] = DEFAULT_SIZE, supersample: int = 1) -> None:
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        size: tuple[int, int] = DEFAULT_SIZE,
+        supersample: int = 1,
+        principal_shift: dict[str, tuple[float, float]] | None = None,
+    ) -> None:
         width, height = size
         vis = model.vis.global_
         k = int(supersample)
@@ -55,6 +61,11 @@ class Renderer:
             )
         self.size = size
         self.supersample = k
+        # MuJoCo puts the principal point at the image centre; a camera whose principal point sits
+        # elsewhere is the centred image translated by the difference (the pinhole is u = f x/z + c).
+        self.principal_shift = {
+            c: np.array([[1.0, 0.0, dx], [0.0, 1.0, dy]]) for c, (dx, dy) in (principal_shift or {}).items()
+        }
         self._renderer = mujoco.Renderer(model, height=height * k, width=width * k)
         # Sensor and contact decorations are for people, not for the cameras the trackers look through.
         self._option = mujoco.MjvOption()
@@ -71,9 +82,12 @@ class Renderer:
     def render(self, data: mujoco.MjData, camera: str) -> np.ndarray:
         self._renderer.update_scene(data, camera=camera, scene_option=self._option)
         img = self._renderer.render()
-        if self.supersample == 1:
-            return img
-        return cv2.resize(img, self.size, interpolation=cv2.INTER_AREA)
+        if self.supersample != 1:
+            img = cv2.resize(img, self.size, interpolation=cv2.INTER_AREA)
+        shift = self.principal_shift.get(camera)
+        if shift is not None:
+            img = cv2.warpAffine(img, shift, self.size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        return img
 
     def render_many(self, data: mujoco.MjData, cameras: tuple[str, ...] = CAMERA_NAMES) -> dict[str, np.ndarray]:
         return {c: self.render(data, c) for c in cameras}

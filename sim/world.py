@@ -312,6 +312,28 @@ class World:
             ranges={r: float(d.sensor(r).data[0]) for r in RANGEFINDERS},
         )
 
+    def arm_contacts(self) -> list[tuple[str, str]]:
+        """Geom pairs in contact where one belongs to the arm (its base and everything it carries)
+        and the other does not, as the state stands now."""
+        m, d = self.model, self.data
+        mujoco.mj_forward(m, d)
+        base = m.body("base").id
+
+        def on_arm(b: int) -> bool:
+            if self.disk_holder == "gripper" and b == m.body("disk").id:
+                return True
+            while b > 0:
+                if b == base:
+                    return True
+                b = m.body_parentid[b]
+            return False
+
+        out = []
+        for c in d.contact[: d.ncon]:
+            if on_arm(m.geom_bodyid[c.geom1]) != on_arm(m.geom_bodyid[c.geom2]):
+                out.append((m.geom(c.geom1).name, m.geom(c.geom2).name))
+        return out
+
     def body_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         """World position and rotation matrix of a body frame."""
         b = self.data.body(name)

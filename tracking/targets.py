@@ -15,6 +15,7 @@ import cv2
 import numpy as np
 
 from tracking.feature import Verdict
+from tracking.network import cross3
 
 _DICTIONARY = cv2.aruco.DICT_4X4_50
 _CELLS = 6  # marker side in cells: 4 data + 2 border
@@ -29,11 +30,11 @@ class TargetDetection:
 
 
 def _line_through(p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    return np.cross([p[0], p[1], 1.0], [q[0], q[1], 1.0])
+    return cross3((p[0], p[1], 1.0), (q[0], q[1], 1.0))
 
 
 def _meet(l1: np.ndarray, l2: np.ndarray) -> np.ndarray | None:
-    x = np.cross(l1, l2)
+    x = cross3(l1, l2)
     if abs(x[2]) < 1e-12 * np.linalg.norm(x):
         return None  # parallel: no finite meeting point
     return x[:2] / x[2]
@@ -97,34 +98,34 @@ class TargetDetector:
         half = max(1.0, 0.45 * side_px / _CELLS)
         offsets = np.arange(-half, half + 1e-9, self._step)
         t = np.linspace(0.2, 0.8, self._n)
-        sides, residuals = [], []
-        for i in range(4):
-            a, b = quad[i], quad[(i + 1) % 4]
-            d = (b - a) / np.linalg.norm(b - a)
-            n = np.array([-d[1], d[0]])
-            base = a + np.outer(t, b - a)  # (n, 2)
-            pts = base[:, None, :] + offsets[None, :, None] * n  # (n, m, 2)
-            prof = cv2.remap(
-                g,
-                pts[..., 0].astype(np.float32),
-                pts[..., 1].astype(np.float32),
-                cv2.INTER_LINEAR,
-                borderMode=cv2.BORDER_REPLICATE,
-            )
-            grad = np.abs(np.diff(prof, axis=1))
-            k = np.argmax(grad[:, 1:-1], axis=1) + 1
-            rows = np.arange(len(k))
-            y0, y1, y2 = grad[rows, k - 1], grad[rows, k], grad[rows, k + 1]
-            denom = y0 - 2 * y1 + y2
-            ok = np.abs(denom) > 1e-9
-            frac = np.where(ok, 0.5 * (y0 - y2) / np.where(ok, denom, 1.0), 0.0)
-            s = offsets[0] + (k + 0.5 + frac) * self._step  # diff sits between samples
-            edge = base + s[:, None] * n
-            fit = _fit_line(edge)
-            if fit is None:
-                return None
-            sides.append(fit[0])
-            residuals.append(fit[1])
+        # all four sides at once: one remap of 4 x n profiles across the sides
+        ends = np.roll(quad, -1, axis=0)
+        along = ends - quad
+        d = along / np.linalg.norm(along, axis=1, keepdims=True)
+        normal = np.stack([-d[:, 1], d[:, 0]], axis=1)  # (4, 2)
+        base = quad[:, None, :] + t[None, :, None] * along[:, None, :]  # (4, n, 2)
+        pts = base[:, :, None, :] + offsets[None, None, :, None] * normal[:, None, None, :]  # (4, n, m, 2)
+        m = len(offsets)
+        prof = cv2.remap(
+            g,
+            pts[..., 0].reshape(-1, m).astype(np.float32),
+            pts[..., 1].reshape(-1, m).astype(np.float32),
+            cv2.INTER_LINEAR,
+            borderMode=cv2.BORDER_REPLICATE,
+        )
+        grad = np.abs(np.diff(prof, axis=1))
+        k = np.argmax(grad[:, 1:-1], axis=1) + 1
+        rows = np.arange(len(k))
+        y0, y1, y2 = grad[rows, k - 1], grad[rows, k], grad[rows, k + 1]
+        denom = y0 - 2 * y1 + y2
+        ok = np.abs(denom) > 1e-9
+        frac = np.where(ok, 0.5 * (y0 - y2) / np.where(ok, denom, 1.0), 0.0)
+        s = (offsets[0] + (k + 0.5 + frac) * self._step).reshape(4, -1)  # diff sits between samples
+        edge = base + s[..., None] * normal[:, None, :]
+        fit = _fit_lines(edge)
+        if fit is None:
+            return None
+        sides, residuals = fit
         meets = [_meet(sides[i - 1], sides[i]) for i in range(4)]
         if any(m is None for m in meets):
             return None
@@ -136,20 +137,32 @@ class TargetDetector:
         return centre, corners, float(np.sqrt(np.mean(np.square(residuals))))
 
 
-def _fit_line(pts: np.ndarray, iterations: int = 2) -> tuple[np.ndarray, float] | None:
-    """Total-least-squares line through points, dropping those far from the median residual."""
-    keep = np.ones(len(pts), dtype=bool)
+def _median_kept(x: np.ndarray, keep: np.ndarray, count: np.ndarray) -> np.ndarray:
+    """Row-wise median of the kept entries of x (S, n); np.nanmedian is ten times slower on rows this short."""
+    srt = np.sort(np.where(keep, x, np.inf), axis=1)
+    lo = np.take_along_axis(srt, ((count - 1) // 2)[:, None], axis=1)[:, 0]
+    hi = np.take_along_axis(srt, (count // 2)[:, None], axis=1)[:, 0]
+    return 0.5 * (lo + hi)
+
+
+def _fit_lines(pts: np.ndarray, iterations: int = 2) -> tuple[np.ndarray, np.ndarray] | None:
+    """Total-least-squares lines through S sets of points (S, n, 2), each dropping the points far
+    from its median residual; (S, 3) lines and their RMS residuals, or None if a set runs short."""
+    keep = np.ones(pts.shape[:2], dtype=bool)
     for _ in range(iterations + 1):
-        if keep.sum() < 4:
+        count = keep.sum(axis=1)
+        if np.any(count < 4):
             return None
-        c = pts[keep].mean(axis=0)
-        _, _, vt = np.linalg.svd(pts[keep] - c)
-        normal = vt[1]
-        r = (pts - c) @ normal
-        mad = np.median(np.abs(r[keep])) + 1e-6
-        keep = np.abs(r) < 3.0 * 1.4826 * mad + 0.05
-    line = np.array([normal[0], normal[1], -normal @ c])
-    return line, float(np.sqrt(np.mean(r[keep] ** 2)))
+        c = np.einsum("sn,sni->si", keep, pts) / count[:, None]
+        dev = pts - c[:, None, :]
+        cov = np.einsum("sn,sni,snj->sij", keep, dev, dev)
+        normal = np.linalg.eigh(cov)[1][:, :, 0]  # the direction of least spread
+        r = np.einsum("sni,si->sn", dev, normal)
+        mad = _median_kept(np.abs(r), keep, count) + 1e-6
+        keep = np.abs(r) < 3.0 * 1.4826 * mad[:, None] + 0.05
+    lines = np.concatenate([normal, -np.einsum("si,si->s", normal, c)[:, None]], axis=1)
+    rms = np.sqrt(np.einsum("sn,sn->s", keep, r * r) / np.maximum(keep.sum(axis=1), 1))
+    return lines, rms
 
 
 @dataclass(frozen=True)

@@ -76,6 +76,7 @@ class GroundLink:
     uplink_delay_s: float | None = None
 
     def __post_init__(self) -> None:
+        self.last_poll: list[Message] = []  # what the last poll delivered
         self._next_op = 1
         self._next_heartbeat = 0.0
 
@@ -122,6 +123,7 @@ class GroundLink:
             self._next_heartbeat = now + self.heartbeat_s
             self._send("heartbeat", reliable=False)
         got = self.endpoint.poll()
+        self.last_poll = got
         for m in got:
             self._take(m)
             if self.log is not None:

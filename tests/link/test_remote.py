@@ -107,8 +107,8 @@ def test_an_estop_stops_the_arm_within_one_cycle_and_stays_latched_until_reset(e
 
 
 def test_a_silent_ground_station_stops_the_arm_within_the_timeout_and_one_cycle(ex, believed, start):
-    ls = linked(ex, believed, start, LinkSettings.symmetric(1.0))
-    op = ls.ground.dispatch(spec("positioning"))
+    ls = linked(ex, believed, start, LinkSettings.symmetric(1.0), config=RemoteConfig(silence_timeout_s=2.0))
+    op = ls.ground.dispatch(spec("insertion"))
     _moving(ls, 10)
     remote = ls.remote
     while not remote.silent:  # the ground station falls silent: nothing more leaves it

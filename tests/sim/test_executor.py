@@ -116,9 +116,22 @@ def test_a_task_on_a_midpoint_warns_that_it_is_not_projectively_invariant(ex, st
 
 
 def test_a_blocked_path_stops_the_arm_on_the_wrist_force(ex):
-    # from this start the straight way to the insertion pose runs the fingers into the drive
-    q0, _, _ = ex.start_pose(np.random.default_rng(21))
+    # the drive stands under the middle of the way from a free start to the insertion pose: the
+    # servo heads straight for the goal and the fingers meet it
+    q0, _, _ = ex.start_pose(np.random.default_rng(1))
+    w, m = ex.world, ex.world.model
+    ex.reset(ex.q_goal)
+    goal = w.site_pose("tool")[0]
     ex.reset(q0)
-    r = Executor(ex.site(CalibrationError.sample(21).believed(ex.truth))).run(spec("insertion"))
-    assert r.status == "failed" and "met an obstacle" in r.reason and "wrist force" in r.reason
+    mid = 0.5 * (goal + w.site_pose("tool")[0])
+    drive = m.body("drive").id
+    original = m.body_pos[drive].copy()
+    m.body_pos[drive] += (mid - w.body_pose("drive")[0]) * np.array([1.0, 1.0, 0.0])
+    try:
+        ex.reset(q0)
+        assert not w.arm_contacts() and ex.all_seen()  # a start an operator could pick
+        r = Executor(ex.site(CalibrationError.sample(1).believed(ex.truth))).run(spec("insertion"))
+        assert r.status == "failed" and "met an obstacle" in r.reason and "wrist force" in r.reason
+    finally:
+        m.body_pos[drive] = original
     assert np.all(ex.world.arm_command == 0.0)

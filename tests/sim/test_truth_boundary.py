@@ -30,6 +30,7 @@ MAY_TOUCH_TRUTH = {
     "sim/site.py",
     "sim/linked.py",
     "sim/remote_process.py",
+    "sim/local.py",  # builds the ground's own nominal world, which knows nothing of the remote's truth
     "sim/assets.py",
     "sim/kinematics.py",
     "sim/calibration.py",
@@ -40,6 +41,7 @@ MAY_TOUCH_TRUTH = {
     "app/bench.py",
     "app/bench_tracking.py",
     "app/bench_servo.py",
+    "app/bench_link.py",
 }
 
 

@@ -117,3 +117,11 @@ def test_rangefinders_see_the_oru_below_the_open_gripper(world):
     # at least two rays land on the ORU's top face, the others on the handle or floor
     assert sum(abs(r - (tips_z - oru_top)) < 0.02 for r in s.ranges.values()) >= 1
     assert np.all(np.isfinite(s.wrist_force)) and np.all(np.isfinite(s.wrist_torque))
+
+
+def test_arm_contacts_name_the_arm_and_what_it_touches(world):
+    world.reset("home")
+    assert world.arm_contacts() == []  # the disk in its rack is not the arm's business
+    # a pose that puts the left finger 4 mm into the ORU's box (a start the experiment must refuse)
+    world.place_arm(np.array([-2.13979195, 0.46020056, 2.11820843, -0.32353283, 0.6715767, -0.02984474]))
+    assert ("oru_box", "finger_l") in world.arm_contacts()

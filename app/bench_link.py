@@ -1,0 +1,152 @@
+"""`teleservo bench link`: the remote site in real time, images on the downlink, and prediction drift.
+
+- The remote runs a positioning in real time on the wall clock, behind an in-process link (0.5 s
+  each way), its loop in one thread and the ground station polling in another: loop rate and
+  real-time factor while servoing and while idle, images delivered per second at the chosen JPEG
+  quality, and their size beside a lossless PNG of the same frame (the peer).
+- The local predictive model previews and predicts an insertion behind a 3 s link (headless, on the
+  simulated clock) with the world matching the model, and again with the fixture 10 mm from where
+  the model has it: drift between prediction and remote at completion.
+"""
+
+from __future__ import annotations
+
+import statistics
+import threading
+import time
+
+import cv2
+import numpy as np
+
+from sim.calibration import CalibrationError
+from sim.experiment import Experiment, spec
+from sim.link.channel import LinkSettings
+from sim.link.clock import WallClock
+from sim.link.ground import GroundLink
+from sim.link.protocol import Endpoint
+from sim.link.transport import in_process
+from sim.linked import LinkedSites
+from sim.local import LocalModel, drift_between
+from sim.remote import RemoteConfig, RemoteSite, run_realtime
+from sim.site import SiteIO
+
+FIXTURE = ("target_13", "target_14", "target_15", "target_16")
+
+
+def _realtime(ex: Experiment, believed, q0: np.ndarray) -> dict:
+    ex.reset(q0)
+    clock = WallClock()
+    g, r = in_process(LinkSettings.symmetric(0.5), clock)
+    key = b"bench key, 32 bytes long, really"
+    ground = GroundLink(Endpoint(key, clock, g))
+    config = RemoteConfig()
+    remote = RemoteSite(SiteIO(ex.world, ex.renderer, believed), Endpoint(key, clock, r), config)
+    stop = threading.Event()
+    servo_hz, servo_rtf, idle_hz, idle_rtf = [], [], [], []
+    images = 0
+    status = "timed out"
+
+    def poll(seconds: float, hz: list, rtf: list, until=None) -> None:
+        nonlocal images
+        end = time.monotonic() + seconds
+        while time.monotonic() < end and not (until and until()):
+            images += sum(m.kind == "image" for m in ground.poll())
+            if remote.loop_hz is not None:
+                hz.append(remote.loop_hz)
+                rtf.append(remote.realtime_factor)
+            time.sleep(0.05)
+
+    def operator() -> None:
+        # the ground station's side, in its own thread: the remote's loop keeps the GL context
+        nonlocal status
+        try:
+            poll(4.0, idle_hz, idle_rtf)
+            op = ground.dispatch(spec("positioning"))
+            poll(60.0, servo_hz, servo_rtf, until=lambda: ground.result(op) is not None)
+            status = (ground.result(op) or {}).get("status", "timed out")
+        finally:
+            stop.set()
+
+    t0 = time.monotonic()
+    thread = threading.Thread(target=operator, daemon=True)
+    thread.start()
+    run_realtime(remote, stop)
+    thread.join(5)
+    wall = time.monotonic() - t0
+    frame = ex.renderer.render(ex.world.data, "ext_left")
+    bgr = cv2.cvtColor(frame, cv2.COLOR_RGB2BGR)
+    jpeg = len(cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, config.jpeg_quality])[1])
+    png = len(cv2.imencode(".png", bgr)[1])
+    half = len(servo_hz) // 2  # the second half: the loop has settled into its rate
+    return {
+        "remote_loop_hz": statistics.median(servo_hz[half:]) if servo_hz else float("nan"),
+        "remote_realtime_factor": statistics.median(servo_rtf[half:]) if servo_rtf else float("nan"),
+        "remote_idle_loop_hz": statistics.median(idle_hz[len(idle_hz) // 2 :]) if idle_hz else float("nan"),
+        "remote_idle_realtime_factor": statistics.median(idle_rtf[len(idle_rtf) // 2 :]) if idle_rtf else float("nan"),
+        "link_images_per_s": images / wall,
+        "link_jpeg_kb": jpeg / 1000,
+        "link_png_kb": png / 1000,
+        "link_jpeg_quality": config.jpeg_quality,
+        "realtime_status": status,
+    }
+
+
+def _drift(ex: Experiment, believed, q0: np.ndarray, fixture_offset_m: float) -> tuple[float, float, str]:
+    ex.reset(q0)
+    ids = [ex.world.model.body(n).id for n in FIXTURE]
+    original = ex.world.model.body_pos[ids].copy()
+    ex.world.model.body_pos[ids] += np.array([fixture_offset_m, 0.0, 0.0])  # the truth the model lacks
+    try:
+        local = LocalModel(believed, uplink_delay_s=3.0)
+        ls = LinkedSites(ex.world, believed, LinkSettings.symmetric(3.0), renderer=ex.renderer, local=local)
+        ls.run_until(lambda: local.synced, 10.0)
+        op = ls.dispatch(spec("insertion"))
+        ls.run_until(lambda: ls.ground.result(op) is not None and local.last_result is not None, 90.0)
+        r = ls.ground.result(op)
+        if r is None or local.last_result is None:
+            return float("nan"), float("nan"), "timed out"
+        d = drift_between(believed, local.last_joints, r["joints"])
+        return d.max_mm, d.max_deg, f"remote {r['status']}, model {local.last_result.status}"
+    finally:
+        ex.world.model.body_pos[ids] = original
+
+
+def bench_link() -> tuple[dict, list[tuple[str, str, str]]]:
+    ex = Experiment()
+    q0 = ex.start_pose(np.random.default_rng(0))[0]
+    believed = CalibrationError.sample(0).believed(ex.truth)
+    out = _realtime(ex, believed, q0)
+    out["prediction_drift_mm"], out["prediction_drift_deg"], match = _drift(ex, believed, q0, 0.0)
+    out["prediction_drift_mismatch_mm"], out["prediction_drift_mismatch_deg"], mismatch = _drift(
+        ex, believed, q0, 0.010
+    )
+    ex.close()
+    rows = [
+        (
+            "remote loop, servoing (stereo)",
+            f"{out['remote_loop_hz']:.1f} Hz",
+            f"real-time factor {out['remote_realtime_factor']:.2f} at a 25 Hz target ({out['realtime_status']})",
+        ),
+        (
+            "remote loop, idle (render + telemetry)",
+            f"{out['remote_idle_loop_hz']:.1f} Hz",
+            f"real-time factor {out['remote_idle_realtime_factor']:.2f}; goal >= 20 Hz stereo",
+        ),
+        (
+            "downlink images",
+            f"{out['link_images_per_s']:.1f} /s",
+            f"JPEG q{out['link_jpeg_quality']} {out['link_jpeg_kb']:.0f} kB; peer PNG {out['link_png_kb']:.0f} kB "
+            f"({out['link_png_kb'] / out['link_jpeg_kb']:.0f}x)",
+        ),
+        (
+            "prediction drift at completion",
+            f"{out['prediction_drift_mm']:.2f} mm",
+            f"{out['prediction_drift_deg']:.2f} deg, world matching the model ({match}); goal <= 1 mm",
+        ),
+        (
+            "  with the fixture 10 mm off",
+            f"{out['prediction_drift_mismatch_mm']:.2f} mm",
+            f"{out['prediction_drift_mismatch_deg']:.2f} deg ({mismatch})",
+        ),
+    ]
+    return out, rows

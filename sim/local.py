@@ -1,0 +1,218 @@
+"""The local predictive model: the ground station's own MuJoCo instance of the nominal world.
+
+It knows nothing of how the true world differs: objects stand where the nominal model puts them,
+and its cameras stand where the believed calibration says they are (pose, focal length, principal
+point), so its images are what the ground expects the remote to see. It runs the same executor
+as the remote, on those images:
+
+- preview: an operation run to its end from the current state, as fast as the CPU allows, then
+  the state put back;
+- prediction: every command is applied here at once, an uplink delay before the remote gets it, so
+  the model's state at time t predicts the remote's at t + uplink delay;
+- drift: when telemetry arrives, the prediction for its time stamp is compared with it, body by body
+  through the believed kinematics (mm, degrees), and the model's robot is moved by the difference.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from sim.calibration import Calibration
+from sim.executor import Executor, OperationResult
+from sim.link.ground import GroundLink
+from sim.mj import mujoco
+from sim.operation import OperationSpec, PatternPoint
+from sim.render import MJ_TO_CV, Renderer
+from sim.site import SiteIO
+from sim.world import ARM_JOINTS, HEADS, World
+
+DRIFT_BODIES: tuple[str, ...] = ("link3", "link5", "palm", "tool_plate")
+
+
+@dataclass(frozen=True)
+class Drift:
+    """Prediction against telemetry at one time stamp, per body: position (mm) and rotation (deg)."""
+
+    time: float
+    mm: dict[str, float]
+    deg: dict[str, float]
+
+    @property
+    def max_mm(self) -> float:
+        return max(self.mm.values())
+
+    @property
+    def max_deg(self) -> float:
+        return max(self.deg.values())
+
+
+@dataclass
+class Preview:
+    result: OperationResult
+    joints: dict[str, float]  # where the arm ends
+    path: list[list[float]] = field(default_factory=list)  # the palm's positions along the way (m)
+
+
+def drift_between(believed: Calibration, a: dict[str, float], b: dict[str, float], t: float = 0.0) -> Drift:
+    """How far apart the bodies are at joints ``a`` and ``b``, through the believed kinematics."""
+    kin = believed.kinematics
+    qa, qb = kin.q(a), kin.q(b)
+    mm, deg = {}, {}
+    for body in DRIFT_BODIES:
+        pa, Ra = kin.frame_pose(qa, body, body=True)
+        pb, Rb = kin.frame_pose(qb, body, body=True)
+        mm[body] = 1000.0 * float(np.linalg.norm(pa - pb))
+        deg[body] = float(np.degrees(np.linalg.norm(pin.log3(Ra @ Rb.T))))
+    return Drift(t, mm, deg)
+
+
+def place_believed_cameras(model: mujoco.MjModel, believed: Calibration) -> dict[str, tuple[float, float]]:
+    """Move the model's cameras to where ``believed`` puts them on their bodies; returns the principal
+    point shifts (px) that rendering must add, since MuJoCo centres it."""
+    kin = believed.kinematics
+    q = kin.q({})
+    shifts = {}
+    for cam, intr in believed.intrinsics.items():
+        c = model.camera(cam)
+        parent = model.body(int(c.bodyid[0])).name
+        pb, Rb = kin.frame_pose(q, parent, body=True)
+        pc, Rc = kin.frame_pose(q, cam)  # OpenCV axes
+        model.cam_pos[c.id] = Rb.T @ (pc - pb)
+        mat = Rb.T @ Rc @ MJ_TO_CV
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, mat.ravel())
+        model.cam_quat[c.id] = quat
+        model.cam_fovy[c.id] = float(np.degrees(2.0 * np.arctan(0.5 * intr.height / intr.fy)))
+        shifts[cam] = (intr.cx - (intr.width / 2 - 0.5), intr.cy - (intr.height / 2 - 0.5))
+    return shifts
+
+
+class LocalModel:
+    def __init__(self, believed: Calibration, scenario: str = "home", uplink_delay_s: float = 0.0) -> None:
+        self.believed = believed
+        self.world = World()  # the nominal model: no world error
+        self.world.reset(scenario)
+        shifts = place_believed_cameras(self.world.model, believed)
+        self.renderer = Renderer(self.world.model, principal_shift=shifts)
+        self.site = SiteIO(self.world, self.renderer, believed)
+        self.executor = Executor(self.site)
+        self.dt = self.executor.dt
+        self.uplink_delay_s = uplink_delay_s
+        self.history: deque[tuple[float, np.ndarray]] = deque(maxlen=2000)
+        self.drifts: deque[Drift] = deque(maxlen=2000)
+        self.last_result: OperationResult | None = None
+        self.last_joints: dict[str, float] | None = None
+        self._compared: float | None = None
+        self.resync_rad = 1e-5
+        self.synced = False
+
+    # -- state ----------------------------------------------------------------------------------------
+    def sync(self, joints: dict[str, float]) -> None:
+        """Put the robot where the joints say (telemetry, or the known start), at rest."""
+        self.world.place_arm(np.array([joints[j] for j in ARM_JOINTS]))
+        for head, (pan, tilt) in HEADS.items():
+            if pan in joints and tilt in joints:
+                self.world.place_head(head, joints[pan], joints[tilt])
+
+    def joints(self) -> dict[str, float]:
+        return self.site.encoders()
+
+    # -- preview --------------------------------------------------------------------------------------
+    def preview(self, spec: OperationSpec) -> Preview:
+        """Run ``spec`` to its end on the model now, as fast as it goes, and put the state back."""
+        if any(isinstance(f, PatternPoint) for f in spec.features):
+            r = OperationResult(
+                spec.kind,
+                "rejected",
+                "pattern points are clicked on the remote's images; the preview renders its own and cannot follow them",
+            )
+            return Preview(r, self.joints())
+        saved = self.world.get_state()
+        try:
+            path = []
+            done = self.executor.begin(spec)
+            while done is None:
+                done = self.executor.cycle()
+                path.append(self.world.body_pose("palm")[0].tolist())
+                if done is None:
+                    self.site.advance(self.dt)
+            return Preview(done, self.joints(), path)
+        finally:
+            self.world.set_state(saved)
+
+    # -- prediction -----------------------------------------------------------------------------------
+    def dispatch(self, spec: OperationSpec) -> OperationResult | None:
+        """Start predicting ``spec`` (the remote will begin it an uplink delay from now)."""
+        if any(isinstance(f, PatternPoint) for f in spec.features):
+            return None  # nothing to predict it with; the model holds still
+        return self.executor.begin(spec)
+
+    def abort(self, reason: str = "aborted by the operator") -> None:
+        r = self.executor.abort(reason)
+        if r is not None:
+            self.last_result, self.last_joints = r, self.joints()
+
+    def step(self, ground: GroundLink | None = None, now: float | None = None) -> None:
+        """One control cycle of the model, then the comparison with any telemetry that arrived."""
+        now = now if now is not None else (ground.clock.now() if ground is not None else self.world.time)
+        if not self.synced and ground is not None and ground.telemetry is not None:
+            # the first word from the remote: start from where it is (a downlink delay ago)
+            self.sync(ground.telemetry["joints"])
+            self.synced = True
+            self._compared = ground.telemetry_sent
+            self.history.clear()
+        if self.executor.running:
+            r = self.executor.cycle()
+            if r is not None:
+                self.last_result, self.last_joints = r, self.joints()
+        self.site.advance(self.dt)
+        self.history.append((now, self._arm()))
+        if ground is not None and ground.telemetry is not None and ground.telemetry_sent != self._compared:
+            self._compared = ground.telemetry_sent
+            self.compare(ground.telemetry["joints"], ground.telemetry_sent)
+
+    def _arm(self) -> np.ndarray:
+        return self.world.arm_q.copy()
+
+    def predicted(self, remote_time: float) -> np.ndarray | None:
+        """The arm joints the model predicts the remote had at ``remote_time`` (link clock)."""
+        t = remote_time - self.uplink_delay_s
+        if not self.history or t < self.history[0][0]:
+            return None
+        times = np.array([h[0] for h in self.history])
+        i = int(np.searchsorted(times, t))
+        if i >= len(times):
+            return self.history[-1][1]
+        if i == 0:
+            return self.history[0][1]
+        (t0, q0), (t1, q1) = self.history[i - 1], self.history[i]
+        w = (t - t0) / (t1 - t0) if t1 > t0 else 1.0
+        return q0 + w * (q1 - q0)
+
+    def compare(self, remote_joints: dict[str, float], remote_time: float) -> Drift | None:
+        """Drift of the prediction against the remote at ``remote_time``; then re-sync the robot."""
+        q_pred = self.predicted(remote_time)
+        if q_pred is None:
+            return None
+        pred = dict(remote_joints)
+        pred.update(zip(ARM_JOINTS, q_pred.tolist(), strict=True))
+        d = drift_between(self.believed, pred, remote_joints, remote_time)
+        self.drifts.append(d)
+        dq = np.array([remote_joints[j] for j in ARM_JOINTS]) - q_pred
+        # a running prediction is a closed loop on the model's own images: moving its arm under it
+        # would jolt the wrist and change its plan, so it is compared but re-synced when it ends
+        if np.abs(dq).max() > self.resync_rad and not self.executor.running:
+            self._resync(dq, remote_time - self.uplink_delay_s)
+        return d
+
+    def _resync(self, dq: np.ndarray, since: float) -> None:
+        """Move the model's robot by the prediction's error, and its remembered path since then."""
+        cmd = self.world.arm_command.copy()
+        lo, hi = self.world.position_limits
+        self.world.place_arm(np.clip(self.world.arm_q + dq, lo, hi))
+        self.world.arm_command[:] = cmd  # a running prediction keeps its command
+        self.history = deque(((t, q + dq if t >= since else q) for t, q in self.history), maxlen=self.history.maxlen)

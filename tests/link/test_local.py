@@ -1,0 +1,95 @@
+"""The local predictive model: its cameras are the believed ones, its preview predicts where the remote
+ends, and telemetry is compared with its prediction and re-syncs it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sim.calibration import CalibrationError
+from sim.experiment import Experiment, spec
+from sim.link.channel import LinkSettings
+from sim.linked import LinkedSites
+from sim.local import LocalModel, drift_between
+from sim.meters import feature_world
+from sim.render import mujoco_camera
+from tracking.targets import TargetDetector
+
+
+@pytest.fixture(scope="module")
+def ex():
+    e = Experiment()
+    yield e
+    e.close()
+
+
+@pytest.fixture(scope="module")
+def start(ex):
+    return ex.start_pose(np.random.default_rng(0))[0]
+
+
+@pytest.fixture(scope="module")
+def believed(ex):
+    return CalibrationError.sample(0).believed(ex.truth)
+
+
+def test_the_model_renders_what_the_believed_cameras_would_see(ex, start, believed):
+    ex.reset(start)
+    local = LocalModel(believed)
+    joints = ex.site(believed).encoders()
+    local.sync(joints)
+    det = TargetDetector()
+    for cam in ("ext_left", "ext_right"):
+        seen = {d.target_id: d.centre for d in det.detect(local.renderer.render(local.world.data, cam))}
+        ids = sorted(t for t in seen if t >= 10)
+        assert len(ids) >= 6
+        centres = np.array([feature_world(local.world, ex.catalogue.target(t))[0][0] for t in ids])
+        measured = np.array([seen[t] for t in ids])
+        # the believed camera's projection of the model's own targets lands on the rendered ones ...
+        err = np.linalg.norm(believed.camera(cam, joints).project(centres) - measured, axis=1)
+        assert np.median(err) < 0.3 and err.max() < 1.0
+        # ... and the nominal camera's does not: the model's cameras were really moved
+        nominal = mujoco_camera(ex.world.model, ex.world.data, cam).project(centres)
+        assert np.median(np.linalg.norm(nominal - measured, axis=1)) > 5.0
+
+
+def test_the_preview_predicts_where_the_remote_ends_to_a_millimetre(ex, start, believed):
+    """World matching the model, believed calibration 3 deg / 30 mm / 10 % off: both servo on their own
+    images, and image-level servoing ends both at the same pose."""
+    ex.reset(start)
+    local = LocalModel(believed, uplink_delay_s=1.5)
+    ls = LinkedSites(ex.world, believed, LinkSettings.symmetric(1.5), renderer=ex.renderer, local=local)
+    assert ls.run_until(lambda: local.synced, 5.0)
+    before = local.joints()
+    preview = local.preview(spec("insertion"))
+    assert preview.result.status == "converged", preview.result.reason
+    assert local.joints() == before  # the preview put the model back
+    op = ls.dispatch(spec("insertion"))
+    assert ls.run_until(lambda: ls.ground.result(op) is not None and local.last_result is not None, 60.0)
+    remote = ls.ground.result(op)
+    assert remote["status"] == "converged" and local.last_result.status == "converged"
+    at_end = drift_between(believed, local.last_joints, remote["joints"])
+    assert at_end.max_mm < 1.0 and at_end.max_deg < 0.5
+    assert drift_between(believed, preview.joints, remote["joints"]).max_mm < 1.0
+    # along the way the prediction was compared with every telemetry message
+    assert len(local.drifts) > 20
+
+
+def test_telemetry_that_disagrees_is_measured_and_the_model_re_synced(ex, start, believed):
+    ex.reset(start)
+    local = LocalModel(believed, uplink_delay_s=0.5)
+    ls = LinkedSites(ex.world, believed, LinkSettings.symmetric(0.5), renderer=ex.renderer, local=local)
+    assert ls.run_until(lambda: local.synced, 3.0)
+    ls.run_for(2.0)  # a round trip of history, so there is a prediction for each telemetry time
+    assert local.drifts[-1].max_mm < 0.05  # both at rest, in agreement
+    plate0 = ex.world.body_pose("tool_plate")[0]
+    q = ex.world.arm_q.copy()
+    q[0] += 0.02  # something the model was not told of moves the remote's arm (about 10 mm at the plate)
+    ex.world.place_arm(q)
+    moved_mm = 1000 * np.linalg.norm(ex.world.body_pose("tool_plate")[0] - plate0)
+    n = len(local.drifts)
+    assert ls.run_until(lambda: len(local.drifts) > n and local.drifts[-1].mm["tool_plate"] > 1.0, 3.0)
+    assert local.drifts[-1].mm["tool_plate"] == pytest.approx(moved_mm, rel=0.05)
+    ls.run_for(2.0)
+    assert local.drifts[-1].max_mm < 0.05  # re-synced
+    assert np.abs(local.world.arm_q - ex.world.arm_q).max() < 1e-4
