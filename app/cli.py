@@ -15,7 +15,12 @@ def main(argv: list[str] | None = None) -> int:
     s = sub.add_parser("serve", help="start the workstation in the browser")
     s.add_argument("--host", default="127.0.0.1")
     s.add_argument("--port", type=int, default=8080)
-    s.add_argument("--scenario", choices=tuple(SCENARIOS), default="floppy")
+    s.add_argument("--scenario", choices=("fixture", *SCENARIOS), default="fixture", help="the remote's scene")
+    s.add_argument("--delay", type=float, default=0.0, help="link delay each way, seconds (ROTEX: about 3)")
+    s.add_argument("--remote", default=None, help="connect to `teleservo remote --listen ADDR` instead")
+    s.add_argument("--seed", type=int, default=0, help="believed calibration and start pose (as the remote's)")
+    s.add_argument("--key-file", type=Path, default=None, help="with --remote: the shared link key")
+    s.add_argument("--log", type=Path, default=None, help="write the session log here")
 
     c = sub.add_parser("cameras", help="write every camera's image with the feature catalogue drawn on top")
     c.add_argument("--out", type=Path, required=True)
@@ -48,7 +53,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == "serve":
         from app.serve import serve
 
-        serve(args.host, args.port, args.scenario)
+        if args.delay < 0:
+            p.error("--delay must be >= 0 s")
+        try:
+            serve(args.host, args.port, args.scenario, args.delay, args.remote, args.seed, args.key_file, args.log)
+        except ValueError as e:
+            p.error(str(e))
     elif args.command == "remote":
         from sim.link.channel import DirectionSettings
         from sim.remote import RemoteConfig

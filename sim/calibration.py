@@ -195,3 +195,12 @@ def _about(delta: pin.SE3, centre: np.ndarray) -> pin.SE3:
     """The rigid motion ``delta`` applied about ``centre`` instead of the origin."""
     to = pin.SE3(np.eye(3), centre)
     return to * delta * to.inverse()
+
+
+def believed_calibration(seed: int, scale: float = 1.0, size: tuple[int, int] = DEFAULT_SIZE) -> Calibration:
+    """The calibration both sites were handed before launch: the workcell measured with the default
+    errors times ``scale``, drawn from ``seed``. The ground station and the remote derive the same one."""
+    from sim.assets import load_model
+
+    mags = CalibrationErrorMagnitudes().scaled(scale)
+    return CalibrationError.sample(seed, mags).believed(true_calibration(load_model(), size))

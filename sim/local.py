@@ -16,6 +16,7 @@ as the remote, on those images:
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -109,6 +110,12 @@ class LocalModel:
         self._compared: float | None = None
         self.resync_rad = 1e-5
         self.synced = False
+        self.image_every = 10  # cycles between predicted images for the operator (2.5 Hz at 25 Hz)
+        self.last_image: np.ndarray | None = None
+        self._cycles = 0
+
+    def close(self) -> None:
+        self.renderer.close()
 
     # -- state ----------------------------------------------------------------------------------------
     def sync(self, joints: dict[str, float]) -> None:
@@ -122,8 +129,10 @@ class LocalModel:
         return self.site.encoders()
 
     # -- preview --------------------------------------------------------------------------------------
-    def preview(self, spec: OperationSpec) -> Preview:
-        """Run ``spec`` to its end on the model now, as fast as it goes, and put the state back."""
+    def preview(self, spec: OperationSpec, between: Callable[[], None] | None = None) -> Preview:
+        """Run ``spec`` to its end on the model now, as fast as it goes, and put the state back.
+
+        ``between`` runs after every cycle: the ground station keeps its link alive with it."""
         if any(isinstance(f, PatternPoint) for f in spec.features):
             r = OperationResult(
                 spec.kind,
@@ -138,6 +147,8 @@ class LocalModel:
             while done is None:
                 done = self.executor.cycle()
                 path.append(self.world.body_pose("palm")[0].tolist())
+                if between is not None:
+                    between()
                 if done is None:
                     self.site.advance(self.dt)
             return Preview(done, self.joints(), path)
@@ -171,6 +182,9 @@ class LocalModel:
                 self.last_result, self.last_joints = r, self.joints()
         self.site.advance(self.dt)
         self.history.append((now, self._arm()))
+        self._cycles += 1
+        if self._cycles % self.image_every == 0:
+            self.last_image = self.renderer.render(self.world.data, "ext_left")
         if ground is not None and ground.telemetry is not None and ground.telemetry_sent != self._compared:
             self._compared = ground.telemetry_sent
             self.compare(ground.telemetry["joints"], ground.telemetry_sent)

@@ -40,6 +40,7 @@ class RemoteConfig:
     heartbeat_s: float = 1.0
     silence_timeout_s: float = 5.0
     max_jog_speed: float = 0.05  # m/s and rad/s: operator velocities beyond this are clipped
+    joint_jog_gain: float = 3.0  # 1/s: joint speed per radian still to go, for joint targets
 
     def summary(self) -> dict:
         return asdict(self)
@@ -75,6 +76,8 @@ class RemoteSite:
         self.results: dict[int, OperationResult] = {}
         self.notes: list[str] = []  # what the site said to the ground, in order
         self._jog: _Jog | None = None
+        self._joint_target: np.ndarray | None = None
+        self._limits_reported_to = -1.0  # site time of the last limit event reported
         self._next_telemetry = self._next_heartbeat = self._next_image = 0.0
         self._image_tokens = self.config.image_budget_bytes_per_s  # a one-second burst
         self._last_tick = self.clock.now()
@@ -105,9 +108,17 @@ class RemoteSite:
                 self._finished(done)
         else:
             self._apply_jog(now)
+        self._report_limits()
         self._telemetry(now, frames)
         self.site.advance(self.dt)
         self.cycles += 1
+
+    def _report_limits(self) -> None:
+        for e in self.site.limit_events():
+            if e.time > self._limits_reported_to:
+                self._limits_reported_to = e.time
+                if e.kind == "position":
+                    self._say(e.message)
 
     def _finished(self, result: OperationResult) -> None:
         op = self.operation_id
@@ -127,6 +138,7 @@ class RemoteSite:
                 self._dispatch(int(b["op"]), b["spec"], now)
             elif m.kind == "abort":
                 self._jog = None
+                self._joint_target = None
                 if self.executor.running:
                     self._finished(self.executor.abort("aborted by the operator"))
             elif m.kind == "estop":
@@ -137,6 +149,8 @@ class RemoteSite:
                     self._say("e-stop reset: the arm may move again")
             elif m.kind == "velocity":
                 self._velocity(b, now)
+            elif m.kind == "joints":
+                self._joints(b)
             elif m.kind == "aim":
                 self._aim(b)
             elif m.kind == "gripper":
@@ -178,6 +192,7 @@ class RemoteSite:
     def _estop(self, now: float) -> None:
         self.estop = True
         self._jog = None
+        self._joint_target = None
         self.site.stop()
         self.stopped_at["estop"] = now
         if self.executor.running:
@@ -195,7 +210,30 @@ class RemoteSite:
         self._jog = _Jog(twist, now + min(float(b.get("duration_s", 0.5)), 2.0))
         return None
 
+    def _joints(self, b: dict) -> None:
+        if self.estop or self.silent:
+            return self._say("joint targets ignored: motion is stopped (e-stop or lost link)")
+        if self.executor.running:
+            return self._say("joint targets refused: an operation is servoing the arm (abort it first)")
+        q = np.asarray(b["q"], float)
+        if q.shape != (len(self.site.arm_joints),) or not np.all(np.isfinite(q)):
+            raise ValueError(f"joint targets must be {len(self.site.arm_joints)} finite numbers")
+        self._jog = None
+        self._joint_target = q
+        return None
+
     def _apply_jog(self, now: float) -> None:
+        if self._joint_target is not None and self._jog is None:
+            # joint targets go through the same speed and position limits as any controller's command
+            enc = self.site.encoders()
+            q = np.array([enc[j] for j in self.site.arm_joints])
+            gap = self._joint_target - q
+            if np.abs(gap).max() < 1e-4:
+                self._joint_target = None
+                self.site.stop()
+            else:
+                self.site.command_joint_velocity(self.config.joint_jog_gain * gap)
+            return
         if self._jog is None or now > self._jog.until:
             if self._jog is not None:
                 self.site.stop()
@@ -226,6 +264,7 @@ class RemoteSite:
         if quiet > self.config.silence_timeout_s and not self.silent:
             self.silent = True
             self._jog = None
+            self._joint_target = None
             self.site.stop()
             self.stopped_at["silence"] = now
             if self.executor.running:

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.calibration import CalibrationError, CalibrationErrorMagnitudes, true_calibration
+from sim.calibration import believed_calibration
 from sim.link.channel import DirectionSettings
 from sim.link.clock import WallClock
 from sim.link.protocol import Endpoint, load_key
@@ -53,8 +53,7 @@ def build_world(scene: str, seed: int) -> tuple[World, Renderer]:
 def serve_remote(setup: RemoteSetup, stop: threading.Event | None = None) -> None:
     key = load_key(setup.key_file)
     world, renderer = build_world(setup.scene, setup.seed)
-    mags = CalibrationErrorMagnitudes().scaled(setup.calibration_scale)
-    believed = CalibrationError.sample(setup.seed, mags).believed(true_calibration(world.model))
+    believed = believed_calibration(setup.seed, setup.calibration_scale)
     clock = WallClock()
     carrier = ZmqCarrier(setup.listen, True, setup.uplink, clock, setup.seed)
     remote = RemoteSite(SiteIO(world, renderer, believed), Endpoint(key, clock, carrier), setup.config)
@@ -68,3 +67,28 @@ def serve_remote(setup: RemoteSetup, stop: threading.Event | None = None) -> Non
     finally:
         remote.site.stop()
         carrier.close()
+
+
+def start_in_thread(
+    scene: str, seed: int, endpoint: Endpoint, stop: threading.Event, config: RemoteConfig | None = None
+) -> tuple[threading.Thread, list[RemoteSite]]:
+    """The remote site in a thread of this process (`teleservo serve` without --remote).
+
+    The world and its renderer are built inside the thread: a GL context belongs to the thread that
+    made it. The list receives the site once it is built (for status; nothing crosses but the link).
+    """
+    built: list[RemoteSite] = []
+
+    def main() -> None:
+        world, renderer = build_world(scene, seed)
+        remote = RemoteSite(SiteIO(world, renderer, believed_calibration(seed)), endpoint, config)
+        built.append(remote)
+        try:
+            run_realtime(remote, stop)
+        finally:
+            remote.site.stop()
+            renderer.close()
+
+    thread = threading.Thread(target=main, name="remote site", daemon=True)
+    thread.start()
+    return thread, built

@@ -110,6 +110,10 @@ class GroundLink:
     def velocity(self, twist: np.ndarray, duration_s: float = 0.5) -> None:
         self._send("velocity", {"twist": np.asarray(twist, float).tolist(), "duration_s": float(duration_s)})
 
+    def joints(self, q: np.ndarray) -> None:
+        """Arm joint targets (rad, in the arm's joint order), reached through the remote's limits."""
+        self._send("joints", {"q": np.asarray(q, float).tolist()})
+
     def aim(self, head: str, pan_rad: float, tilt_rad: float) -> None:
         self._send("aim", {"head": head, "pan": float(pan_rad), "tilt": float(tilt_rad)})
 

@@ -11,8 +11,9 @@ import pytest
 from app.camera_check import TRUE_BGR, write_camera_check
 from app.cli import main
 from app.serve import Workstation
+from app.station import StationConfig
 from sim.render import CAMERA_NAMES, mujoco_camera
-from sim.world import World
+from sim.world import ARM_JOINTS, World
 
 
 def test_camera_check_draws_targets_where_the_true_camera_projects_them(tmp_path, catalogue):
@@ -66,27 +67,39 @@ def test_unknown_bench_section_is_refused(capsys):
     assert "invalid choice" in capsys.readouterr().err
 
 
-def test_workstation_jogs_joints_through_the_limited_velocity_path(free_port):
-    ws = Workstation("127.0.0.1", free_port, "floppy")
+def _wait(cond, timeout_s: float) -> bool:
+    end = time.time() + timeout_s
+    while time.time() < end:
+        if cond():
+            return True
+        time.sleep(0.1)
+    return False
+
+
+def test_the_workstation_commands_the_remote_over_the_link_and_shows_what_comes_back(free_port):
+    ws = Workstation("127.0.0.1", free_port, StationConfig(scene="home", delay_s=0.3))
     thread = threading.Thread(target=ws.run, daemon=True)
     thread.start()
+    st = ws.station
     try:
-        start = ws.world.arm_q
-        # an operator drags j1's slider by 10 degrees and j4's far beyond its limit
-        ws.joint_sliders[0].value = float(np.degrees(start[0]) + 10.0)
-        with ws.lock:
-            ws.targets.arm[0] = start[0] + np.radians(10.0)
-            ws.targets.arm[3] = np.radians(400.0)
-        deadline = time.time() + 60
-        while time.time() < deadline and ws.world.time < 4.0:
-            time.sleep(0.2)
-        q = ws.world.arm_q
-        assert abs(np.degrees(q[0] - start[0]) - 10.0) < 0.2
-        _, upper = ws.world.position_limits
-        assert q[3] <= upper[3] + np.radians(0.2)
-        assert any(e.joint == "j4" and e.kind == "position" for e in ws.world.events)
-        assert "position limit" in ws.events_md.content
-        assert ws.images["ext_left"].image.mean() > 20  # live images arrived
+        assert _wait(lambda: st.link.telemetry is not None and ws._synced_controls, 60)
+        start = np.array([st.link.telemetry["joints"][j] for j in ARM_JOINTS])
+        # the operator drags j1's slider by 10 degrees and j4's far beyond its limit
+        target = start.copy()
+        target[0] += np.radians(10.0)
+        target[3] = np.radians(400.0)
+        st.joints(target)
+
+        def j1_there() -> bool:
+            q = st.link.telemetry["joints"]
+            return abs(np.degrees(q["j1"] - start[0]) - 10.0) < 0.2
+
+        assert _wait(j1_there, 60)
+        assert _wait(lambda: "j4 at its upper position limit" in ws.notes_md.content, 30)
+        assert "link up" in ws.link_md.content and "downlink 0.3" in ws.link_md.content
+        assert _wait(lambda: ws.images["ext_left"].image.mean() > 20, 30)  # the remote's images arrived
+        st.estop()
+        assert _wait(lambda: "E-STOP" in ws.remote_md.content, 30)
     finally:
         ws.close()
         thread.join(timeout=10)

@@ -10,11 +10,21 @@ import threading
 import time
 
 from app.serve import Workstation
+from app.station import StationConfig
 
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"  # installed by `make` (Debian package)
 
 
-LABELS = ("teleservo", "Scenario", "Cameras", "Arm joints (deg)", "gripper opening (mm)", "Camera heads")
+LABELS = (
+    "teleservo",
+    "E-STOP",
+    "Operation",
+    "dispatch to the remote",
+    "Cameras",
+    "Arm joints (deg)",
+    "gripper opening (mm)",
+    "Camera heads",
+)
 
 
 def dump_dom(url: str, profile) -> subprocess.CompletedProcess:
@@ -37,9 +47,9 @@ def dump_dom(url: str, profile) -> subprocess.CompletedProcess:
     )
 
 
-def test_the_page_loads_connects_and_shows_the_workcell_controls(tmp_path, free_port):
+def test_the_page_loads_connects_and_shows_the_ground_station_controls(tmp_path, free_port):
     port = free_port
-    ws = Workstation("127.0.0.1", port, "floppy")
+    ws = Workstation("127.0.0.1", port, StationConfig(scene="home", delay_s=1.0))
     thread = threading.Thread(target=ws.run, daemon=True)
     thread.start()
     try:

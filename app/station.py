@@ -1,0 +1,215 @@
+"""The ground station: the operator's side of the link, and the one object the page drives.
+
+It holds the ground's end of the link, the local predictive model and the session log, and does the
+operator's actions: preview, dispatch, abort, e-stop and reset, joint and camera-head targets, the
+gripper. Actions from the page's callbacks are queued and done by the station's own loop, which also
+reads the link every cycle, so a preview (which takes seconds) never starves the heartbeats.
+"""
+
+from __future__ import annotations
+
+import queue
+import secrets
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from sim.calibration import believed_calibration
+from sim.experiment import spec as fixture_spec
+from sim.link.channel import DirectionSettings, LinkSettings
+from sim.link.clock import WallClock
+from sim.link.ground import GroundLink
+from sim.link.log import SessionLog
+from sim.link.protocol import Endpoint, load_key
+from sim.link.transport import ZmqCarrier, in_process
+from sim.local import Drift, LocalModel, Preview, drift_between
+from sim.operation import ROLES
+from sim.remote_process import start_in_thread
+
+OPERATIONS = tuple(ROLES)
+
+
+@dataclass(frozen=True)
+class StationConfig:
+    scene: str = "fixture"
+    seed: int = 0  # the believed calibration both sites were given, and the fixture's start pose
+    delay_s: float = 0.0  # each way
+    remote: str | None = None  # a remote process's address; None runs the remote in this process
+    key_file: Path | None = None
+    log_path: Path | None = None
+    rate_hz: float = 25.0
+
+
+@dataclass
+class StationView:
+    """What the page shows, refreshed by the station's loop."""
+
+    link: str = "link: not yet heard from the remote"
+    remote: str = ""
+    operation: str = ""
+    notes: list[str] = field(default_factory=list)
+
+
+class Station:
+    def __init__(self, config: StationConfig) -> None:
+        self.config = config
+        self.clock = WallClock()
+        self.believed = believed_calibration(config.seed)
+        self._stop = threading.Event()
+        self._actions: queue.Queue[Callable[[], None]] = queue.Queue()
+        self._urgent: queue.Queue[Callable[[], None]] = queue.Queue()
+        if config.remote is None:
+            key = secrets.token_bytes(32)
+            g, r = in_process(LinkSettings.symmetric(config.delay_s), self.clock)
+            self._remote_thread, self._remote = start_in_thread(
+                config.scene, config.seed, Endpoint(key, self.clock, r), self._stop
+            )
+            self._carrier = None
+        else:
+            key = load_key(config.key_file)
+            g = self._carrier = ZmqCarrier(config.remote, False, DirectionSettings(config.delay_s), self.clock)
+            self._remote_thread, self._remote = None, []
+        log = None
+        if config.log_path is not None:
+            log = SessionLog(config.log_path, {"scene": config.scene, "seed": config.seed, "delay_s": config.delay_s})
+        self.link = GroundLink(Endpoint(key, self.clock, g), log=log)
+        self.local: LocalModel | None = None  # built in the station's thread (its renderer's GL context)
+        self.view = StationView()
+        self.previews: dict[str, Preview] = {}
+        self.drift_at_end: Drift | None = None
+        self._watching: int | None = None
+        self.ready = threading.Event()
+
+    # -- actions (any thread) -------------------------------------------------------------------------
+    def estop(self) -> None:
+        self._urgent.put(self.link.estop)
+        if self.local is not None:
+            self._urgent.put(lambda: self.local.abort("emergency stop"))
+
+    def abort(self) -> None:
+        self._urgent.put(self.link.abort)
+        self._urgent.put(lambda: self.local and self.local.abort())
+
+    def reset(self) -> None:
+        self._actions.put(self.link.reset)
+
+    def dispatch(self, kind: str) -> None:
+        self._actions.put(lambda: self._dispatch(kind))
+
+    def preview(self, kind: str) -> None:
+        self._actions.put(lambda: self._preview(kind))
+
+    def joints(self, q: np.ndarray) -> None:
+        q = np.asarray(q, float).copy()
+        self._actions.put(lambda: self.link.joints(q))
+
+    def aim(self, head: str, pan_rad: float, tilt_rad: float) -> None:
+        self._actions.put(lambda: self.link.aim(head, pan_rad, tilt_rad))
+
+    def gripper(self, opening_m: float) -> None:
+        self._actions.put(lambda: self.link.gripper(opening_m))
+
+    # -- the loop (the station's thread) --------------------------------------------------------------
+    def run(self) -> None:
+        self.local = LocalModel(self.believed, uplink_delay_s=self.config.delay_s)
+        self.ready.set()
+        period = 1.0 / self.config.rate_hz
+        try:
+            while not self._stop.is_set():
+                t = time.monotonic()
+                self.tick()
+                time.sleep(max(0.0, period - (time.monotonic() - t)))
+        finally:
+            self.local.close()  # in this thread: its GL context was made here
+
+    def tick(self) -> None:
+        self._drain(self._urgent)
+        self._drain(self._actions)
+        self.link.poll()
+        if self.local is not None:
+            self.local.step(self.link)
+        self._refresh()
+
+    def _keep_alive(self) -> None:
+        """Between preview cycles: the link is read and urgent actions done."""
+        self._drain(self._urgent)
+        self.link.poll()
+
+    @staticmethod
+    def _drain(q: queue.Queue) -> None:
+        while True:
+            try:
+                q.get_nowait()()
+            except queue.Empty:
+                return
+
+    def _dispatch(self, kind: str) -> None:
+        s = fixture_spec(kind)
+        self._watching = self.link.dispatch(s)
+        self.drift_at_end = None
+        if self.local is not None:
+            self.local.dispatch(s)
+
+    def _preview(self, kind: str) -> None:
+        if self.local is not None:
+            self.previews[kind] = self.local.preview(fixture_spec(kind), between=self._keep_alive)
+
+    # -- what the page shows ---------------------------------------------------------------------------
+    def _refresh(self) -> None:
+        v = self.view
+        v.link = self.link.state().describe()
+        t = self.link.telemetry
+        if t is not None:
+            rtf = t.get("realtime_factor")
+            v.remote = (
+                f"remote: sim time {t['sim_time_s']:.1f} s"
+                + (f" · {rtf:.2f}x real time, {t.get('loop_hz') or 0:.0f} Hz loop" if rtf else "")
+                + (" · **E-STOP LATCHED**" if t["estop"] else "")
+                + (" · link lost: stopped" if t["silent"] else "")
+                + (f" · op {t['operation']} at cycle {t['cycles']}" if t["operation"] is not None else " · idle")
+                + (f", image error {t['image_error_px'][-1]:.2f} px" if t["image_error_px"] else "")
+            )
+        v.operation = self._operation_text()
+        v.notes = [f"{at:.1f} s: {text}" for at, text in self.link.notes[-4:]]
+
+    def _operation_text(self) -> str:
+        lines = []
+        for kind, p in self.previews.items():
+            lines.append(
+                f"preview {kind}: {p.result.status} {p.result.reason} ({p.result.cycles} cycles, "
+                f"{p.result.sim_time_s:.1f} s, {p.result.final_image_error_px:.2f} px)"
+            )
+        if self._watching is not None:
+            d = self.link.operations[self._watching]
+            r = d.result
+            if r is None:
+                lines.append(f"op {d.op} {d.spec.kind}: " + ("running on the remote" if d.started else "in flight"))
+            else:
+                if self.drift_at_end is None and self.local is not None and self.local.last_joints is not None:
+                    self.drift_at_end = drift_between(self.believed, self.local.last_joints, r["joints"])
+                lines.append(
+                    f"op {d.op} {r['kind']}: **{r['status']}** {r['reason']} ({r['cycles']} cycles, "
+                    f"{r['sim_time_s']:.1f} s, {r['final_image_error_px']:.2f} px)"
+                )
+                if self.drift_at_end is not None:
+                    lines.append(
+                        f"prediction vs remote at the end: {self.drift_at_end.max_mm:.2f} mm, "
+                        f"{self.drift_at_end.max_deg:.2f} deg"
+                    )
+        if self.local is not None and self.local.drifts:
+            d = self.local.drifts[-1]
+            lines.append(f"prediction drift now: {d.max_mm:.2f} mm, {d.max_deg:.2f} deg")
+        return "  \n".join(lines)
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._remote_thread is not None:
+            self._remote_thread.join(10)
+        if self._carrier is not None:
+            self._carrier.close()
+        if self.link.log is not None:
+            self.link.log.close()
