@@ -30,6 +30,9 @@ class Workstation:
         self.station = Station(config)
         self.server = viser.ViserServer(host=host, port=port)
         self.server.gui.configure_theme(control_width="large")
+        # the cell is under a metre across: start beside it, not three metres out
+        self.server.initial_camera.position = (1.1, -1.3, 1.0)
+        self.server.initial_camera.look_at = (0.0, 0.0, 0.3)
         self.model = load_model()  # the nominal model: the 3-D view draws the local prediction
         self.scene = SceneView(self.server, self.model)
         self._stop = threading.Event()

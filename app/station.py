@@ -196,9 +196,12 @@ class Station:
                     f"{r['sim_time_s']:.1f} s, {r['final_image_error_px']:.2f} px)"
                 )
                 if self.drift_at_end is not None:
+                    e = self.drift_at_end
+                    worst = max(e.mm, key=e.mm.get)
                     lines.append(
-                        f"prediction vs remote at the end: {self.drift_at_end.max_mm:.2f} mm, "
-                        f"{self.drift_at_end.max_deg:.2f} deg"
+                        f"prediction vs remote at the end: tool plate {e.mm['tool_plate']:.2f} mm, "
+                        f"{e.deg['tool_plate']:.2f} deg; most {e.mm[worst]:.2f} mm ({worst})"
+                        + (" - positioning leaves the hand's rotation free" if r["kind"] == "positioning" else "")
                     )
         if self.local is not None and self.local.drifts:
             d = self.local.drifts[-1]
