@@ -111,11 +111,31 @@ def _drift(ex: Experiment, believed, q0: np.ndarray, fixture_offset_m: float) ->
         ex.world.model.body_pos[ids] = original
 
 
+def _preview(ex: Experiment, believed, q0: np.ndarray) -> dict:
+    """The local model's preview of an insertion at the remote's rate and at half of it."""
+    ex.reset(q0)
+    joints = ex.site(believed).encoders()
+    local = LocalModel(believed)
+    local.sync(joints)
+    out = {}
+    for key, rate in (("", None), ("_half_rate", 12.5)):
+        t = time.perf_counter()
+        p = local.preview(spec("insertion"), rate_hz=rate)
+        out[f"preview_realtime_factor{key}"] = p.result.sim_time_s / (time.perf_counter() - t)
+        out[f"preview_status{key}"] = p.result.status
+        out[f"preview_joints{key}"] = p.joints
+    gap = drift_between(believed, out.pop("preview_joints"), out.pop("preview_joints_half_rate"))
+    out["preview_half_rate_vs_full_mm"] = gap.max_mm
+    local.close()
+    return out
+
+
 def bench_link() -> tuple[dict, list[tuple[str, str, str]]]:
     ex = Experiment()
     q0 = ex.start_pose(np.random.default_rng(0))[0]
     believed = CalibrationError.sample(0).believed(ex.truth)
     out = _realtime(ex, believed, q0)
+    out.update(_preview(ex, believed, q0))
     out["prediction_drift_mm"], out["prediction_drift_deg"], match = _drift(ex, believed, q0, 0.0)
     out["prediction_drift_mismatch_mm"], out["prediction_drift_mismatch_deg"], mismatch = _drift(
         ex, believed, q0, 0.010
@@ -137,6 +157,12 @@ def bench_link() -> tuple[dict, list[tuple[str, str, str]]]:
             f"{out['link_images_per_s']:.1f} /s",
             f"JPEG q{out['link_jpeg_quality']} {out['link_jpeg_kb']:.0f} kB; peer PNG {out['link_png_kb']:.0f} kB "
             f"({out['link_png_kb'] / out['link_jpeg_kb']:.0f}x)",
+        ),
+        (
+            "preview of an insertion",
+            f"{out['preview_realtime_factor']:.2f}x real time",
+            f"at half the rate {out['preview_realtime_factor_half_rate']:.2f}x, ending "
+            f"{out['preview_half_rate_vs_full_mm']:.2f} mm from the full-rate preview",
         ),
         (
             "prediction drift at completion",

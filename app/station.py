@@ -156,7 +156,8 @@ class Station:
 
     def _preview(self, kind: str) -> None:
         if self.local is not None:
-            self.previews[kind] = self.local.preview(fixture_spec(kind), between=self._keep_alive)
+            # at half the remote's rate: twice the sim time per rendered frame, faster than real time here
+            self.previews[kind] = self.local.preview(fixture_spec(kind), between=self._keep_alive, rate_hz=12.5)
 
     # -- what the page shows ---------------------------------------------------------------------------
     def _refresh(self) -> None:

@@ -129,10 +129,14 @@ class LocalModel:
         return self.site.encoders()
 
     # -- preview --------------------------------------------------------------------------------------
-    def preview(self, spec: OperationSpec, between: Callable[[], None] | None = None) -> Preview:
+    def preview(
+        self, spec: OperationSpec, between: Callable[[], None] | None = None, rate_hz: float | None = None
+    ) -> Preview:
         """Run ``spec`` to its end on the model now, as fast as it goes, and put the state back.
 
-        ``between`` runs after every cycle: the ground station keeps its link alive with it."""
+        ``between`` runs after every cycle: the ground station keeps its link alive with it. A lower
+        ``rate_hz`` than the remote's runs fewer, longer cycles: faster than real time on a CPU that
+        needs most of a remote cycle to render and track, at the price of a coarser path."""
         if any(isinstance(f, PatternPoint) for f in spec.features):
             r = OperationResult(
                 spec.kind,
@@ -141,16 +145,17 @@ class LocalModel:
             )
             return Preview(r, self.joints())
         saved = self.world.get_state()
+        ex = self.executor if rate_hz is None else Executor(self.site, rate_hz)
         try:
             path = []
-            done = self.executor.begin(spec)
+            done = ex.begin(spec)
             while done is None:
-                done = self.executor.cycle()
+                done = ex.cycle()
                 path.append(self.world.body_pose("palm")[0].tolist())
                 if between is not None:
                     between()
                 if done is None:
-                    self.site.advance(self.dt)
+                    self.site.advance(ex.dt)
             return Preview(done, self.joints(), path)
         finally:
             self.world.set_state(saved)

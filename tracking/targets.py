@@ -61,13 +61,20 @@ class TargetDetector:
         self._n = samples_per_side
         self._step = step_px
 
-    def detect(self, image: np.ndarray) -> list[TargetDetection]:
+    def detect(
+        self, image: np.ndarray, only_id: int | None = None, prior: np.ndarray | None = None
+    ) -> list[TargetDetection]:
+        """Every marker in the image; or, with ``only_id``, that one marker. ``prior`` (its corners
+        in the last frame) orders its candidates by nearness, and the first that fits is taken: a
+        tracked marker is measured once, not once per nested candidate square."""
         grey = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
         candidates = []
         for detector in self._detectors:
             corners, ids, _ = detector.detectMarkers(grey)
             if ids is not None:
-                candidates += list(zip(corners, ids.ravel(), strict=True))
+                candidates += [(c, t) for c, t in zip(corners, ids.ravel(), strict=True) if only_id in (None, t)]
+        if prior is not None:
+            candidates.sort(key=lambda c: float(np.abs(c[0].reshape(4, 2) - prior).max()))
         g = grey.astype(np.float32)
         best: dict[int, TargetDetection] = {}
         seen: list[tuple[int, np.ndarray]] = []
@@ -77,9 +84,14 @@ class TargetDetector:
             if any(t == tid and np.max(np.abs(q - q0)) < 1.0 for t, q in seen):
                 continue
             seen.append((tid, q0))
-            # Two passes: the first centres the search bands on the sides, the second measures.
-            first = self._refine(g, q0, q0)
-            refined = None if first is None else self._refine(g, first[1], q0)
+            # Two passes: the first centres the search bands on the sides, the second measures. A
+            # tracked marker's last sub-pixel corners, moved as the detected quad moved, centre them
+            # well enough already.
+            if prior is not None and np.abs(q0 - prior).max() < 3.0:
+                refined = self._refine(g, prior + (q0 - prior).mean(axis=0), q0)
+            else:
+                first = self._refine(g, q0, q0)
+                refined = None if first is None else self._refine(g, first[1], q0)
             if refined is None:
                 continue
             d = TargetDetection(int(tid), *refined)
@@ -88,6 +100,8 @@ class TargetDetector:
             # One id, one marker: of several candidates keep the one whose sides are straightest.
             if d.target_id not in best or d.residual_px < best[d.target_id].residual_px:
                 best[d.target_id] = d
+            if prior is not None:
+                break  # the candidate nearest the prior fits: that is the tracked marker
         return list(best.values())
 
     def _refine(
@@ -210,7 +224,7 @@ class Target:
         lo = np.maximum(lo, 0)
         hi = np.minimum(hi, [w - 1, h - 1])
         crop = image[lo[1] : hi[1] + 1, lo[0] : hi[0] + 1]
-        match = [d for d in self.detector.detect(crop) if d.target_id == self.state.target_id]
+        match = self.detector.detect(crop, only_id=self.state.target_id, prior=self.state.corners - lo)
         if not match:
             self.state = TargetState(
                 self.state.target_id,
