@@ -5,10 +5,12 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import threading
 import time
 
 import pytest
 
+from app.station import Station, StationConfig
 from sim.experiment import spec
 from sim.link.channel import DirectionSettings
 from sim.link.clock import WallClock
@@ -67,8 +69,33 @@ def test_a_remote_process_runs_a_dispatched_operation_to_convergence(remote_proc
         state = ground.state()
         assert state.up and state.uplink_delay_s >= 0.5 and state.downlink_delay_s >= 0.5
         assert ground.telemetry["realtime_factor"] > 0.2
-        # an e-stop over the socket is acknowledged with the remote's note
-        ground.estop()
-        assert poll_until(ground, lambda: any("E-STOP" in t for _, t in ground.notes), 10.0)
     finally:
         carrier.close()
+
+
+def test_the_ground_station_connects_to_a_remote_process_and_latches_its_estop(remote_process, monkeypatch):
+    address, _ = remote_process
+    monkeypatch.setenv("TELESERVO_LINK_KEY", KEY)
+    st = Station(StationConfig(remote=address, delay_s=0.5))
+
+    thread = threading.Thread(target=st.run, daemon=True)
+    thread.start()
+    try:
+        end = time.monotonic() + 90
+        while st.link.telemetry is None and time.monotonic() < end:
+            time.sleep(0.1)
+        assert st.link.telemetry is not None, "no telemetry from the remote process"
+        st.estop()
+        end = time.monotonic() + 10
+        while "E-STOP LATCHED" not in st.view.remote and time.monotonic() < end:
+            time.sleep(0.1)
+        assert "E-STOP LATCHED" in st.view.remote
+        assert "link up" in st.view.link
+        st.reset()
+        end = time.monotonic() + 10
+        while "E-STOP" in st.view.remote and time.monotonic() < end:
+            time.sleep(0.1)
+        assert "E-STOP" not in st.view.remote
+    finally:
+        st.close()
+        thread.join(10)
