@@ -9,6 +9,7 @@ sites but bytes on the link.
 from __future__ import annotations
 
 import secrets
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -18,7 +19,7 @@ from sim.link.clock import SimClock
 from sim.link.ground import GroundLink
 from sim.link.log import SessionLog
 from sim.link.protocol import Endpoint
-from sim.link.transport import in_process
+from sim.link.transport import ZmqCarrier, in_process
 from sim.remote import RemoteConfig, RemoteSite
 from sim.render import Renderer
 from sim.site import SiteIO
@@ -36,11 +37,23 @@ class LinkedSites:
         renderer: Renderer | None = None,
         log_path: str | Path | None = None,
         local=None,
+        transport: str = "in-process",
     ) -> None:
         self.clock = SimClock()
         self.settings = link
-        key = secrets.token_bytes(32)  # in-process: both ends are built here, so is their key
-        g, r = in_process(link, self.clock, seed)
+        key = secrets.token_bytes(32)  # both ends are built here, so is their key
+        self._sockets: list[ZmqCarrier] = []
+        if transport == "in-process":
+            g, r = in_process(link, self.clock, seed)
+        elif transport == "socket":
+            # a real TCP connection on loopback, its delays still on the simulated clock; the remote
+            # listens and the ground connects, as deployed (a connecting socket queues what it sends
+            # until the connection stands, so the first command is not lost to the handshake)
+            r = ZmqCarrier("tcp://127.0.0.1:*", True, link.uplink, self.clock, seed + 1)
+            g = ZmqCarrier(r.address, False, link.downlink, self.clock, seed)
+            self._sockets = [g, r]
+        else:
+            raise ValueError(f"transport is in-process or socket, not {transport!r}")
         self.ground = GroundLink(Endpoint(key, self.clock, g))
         if log_path is not None:
             self.ground.log = SessionLog(log_path, {"link": link.summary()})
@@ -51,6 +64,8 @@ class LinkedSites:
 
     def step(self) -> None:
         self.remote.tick()
+        if self._sockets:
+            time.sleep(0.001)  # the moment the bytes take across the socket
         self.clock.advance(self.dt)
         self.ground.poll()
         if self.local is not None:
@@ -77,3 +92,5 @@ class LinkedSites:
     def close(self) -> None:
         if self.ground.log is not None:
             self.ground.log.close()
+        for s in self._sockets:
+            s.close()

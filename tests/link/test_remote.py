@@ -45,13 +45,14 @@ def linked(ex, believed, start, link: LinkSettings, **kw) -> LinkedSites:
 JITTERY = LinkSettings(DirectionSettings(2.5, jitter_s=1.5), DirectionSettings(2.5, jitter_s=1.5))  # 5-8 s
 
 
+@pytest.mark.parametrize("transport", ["in-process", "socket"])
 @pytest.mark.parametrize(
     "link",
     [LinkSettings.symmetric(0.0), LinkSettings.symmetric(1.28), LinkSettings.symmetric(3.5), JITTERY],
     ids=["0s", "2.56s", "7s", "jittery-5-8s"],
 )
-def test_the_remote_completes_a_positioning_on_its_own_behind_the_delay(ex, believed, start, link):
-    ls = linked(ex, believed, start, link)
+def test_the_remote_completes_a_positioning_on_its_own_behind_the_delay(ex, believed, start, link, transport):
+    ls = linked(ex, believed, start, link, transport=transport)
     op = ls.ground.dispatch(spec("positioning"))
     assert ls.run_until(lambda: ls.ground.result(op) is not None, 60.0)
     r, d = ls.ground.result(op), ls.ground.operations[op]
@@ -69,18 +70,20 @@ def test_the_remote_completes_a_positioning_on_its_own_behind_the_delay(ex, beli
         + link.uplink.jitter_s
         + r["sim_time_s"]
         + (link.downlink.delay_s + link.downlink.jitter_s)
-        + 2 * ls.dt
+        + 4 * ls.dt  # each end notices an arrival at its next cycle; a socket can cost one more each way
     )
     state = ls.ground.state()
     assert state.up and state.telemetry_age_s < link.downlink.delay_s + link.downlink.jitter_s + 0.5
+    ls.close()
 
 
 def _moving(ls: LinkedSites, cycles: int) -> None:
     assert ls.run_until(lambda: ls.remote.executor.running and ls.remote.executor.progress.cycles >= cycles, 20.0)
 
 
-def test_an_estop_stops_the_arm_within_one_cycle_and_stays_latched_until_reset(ex, believed, start):
-    ls = linked(ex, believed, start, LinkSettings.symmetric(1.0))
+@pytest.mark.parametrize("transport", ["in-process", "socket"])
+def test_an_estop_stops_the_arm_within_one_cycle_and_stays_latched_until_reset(ex, believed, start, transport):
+    ls = linked(ex, believed, start, LinkSettings.symmetric(1.0), transport=transport)
     op = ls.ground.dispatch(spec("positioning"))
     _moving(ls, 15)
     speed = np.linalg.norm(ex.world.arm_qdot)
@@ -104,6 +107,7 @@ def test_an_estop_stops_the_arm_within_one_cycle_and_stays_latched_until_reset(e
     op3 = ls.ground.dispatch(spec("positioning"))
     assert ls.run_until(lambda: ls.ground.operations[op3].started is not None, 5.0)
     assert any("E-STOP latched" in t for _, t in ls.ground.notes)
+    ls.close()
 
 
 def test_a_silent_ground_station_stops_the_arm_within_the_timeout_and_one_cycle(ex, believed, start):
