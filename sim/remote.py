@@ -80,6 +80,7 @@ class RemoteSite:
         self._limits_reported_to = -1.0  # site time of the last limit event reported
         self._next_telemetry = self._next_heartbeat = self._next_image = 0.0
         self._image_tokens = self.config.image_budget_bytes_per_s  # a one-second burst
+        self._pair_bytes = 0
         self._last_tick = self.clock.now()
         self.images_sent = 0
         self.image_bytes_sent = 0
@@ -285,17 +286,23 @@ class RemoteSite:
             self._next_heartbeat = now + c.heartbeat_s
             up = self.link.stats.last_delay_s
             self.link.send("heartbeat", {"uplink_delay_s": up, "estop": self.estop}, reliable=False)
+        # the bucket holds a second of budget, and room for one pair however small the budget
         self._image_tokens = min(
-            c.image_budget_bytes_per_s, self._image_tokens + (now - self._last_tick) * c.image_budget_bytes_per_s
+            c.image_budget_bytes_per_s + self._pair_bytes,
+            self._image_tokens + (now - self._last_tick) * c.image_budget_bytes_per_s,
         )
         self._last_tick = now
         if now >= self._next_telemetry:
             self._next_telemetry = now + 1.0 / c.telemetry_hz
             self.link.send("telemetry", self.state(), reliable=False)
-        if now >= self._next_image and self._image_tokens > 0:
+        # a stereo pair goes down whole (the operator picks in both images of one frame), and only
+        # when the budget holds its expected size (the last pair's)
+        if now >= self._next_image and self._image_tokens >= self._pair_bytes:
             self._next_image = now + 1.0 / c.image_hz
+            self._pair_bytes = 0
             for cam, f in frames.items():
                 data = _jpeg(f.image, c.jpeg_quality)
+                self._pair_bytes += len(data)
                 self._image_tokens -= len(data)
                 self.images_sent += 1
                 self.image_bytes_sent += len(data)

@@ -200,3 +200,19 @@ def test_a_missing_key_is_a_clear_error(tmp_path, monkeypatch) -> None:
         load_key(short)
     short.write_text("x" * 32 + "\n")
     assert load_key(short) == b"x" * 32
+
+
+def test_the_bandwidth_budget_queues_messages_behind_each_other() -> None:
+    from sim.link.channel import DelayLine
+
+    clock = SimClock()
+    line = DelayLine(DirectionSettings(delay_s=1.0, bandwidth_bytes_per_s=10_000), clock)
+    for _ in range(5):
+        line.push(b"x" * 1000)  # 0.1 s of transmission each
+    assert line.queue_s == pytest.approx(0.5)
+    arrivals = []
+    for _ in range(40):
+        clock.advance(0.05)
+        arrivals += [clock.now()] * len(line.pop_due())
+    # the first leaves after 0.1 s and lands a second later; each next one 0.1 s behind it
+    assert arrivals == pytest.approx([1.1, 1.2, 1.3, 1.4, 1.5], abs=0.051)

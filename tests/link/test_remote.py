@@ -193,3 +193,13 @@ def test_a_spec_picked_on_a_frame_no_longer_held_is_rejected_with_the_reason(ex,
     r = ls.ground.result(op)
     assert r["status"] == "rejected"
     assert f"frame {frame} the features were picked on is no longer held" in r["reason"]
+
+
+def test_the_images_sent_down_keep_to_their_budget(ex, believed, start):
+    budget = 40_000.0  # bytes per second: about one 28 kB frame a second
+    ls = linked(ex, believed, start, LinkSettings.symmetric(0.5), config=RemoteConfig(image_budget_bytes_per_s=budget))
+    ls.run_for(8.0)
+    sent, seconds = ls.remote.image_bytes_sent, 8.0
+    assert sent <= budget * seconds + budget  # within the budget, after a one-second burst
+    assert sent >= 0.5 * budget * seconds  # and it does use it
+    assert {"ext_left", "ext_right"} <= set(ls.ground.images)
