@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from sim.calibration import CalibrationError
-from sim.experiment import Experiment, spec, true_errors
+from sim.experiment import Experiment, _centre, goal_lines, spec, true_errors
 from sim.link.channel import DirectionSettings, LinkSettings
 from sim.linked import LinkedSites
 from sim.operation import LineThrough, Meet, PatternPoint, TargetPoint
@@ -203,3 +203,26 @@ def test_the_images_sent_down_keep_to_their_budget(ex, believed, start):
     assert sent <= budget * seconds + budget  # within the budget, after a one-second burst
     assert sent >= 0.5 * budget * seconds  # and it does use it
     assert {"ext_left", "ext_right"} <= set(ls.ground.images)
+
+
+def test_operator_velocities_drive_the_free_degrees_of_freedom_of_an_alignment(ex, believed, start):
+    """Shared control across the link: the operator pushes the plate along L while the remote keeps P
+    and R on L; the push moves it along the line, and the alignment still holds at the end."""
+
+    def run(push: bool) -> np.ndarray:
+        ls = linked(ex, believed, start, LinkSettings.symmetric(0.5))
+        op = ls.ground.dispatch(spec("alignment", operator_toward=None))
+        assert ls.run_until(lambda: ls.ground.operations[op].started is not None, 5.0)
+        if push:
+            ls.ground.velocity(np.r_[0.02 * toward, 0, 0, 0], duration_s=1.5)
+        assert ls.run_until(lambda: ls.ground.result(op) is not None, 40.0)
+        assert ls.ground.result(op)["status"] == "converged", ls.ground.result(op)["reason"]
+        mm, _ = true_errors(ex.world, ex.catalogue, "alignment")
+        assert mm < 0.35
+        return _centre(ex.world, ex.catalogue, 10)
+
+    ex.reset(start)
+    (_, along), _, Q = goal_lines(ex.world, ex.catalogue)
+    toward = along * np.sign((Q - _centre(ex.world, ex.catalogue, 10)) @ along)  # along L, towards Q
+    moved = (run(True) - run(False)) @ toward
+    assert moved > 0.01  # metres along L, the way the operator pushed
