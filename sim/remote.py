@@ -159,6 +159,8 @@ class RemoteSite:
                     self._say("gripper command refused: the e-stop is latched")
                 else:
                     self.site.set_gripper(float(b["opening_m"]))
+            elif m.kind != "heartbeat":
+                self._say(f"unknown command {m.kind!r}: ignored")
         except (KeyError, TypeError, ValueError) as e:
             self._say(f"{m.kind} command refused: malformed ({e})")
 

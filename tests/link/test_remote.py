@@ -226,3 +226,19 @@ def test_operator_velocities_drive_the_free_degrees_of_freedom_of_an_alignment(e
     toward = along * np.sign((Q - _centre(ex.world, ex.catalogue, 10)) @ along)  # along L, towards Q
     moved = (run(True) - run(False)) @ toward
     assert moved > 0.01  # metres along L, the way the operator pushed
+
+
+def test_malformed_and_unknown_commands_are_answered_and_nothing_moves(ex, believed, start):
+    ls = linked(ex, believed, start, LinkSettings.symmetric(0.3))
+    q0 = ex.world.arm_q.copy()
+    ls.ground.endpoint.send("dispatch", {"op": 99, "spec": {"kind": "positioning", "features": [{"type": "Bogus"}]}})
+    ls.ground.endpoint.send("velocity", {"twist": [0.1, "fast"]})
+    ls.ground.endpoint.send("teleport", {"x": 1})
+    ls.ground.aim("middle", 0.0, 0.0)
+    ls.run_for(2.0)
+    assert ls.remote.results[99].status == "rejected" and "unknown feature type" in ls.remote.results[99].reason
+    notes = " | ".join(t for _, t in ls.ground.notes)
+    assert "velocity command refused: malformed" in notes
+    assert "unknown command 'teleport'" in notes
+    assert "no camera head 'middle'" in notes
+    assert np.abs(ex.world.arm_q - q0).max() < 1e-4
