@@ -16,11 +16,15 @@ def main(argv: list[str] | None = None) -> int:
     s.add_argument("--host", default="127.0.0.1")
     s.add_argument("--port", type=int, default=8080)
     s.add_argument("--scenario", choices=("fixture", *SCENARIOS), default="fixture", help="the remote's scene")
-    s.add_argument("--delay", type=float, default=0.0, help="link delay each way, seconds (ROTEX: about 3)")
+    s.add_argument(
+        "--delay", type=float, default=3.0, help="link delay each way, seconds (ROTEX flew 5-7 s round trips)"
+    )
+    s.add_argument("--jitter", type=float, default=0.0, help="extra delay each way, uniform in [0, JITTER] seconds")
+    s.add_argument("--loss", type=float, default=0.0, help="probability that a message is lost, each way")
     s.add_argument("--remote", default=None, help="connect to `teleservo remote --listen ADDR` instead")
     s.add_argument("--seed", type=int, default=0, help="believed calibration and start pose (as the remote's)")
     s.add_argument("--key-file", type=Path, default=None, help="with --remote: the shared link key")
-    s.add_argument("--log", type=Path, default=None, help="write the session log here")
+    s.add_argument("--log", type=Path, default=None, help="the session log (default: sessions/DATE-TIME.log)")
 
     c = sub.add_parser("cameras", help="write every camera's image with the feature catalogue drawn on top")
     c.add_argument("--out", type=Path, required=True)
@@ -51,12 +55,28 @@ def main(argv: list[str] | None = None) -> int:
 
     args = p.parse_args(argv)
     if args.command == "serve":
+        import time
+
         from app.serve import serve
 
-        if args.delay < 0:
-            p.error("--delay must be >= 0 s")
+        if args.delay < 0 or args.jitter < 0:
+            p.error("--delay and --jitter must be >= 0 s")
+        if not 0 <= args.loss < 1:
+            p.error("--loss must be a probability in [0, 1)")
+        log = args.log or Path("sessions") / time.strftime("%Y%m%d-%H%M%S.log")
         try:
-            serve(args.host, args.port, args.scenario, args.delay, args.remote, args.seed, args.key_file, args.log)
+            serve(
+                args.host,
+                args.port,
+                args.scenario,
+                args.delay,
+                args.remote,
+                args.seed,
+                args.key_file,
+                log,
+                jitter_s=args.jitter,
+                loss=args.loss,
+            )
         except ValueError as e:
             p.error(str(e))
     elif args.command == "remote":

@@ -161,12 +161,14 @@ def serve(
     seed: int = 0,
     key_file: Path | None = None,
     log_path: Path | None = None,
+    jitter_s: float = 0.0,
+    loss: float = 0.0,
 ) -> None:
-    config = StationConfig(scene, seed, delay_s, remote, key_file, log_path)
+    config = StationConfig(scene, seed, delay_s, remote, key_file, log_path, jitter_s=jitter_s, loss=loss)
     ws = Workstation(host, port, config)
     print(
         f"teleservo workstation on http://{host}:{port}  (scene {scene}, delay {delay_s:.2f} s each way, "
-        f"remote {remote or 'in this process'}; Ctrl-C to stop)",
+        f"remote {remote or 'in this process'}; session log {log_path}; Ctrl-C to stop)",
         flush=True,
     )
     try:

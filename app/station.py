@@ -42,6 +42,8 @@ class StationConfig:
     key_file: Path | None = None
     log_path: Path | None = None
     rate_hz: float = 25.0
+    jitter_s: float = 0.0  # each way, uniform in [0, jitter_s]
+    loss: float = 0.0
 
 
 @dataclass
@@ -64,18 +66,21 @@ class Station:
         self._urgent: queue.Queue[Callable[[], None]] = queue.Queue()
         if config.remote is None:
             key = secrets.token_bytes(32)
-            g, r = in_process(LinkSettings.symmetric(config.delay_s), self.clock)
+            link = LinkSettings.symmetric(config.delay_s, jitter_s=config.jitter_s, loss=config.loss)
+            g, r = in_process(link, self.clock)
             self._remote_thread, self._remote = start_in_thread(
                 config.scene, config.seed, Endpoint(key, self.clock, r), self._stop
             )
             self._carrier = None
         else:
             key = load_key(config.key_file)
-            g = self._carrier = ZmqCarrier(config.remote, False, DirectionSettings(config.delay_s), self.clock)
+            down = DirectionSettings(config.delay_s, config.jitter_s, config.loss)
+            g = self._carrier = ZmqCarrier(config.remote, False, down, self.clock)
             self._remote_thread, self._remote = None, []
         log = None
         if config.log_path is not None:
-            log = SessionLog(config.log_path, {"scene": config.scene, "seed": config.seed, "delay_s": config.delay_s})
+            header = {"scene": config.scene, "seed": config.seed, "delay_s": config.delay_s, "remote": config.remote}
+            log = SessionLog(config.log_path, header)
         self.link = GroundLink(Endpoint(key, self.clock, g), log=log)
         self.local: LocalModel | None = None  # built in the station's thread (its renderer's GL context)
         self.view = StationView()
