@@ -22,7 +22,12 @@ from sim.world import ARM_JOINTS, HEADS
 
 IMAGE_PERIOD_S = 0.25
 SCENE_PERIOD_S = 0.1
-CAMERAS = {"ext_left": "external left", "ext_right": "external right"}
+CAMERAS = {
+    "ext_left": "external left",
+    "ext_right": "external right",
+    "palm_left": "palm left",
+    "palm_right": "palm right",
+}
 
 
 class Workstation:

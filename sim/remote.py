@@ -32,11 +32,13 @@ from sim.site import Frame, SiteIO
 class RemoteConfig:
     rate_hz: float = 25.0  # control cycles, and stereo frames into the ring buffer
     buffer_s: float = 16.0  # the ring buffer: longer than the longest round trip we fly with
-    cameras: tuple[str, ...] = ("ext_left", "ext_right")
+    cameras: tuple[str, ...] = ("ext_left", "ext_right")  # rendered every cycle, into the ring buffer
+    # also rendered, with the others, when images go down (the operator watches the palm pair too)
+    telemetry_cameras: tuple[str, ...] = ("palm_left", "palm_right")
     telemetry_hz: float = 5.0
     image_hz: float = 2.0  # telemetry images per camera per second, at most
     jpeg_quality: int = 75
-    image_budget_bytes_per_s: float = 200_000.0  # the downlink share that images may use
+    image_budget_bytes_per_s: float = 300_000.0  # the downlink share that images may use
     heartbeat_s: float = 1.0
     silence_timeout_s: float = 5.0
     max_jog_speed: float = 0.05  # m/s and rad/s: operator velocities beyond this are clipped
@@ -96,7 +98,9 @@ class RemoteSite:
         for m in self.link.poll():
             self._handle(m, now)
         self._watch_silence(now)
-        frames = self.site.capture(self.config.cameras)
+        images_due = self._images_due(now)
+        extra = tuple(c for c in self.config.telemetry_cameras if c not in self.config.cameras) if images_due else ()
+        frames = self.site.capture(self.config.cameras + extra)
         self.ring.append(frames)
         if self.estop or self.silent:
             self.site.stop()
@@ -110,7 +114,7 @@ class RemoteSite:
         else:
             self._apply_jog(now)
         self._report_limits()
-        self._telemetry(now, frames)
+        self._telemetry(now, frames, images_due)
         self.site.advance(self.dt)
         self.cycles += 1
 
@@ -282,24 +286,27 @@ class RemoteSite:
         return self.link.session[0]
 
     # -- telemetry ---------------------------------------------------------------------------------------
-    def _telemetry(self, now: float, frames: dict[str, Frame]) -> None:
+    def _images_due(self, now: float) -> bool:
+        """Whether images go down this cycle: on their rate, with the budget holding the last set's size.
+        The set of one instant goes whole (the operator picks in both images of one frame)."""
+        c = self.config
+        self._image_tokens = min(
+            c.image_budget_bytes_per_s + self._pair_bytes,  # a second of budget, and room for one set
+            self._image_tokens + (now - self._last_tick) * c.image_budget_bytes_per_s,
+        )
+        self._last_tick = now
+        return now >= self._next_image and self._image_tokens >= self._pair_bytes
+
+    def _telemetry(self, now: float, frames: dict[str, Frame], images_due: bool) -> None:
         c = self.config
         if now >= self._next_heartbeat:
             self._next_heartbeat = now + c.heartbeat_s
             up = self.link.stats.last_delay_s
             self.link.send("heartbeat", {"uplink_delay_s": up, "estop": self.estop}, reliable=False)
-        # the bucket holds a second of budget, and room for one pair however small the budget
-        self._image_tokens = min(
-            c.image_budget_bytes_per_s + self._pair_bytes,
-            self._image_tokens + (now - self._last_tick) * c.image_budget_bytes_per_s,
-        )
-        self._last_tick = now
         if now >= self._next_telemetry:
             self._next_telemetry = now + 1.0 / c.telemetry_hz
             self.link.send("telemetry", self.state(), reliable=False)
-        # a stereo pair goes down whole (the operator picks in both images of one frame), and only
-        # when the budget holds its expected size (the last pair's)
-        if now >= self._next_image and self._image_tokens >= self._pair_bytes:
+        if images_due:
             self._next_image = now + 1.0 / c.image_hz
             self._pair_bytes = 0
             for cam, f in frames.items():
