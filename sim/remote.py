@@ -15,7 +15,7 @@ from __future__ import annotations
 import threading
 import time
 from collections import deque
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 import cv2
@@ -52,6 +52,10 @@ class RemoteConfig:
 class _Jog:
     twist: np.ndarray
     until: float
+
+
+def to_grey_u8(image: np.ndarray) -> np.ndarray:
+    return image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
 
 
 def _jpeg(image: np.ndarray, quality: int) -> bytes:
@@ -101,7 +105,9 @@ class RemoteSite:
         images_due = self._images_due(now)
         extra = tuple(c for c in self.config.telemetry_cameras if c not in self.config.cameras) if images_due else ()
         frames = self.site.capture(self.config.cameras + extra)
-        self.ring.append(frames)
+        # the ring keeps grey images (what the trackers read): a third of the memory, 16 s of the
+        # pair in about 250 MB instead of 740
+        self.ring.append({c: replace(frames[c], image=to_grey_u8(frames[c].image)) for c in self.config.cameras})
         if self.estop or self.silent:
             self.site.stop()
         elif self.executor.running:
