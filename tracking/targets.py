@@ -218,12 +218,21 @@ class Target:
             raise RuntimeError(f"{self.name} is not initialised")
         if self.state.lost:
             return self.state
-        lo = np.floor(self.state.corners.min(0) - self.search).astype(int)
-        hi = np.ceil(self.state.corners.max(0) + self.search).astype(int)
+        want_lo = np.floor(self.state.corners.min(0) - self.search).astype(int)
+        want_hi = np.ceil(self.state.corners.max(0) + self.search).astype(int)
         h, w = image.shape[:2]
-        lo = np.maximum(lo, 0)
-        hi = np.minimum(hi, [w - 1, h - 1])
+        lo = np.maximum(want_lo, 0)
+        hi = np.minimum(want_hi, [w - 1, h - 1])
         crop = image[lo[1] : hi[1] + 1, lo[0] : hi[0] + 1]
+        # Where the window runs off the image, give it back its margin (edge pixels repeated): the
+        # marker detector misses a marker that sits this close to its image's border, though the
+        # same marker is found in the whole frame.
+        before, after = lo - want_lo, want_hi - hi
+        if np.any(before > 0) or np.any(after > 0):
+            crop = cv2.copyMakeBorder(
+                crop, int(before[1]), int(after[1]), int(before[0]), int(after[0]), cv2.BORDER_REPLICATE
+            )
+            lo = want_lo
         match = self.detector.detect(crop, only_id=self.state.target_id, prior=self.state.corners - lo)
         if not match:
             self.state = TargetState(

@@ -102,3 +102,27 @@ def test_a_click_away_from_any_target_is_rejected(world, renderer):
     world.reset("home")
     v = Target().initialise(renderer.render(world.data, "ext_left"), np.array([5.0, 5.0]))
     assert not v and "no target within 12 px of the click" in v.reason
+
+
+@pytest.mark.parametrize("side", ["top", "left"])
+def test_a_marker_at_the_image_border_is_tracked_where_it_was_found(world, renderer, catalogue, side):
+    """A window that runs off the image still finds its marker (it once lost one 23 px from the top
+    edge in the frame it had just been detected in)."""
+    import cv2
+
+    from tracking.targets import Target
+
+    world.reset("home")
+    img = renderer.render(world.data, "ext_left")
+    d = next(x for x in TargetDetector().detect(img) if x.target_id == 4)
+    # move the image so the marker's nearest corner sits 10 px from the border
+    gap = d.corners.min(0) - 10.0
+    shift = np.array([0.0, -gap[1]]) if side == "top" else np.array([-gap[0], 0.0])
+    M = np.float32([[1, 0, shift[0]], [0, 1, shift[1]]])
+    moved = cv2.warpAffine(img, M, (img.shape[1], img.shape[0]), flags=cv2.INTER_LINEAR)
+    found = next(x for x in TargetDetector().detect(moved) if x.target_id == 4)
+    t = Target()
+    assert t.initialise(moved, found.centre)
+    s = t.track(moved)
+    assert not s.lost, s.reason
+    assert np.linalg.norm(s.centre - found.centre) < 0.1  # one refinement pass from the last corners
