@@ -6,31 +6,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sim.calibration import CalibrationError
-from sim.experiment import Experiment, spec
+from sim.experiment import spec
 from sim.link.channel import LinkSettings
 from sim.linked import LinkedSites
 from sim.local import LocalModel, drift_between
 from sim.meters import feature_world
 from sim.render import mujoco_camera
 from tracking.targets import TargetDetector
-
-
-@pytest.fixture(scope="module")
-def ex():
-    e = Experiment()
-    yield e
-    e.close()
-
-
-@pytest.fixture(scope="module")
-def start(ex):
-    return ex.start_pose(np.random.default_rng(0))[0]
-
-
-@pytest.fixture(scope="module")
-def believed(ex):
-    return CalibrationError.sample(0).believed(ex.truth)
 
 
 def test_the_model_renders_what_the_believed_cameras_would_see(ex, start, believed):

@@ -11,30 +11,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from sim.calibration import CalibrationError
-from sim.experiment import Experiment, _centre, goal_lines, spec, true_errors
+from sim.experiment import _centre, goal_lines, spec, true_errors
 from sim.link.channel import DirectionSettings, LinkSettings
 from sim.linked import LinkedSites
 from sim.operation import LineThrough, Meet, PatternPoint, TargetPoint
 from sim.remote import RemoteConfig
 from tracking.targets import TargetDetector
-
-
-@pytest.fixture(scope="module")
-def ex():
-    e = Experiment()
-    yield e
-    e.close()
-
-
-@pytest.fixture(scope="module")
-def start(ex):
-    return ex.start_pose(np.random.default_rng(0))[0]
-
-
-@pytest.fixture(scope="module")
-def believed(ex):
-    return CalibrationError.sample(0).believed(ex.truth)
 
 
 def linked(ex, believed, start, link: LinkSettings, **kw) -> LinkedSites:

@@ -1,32 +1,12 @@
 """The site's executor on rendered images of the true world, with a miscalibrated believed model."""
 
 import numpy as np
-import pytest
 
 from sim.calibration import CalibrationError
 from sim.executor import Executor
-from sim.experiment import Experiment, spec, true_errors
+from sim.experiment import spec, true_errors
 from sim.operation import OperationSpec, TargetPoint
 from sim.site import Frame, SiteIO
-
-
-@pytest.fixture(scope="module")
-def ex():
-    e = Experiment()
-    yield e
-    e.close()
-
-
-@pytest.fixture(scope="module")
-def start(ex):
-    q0, dmm, ddeg = ex.start_pose(np.random.default_rng(0))
-    assert 100 <= dmm <= 200 and 10 <= ddeg <= 20
-    return q0
-
-
-@pytest.fixture(scope="module")
-def believed(ex):
-    return CalibrationError.sample(0).believed(ex.truth)
 
 
 def test_positioning_is_accurate_where_look_then_move_is_not(ex, start, believed):
