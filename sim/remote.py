@@ -134,6 +134,10 @@ class RemoteSite:
     def _finished(self, result: OperationResult) -> None:
         op = self.operation_id
         self.operation_id = None
+        self._report(op, result)
+
+    def _report(self, op: int, result: OperationResult) -> None:
+        """An operation's end (or its refusal) to the ground, reliably, with where the arm stands."""
         self.results[op] = result
         self.link.send("result", {"op": op, **_result_body(result), "joints": self.site.encoders()})
 
@@ -190,26 +194,26 @@ class RemoteSite:
         self._jog = None
         rejected = self.executor.begin(spec, history)
         if rejected is not None:
-            self.results[op] = rejected
-            self.link.send("result", {"op": op, **_result_body(rejected), "joints": self.site.encoders()})
-            return None
+            return self._report(op, rejected)
         self.operation_id = op
         self.link.send("started", {"op": op, "sim_time_s": self.site.time, "caught_up_frames": len(history)})
         return None
 
     def _refuse(self, op: int, kind: str, reason: str) -> None:
-        r = OperationResult(kind, "rejected", reason)
-        self.results[op] = r
-        self.link.send("result", {"op": op, **_result_body(r), "joints": self.site.encoders()})
+        self._report(op, OperationResult(kind, "rejected", reason))
 
-    def _estop(self, now: float) -> None:
-        self.estop = True
+    def _halt(self, cause: str, reason: str, now: float) -> None:
+        """Every motion commanded to rest now: the operation aborted, jogs and joint targets dropped."""
         self._jog = None
         self._joint_target = None
         self.site.stop()
-        self.stopped_at["estop"] = now
+        self.stopped_at[cause] = now
         if self.executor.running:
-            self._finished(self.executor.abort("emergency stop"))
+            self._finished(self.executor.abort(reason))
+
+    def _estop(self, now: float) -> None:
+        self.estop = True
+        self._halt("estop", "emergency stop", now)
         self._say("E-STOP latched: motion stopped; send a reset to move again")
 
     def _velocity(self, b: dict, now: float) -> None:
@@ -276,12 +280,7 @@ class RemoteSite:
         quiet = now - (heard if heard is not None else self._started_at)
         if quiet > self.config.silence_timeout_s and not self.silent:
             self.silent = True
-            self._jog = None
-            self._joint_target = None
-            self.site.stop()
-            self.stopped_at["silence"] = now
-            if self.executor.running:
-                self._finished(self.executor.abort(f"the ground station was silent for {quiet:.1f} s: motion stopped"))
+            self._halt("silence", f"the ground station was silent for {quiet:.1f} s: motion stopped", now)
             self._say(f"link lost: nothing heard for {quiet:.1f} s; motion stopped")
         elif heard is not None and now - heard <= self.config.silence_timeout_s and self.silent:
             self.silent = False
