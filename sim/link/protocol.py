@@ -2,15 +2,15 @@
 
 On the wire a message is ``msgpack([header_and_body, hmac_sha256(key, header_and_body)])``. The header
 holds the protocol version, the sender's session (its start time and a nonce), the message kind, a
-sequence number (reliable messages) or a counter (unreliable ones), the sender's clock, and the
-acknowledgements of what the sender has received.
+sequence number (reliable messages) or a counter (unreliable ones), the sender's clock at the first
+sending and at this transmission, and the acknowledgements of what the sender has received.
 
 - Reliable messages (commands, operation results) are kept until acknowledged and sent again with
   exponential back-off; the receiver delivers each sequence number once, in order. Urgent kinds
   (e-stop, abort) are delivered the moment they arrive, ahead of any gap, and still only once.
 - Unreliable messages (heartbeats, telemetry, images) carry an increasing counter: anything not newer
   than what has been seen is dropped, which also drops a replayed heartbeat.
-- A message whose MAC does not verify is forged; one older than ``max_age_s`` or from an earlier
+- A message whose MAC does not verify is forged; one transmitted longer than ``max_age_s`` ago or from an earlier
   session of the peer is a replay; one whose sequence number was delivered already is a duplicate.
   All are logged with the reason and never delivered.
 """
@@ -130,8 +130,10 @@ class Endpoint:
         return 0
 
     def _transmit(self, msg: dict) -> None:
+        # "x" is this transmission's time: what freshness is judged on, so a command retransmitted for
+        # a minute is not taken for a replay of itself ("t" stays the first sending)
         sack = sorted(self._held.keys() | self._early)[:_SACK_MAX]
-        msg = dict(msg, v=PROTOCOL_VERSION, id=list(self.session), a=self._upto, sa=sack)
+        msg = dict(msg, v=PROTOCOL_VERSION, id=list(self.session), a=self._upto, sa=sack, x=self.clock.now())
         payload = msgpack.packb(msg, use_bin_type=True)
         mac = hmac.new(self.key, payload, hashlib.sha256).digest()
         self.carrier.send(msgpack.packb([payload, mac], use_bin_type=True))
@@ -194,7 +196,7 @@ class Endpoint:
         if h.get("v") != PROTOCOL_VERSION:
             self._reject(now, "version", f"protocol version {h.get('v')} (this end speaks {PROTOCOL_VERSION})", kind)
             return None
-        age = now - float(h["t"])
+        age = now - float(h.get("x", h["t"]))
         if age > self.max_age_s:
             why = f"sent {age:.0f} s ago, beyond the {self.max_age_s:.0f} s window: a replay"
             self._reject(now, "stale", why, kind)

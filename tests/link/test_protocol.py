@@ -216,3 +216,18 @@ def test_the_bandwidth_budget_queues_messages_behind_each_other() -> None:
         arrivals += [clock.now()] * len(line.pop_due())
     # the first leaves after 0.1 s and lands a second later; each next one 0.1 s behind it
     assert arrivals == pytest.approx([1.1, 1.2, 1.3, 1.4, 1.5], abs=0.051)
+
+
+def test_a_command_retransmitted_for_longer_than_the_replay_window_still_arrives() -> None:
+    clock, ground, remote = pair(LinkSettings.symmetric(0.5))
+    ground.carrier.drop_next = 8  # the first eight transmissions are lost: it is resent for over a minute
+    ground.send("dispatch", {"op": 3})
+    got = []
+    for _ in range(30):
+        r, _ = run(clock, ground, remote, 5.0)
+        got += r
+        if got:
+            break
+    assert [m.body["op"] for m in got] == [3]
+    assert clock.now() > remote.max_age_s  # it arrived after the window its first sending opened
+    assert not any(e.kind == "stale" for e in remote.events)
