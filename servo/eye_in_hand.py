@@ -81,3 +81,15 @@ def depth_from_rangefinders(ranges: dict[str, float], max_range_m: float = 0.5) 
     """Depth along the approach axis from the fingertip rangefinders (None when none sees anything)."""
     seen = [r for r in ranges.values() if 0 < r < max_range_m]
     return float(np.median(seen)) if seen else None
+
+
+def camera_to_frame_twist(R_c: np.ndarray, c: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """M with u_camera = M u_frame: a frame's world-aligned twist (velocity of its point p, angular
+    velocity) as the twist of a camera at c with rotation R_c rigidly attached to it."""
+    r = c - p
+    skew_r = np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+    M = np.zeros((6, 6))
+    M[:3, :3] = R_c.T
+    M[:3, 3:] = -R_c.T @ skew_r
+    M[3:, 3:] = R_c.T
+    return M

@@ -14,13 +14,12 @@ import numpy as np
 
 from servo.control import Monitor, PIRegulator, twist_to_joints
 from servo.tasks import Measurement, PointToPoint, Rig, Task, alignment_4dof, regulator_6dof
+from sim.approach import Approach
 from sim.operation import ROLES, LineThrough, Meet, Midpoint, OperationSpec, PatternPoint, TargetPoint
-from sim.site import Frame, SiteIO
+from sim.site import TWIST_FRAME, Frame, SiteIO
 from tracking.network import Value, finite, intersection, line_through, midpoint
 from tracking.ssd import SSDPattern
 from tracking.targets import Target
-
-TWIST_FRAME = "palm"  # the twist's reference point: the palm's origin
 
 
 @dataclass
@@ -91,6 +90,7 @@ class Executor:
         self.operator_twist: np.ndarray | None = None  # shared control: set between cycles
         self.record_joints = False
         self.last_measurement: Measurement | None = None
+        self._approach: Approach | None = None
 
     # -- measurement --------------------------------------------------------------------------------
     def _measure(
@@ -252,11 +252,19 @@ class Executor:
         self._last.clear()
         self._hidden.clear()
         self._on_hand.clear()
-        why = self._catch_up(spec, history)
-        if why:
-            return OperationResult(spec.kind, "rejected", why)
+        self._approach = None
+        if spec.kind == "approach":
+            approach = Approach(self.site, spec)
+            why = approach.initialise()
+            if why:
+                return OperationResult(spec.kind, "rejected", why)
+            self._approach = approach
+        else:
+            why = self._catch_up(spec, history)
+            if why:
+                return OperationResult(spec.kind, "rejected", why)
         self._spec = spec
-        self._task = build_task(spec)
+        self._task = None if self._approach is not None else build_task(spec)
         self._monitor = Monitor(spec.tolerance_px, spec.settle_cycles, spec.timeout_s)
         self._t0 = self.site.time
         self._result = OperationResult(spec.kind, "failed", warnings=spec.invariance_warnings())
@@ -314,23 +322,46 @@ class Executor:
 
         The caller lets ``dt`` pass between cycles, with the command of this one applied.
         """
-        spec, task, result = self._spec, self._task, self._result
-        kin = self.site.believed.kinematics
+        spec = self._spec
         frames = frames if frames is not None else self.site.capture(spec.rig)
         enc = self.site.encoders()
-        rig = self._rig(spec, enc)
         self.predicted = False
-        first = result.cycles == 0
+        first = self._result.cycles == 0
+        got = self._approach.measure(frames, enc) if self._approach is not None else self._stereo(frames, enc, first)
+        if isinstance(got, str):
+            return self._stop("rejected" if first else "failed", got)
+        e, J, operator = got
+        return self._servo(e, J, operator, enc)
+
+    def _stereo(self, frames: Mapping[str, Frame], enc: dict[str, float], first: bool) -> tuple | str:
+        """The stereo task's error, Jacobian and operator twist from both images; or why not."""
+        spec, task = self._spec, self._task
+        kin = self.site.believed.kinematics
+        rig = self._rig(spec, enc)
         m = self._measure(spec, {c: frames[c].image for c in spec.rig}, first, enc, rig)
         if isinstance(m, str):
-            return self._stop("rejected" if first else "failed", m)
+            return m
         self.last_measurement = m
         if first:
             why = task.check(m, rig)
             if why:
-                return self._stop("rejected", why)
+                return why
         e = task.error(m, rig)
         J = task.jacobian(m, rig, kin.point(kin.q(enc), TWIST_FRAME))
+        operator = self.operator_twist
+        if spec.operator_toward is not None:
+            # what an operator does with the free DOF: push P towards the point they chose
+            # (estimated like everything else, from the images and the believed rig)
+            gap = rig.point(m, spec.operator_toward) - rig.point(m, spec.roles["P"])
+            operator = np.r_[self.operator_gain * gap, np.zeros(3)]
+        return e, J, operator
+
+    def _servo(
+        self, e: np.ndarray, J: np.ndarray, operator: np.ndarray | None, enc: dict[str, float]
+    ) -> OperationResult | None:
+        """Checks, convergence, the PI law and the joint command: the same for every task."""
+        result = self._result
+        kin = self.site.believed.kinematics
         sigma = np.linalg.svd(J, compute_uv=False)
         if self._sigma0 is None:
             self._sigma0 = sigma[-1]
@@ -358,12 +389,6 @@ class Executor:
         status = self._monitor.update(e, self.site.time - self._t0, measured=not self.predicted)
         if status is not None:
             return self._stop("converged", "") if status == "converged" else self._stop("failed", status)
-        operator = self.operator_twist
-        if spec.operator_toward is not None:
-            # what an operator does with the free DOF: push P towards the point they chose
-            # (estimated like everything else, from the images and the believed rig)
-            gap = rig.point(m, spec.operator_toward) - rig.point(m, spec.roles["P"])
-            operator = np.r_[self.operator_gain * gap, np.zeros(3)]
         twist = self.regulator(e, J, self.dt, operator)
         q = kin.q(enc)
         q_arm = np.array([enc[j] for j in self.joints])

@@ -13,13 +13,16 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any, Literal
 
-OperationKind = Literal["positioning", "alignment", "insertion"]
+OperationKind = Literal["positioning", "alignment", "insertion", "approach"]
 
 # Which goal features each kind needs, after the manipulator's points.
 ROLES: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "positioning": (("P",), ("Q",)),  # P onto the point Q
     "alignment": (("P", "R"), ("L",)),  # P and R on the line L; the rest to the operator
     "insertion": (("P", "R", "S"), ("L", "M")),  # eq. (4): P, R on L, S on M
+    # eye-in-hand (paper fig. 5): targets seen by a hand camera brought onto their goal image
+    # positions; its features are those that have a goal (in extra["goal"]), no roles
+    "approach": ((), ()),
 }
 
 
@@ -114,6 +117,8 @@ class OperationSpec:
                     out.append(f"{f.name} has no click in {', '.join(missing)}")
                 if self.frame_id is None:
                     out.append(f"{f.name} was clicked on an image, but the spec names no frame it was picked on")
+        if self.kind == "approach":
+            out += self._approach_problems()
         if self.operator_toward is not None and self.operator_toward not in names:
             out.append(f"operator_toward names {self.operator_toward!r}, which is not among the features")
         defined: set[str] = set()
@@ -133,6 +138,17 @@ class OperationSpec:
             for f in self.features
             if not isinstance(f, PROJECTIVE)
         ]
+
+    def _approach_problems(self) -> list[str]:
+        goal = self.extra.get("goal", {})
+        points = [f for f in self.features if isinstance(f, TargetPoint) and f.name in goal]
+        out = [f"the goal of {f.name} must be one image position (u, v)" for f in points if len(goal[f.name]) != 2]
+        if len(points) < 3:
+            out.append(
+                "the approach needs three or more targets with goal image positions (u, v): "
+                "fewer leave directions of the hand unconstrained"
+            )
+        return out
 
     # -- the wire form ------------------------------------------------------------------------------
     def to_message(self) -> dict[str, Any]:

@@ -22,10 +22,10 @@ import cv2
 import numpy as np
 
 from servo.control import twist_to_joints
-from sim.executor import TWIST_FRAME, Executor, OperationResult
+from sim.executor import Executor, OperationResult
 from sim.link.protocol import Endpoint, Message
 from sim.operation import OperationSpec
-from sim.site import Frame, SiteIO
+from sim.site import TWIST_FRAME, Frame, SiteIO
 
 
 @dataclass(frozen=True)

@@ -15,6 +15,8 @@ from sim.calibration import Calibration
 from sim.render import CAMERA_NAMES, Renderer
 from sim.world import ARM_JOINTS, HEADS, CommandReport, LimitEvent, Sensors, World
 
+TWIST_FRAME = "palm"  # the frame whose twist controllers command: its origin and world-aligned axes
+
 
 @dataclass(frozen=True)
 class Frame:

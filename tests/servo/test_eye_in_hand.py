@@ -69,3 +69,16 @@ def test_bad_depths_are_refused():
 def test_depth_from_rangefinders_ignores_the_ones_that_see_nothing():
     assert depth_from_rangefinders({"a": 0.12, "b": 0.125, "c": -1.0, "d": 0.118}) == pytest.approx(0.12)
     assert depth_from_rangefinders({"a": -1.0}) is None
+
+
+def test_a_frame_twist_becomes_the_twist_of_a_camera_on_it():
+    from servo.eye_in_hand import camera_to_frame_twist
+
+    rng = np.random.default_rng(0)
+    R_c, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    R_c *= np.sign(np.linalg.det(R_c))
+    c, p = rng.normal(size=3), rng.normal(size=3)
+    v_p, w = rng.normal(size=3), rng.normal(size=3)
+    u = camera_to_frame_twist(R_c, c, p) @ np.r_[v_p, w]
+    assert np.allclose(u[:3], R_c.T @ (v_p + np.cross(w, c - p)))  # the centre's velocity, camera axes
+    assert np.allclose(u[3:], R_c.T @ w)
