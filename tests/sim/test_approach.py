@@ -72,3 +72,20 @@ def test_an_approach_with_too_few_targets_or_an_unseen_one_is_refused(cell):
     res = Executor(SiteIO(w, r, truth)).run(hidden)
     assert res.status == "rejected" and "T7 (target 7) is not seen by palm_left" in res.reason
     assert np.all(w.arm_command == 0.0)
+
+
+def test_the_remote_runs_a_dispatched_approach_on_its_own(cell):
+    """Across a 1 s link: the remote renders its external pair each cycle, the approach its palm camera."""
+    from sim.link.channel import LinkSettings
+    from sim.linked import LinkedSites
+
+    w, r, truth, (goal_p, goal_R), q_goal, taught = cell
+    start = goal_p + goal_R[:, 0] * 0.01 - goal_R[:, 2] * 0.03
+    w.place_arm(solve_ik(truth.kinematics, q_goal, "palm", start, goal_R))
+    ls = LinkedSites(w, CalibrationError.sample(0).believed(truth), LinkSettings.symmetric(1.0), renderer=r)
+    op = ls.ground.dispatch(approach(taught))
+    assert ls.run_until(lambda: op in ls.remote.results, 30.0)
+    at_end = 1000 * np.linalg.norm(w.body_pose("palm")[0] - goal_p)  # where the remote stopped
+    assert ls.run_until(lambda: ls.ground.result(op) is not None, 5.0)
+    assert ls.ground.result(op)["status"] == "converged", ls.ground.result(op)["reason"]
+    assert at_end < 1.0  # measured 0.55 mm from this start (three points: rotation and sideways shift trade)
