@@ -173,8 +173,7 @@ class Executor:
         key = (f.name, cam)
         if f.name not in self._robot_names(spec) or f.name not in self._on_hand:
             return None
-        since = self._hidden.setdefault(key, self.site.time)
-        if self.site.time - since > self.max_hidden_hand_s:
+        if self._hidden_too_long(key, self.max_hidden_hand_s):
             return None
         again = self._redetect(key, f, image)
         if again is not None:
@@ -198,13 +197,16 @@ class Executor:
         key = (f.name, cam)
         if f.name in self._robot_names(spec) or key not in self._last:
             return None
-        since = self._hidden.setdefault(key, self.site.time)
-        if self.site.time - since > self.max_hidden_s:
+        if self._hidden_too_long(key, self.max_hidden_s):
             return None
         again = self._redetect(key, f, image)
         if again is not None:
             self._last[key] = again
         return Value("point", np.array([*self._last[key], 1.0]))
+
+    def _hidden_too_long(self, key: tuple[str, str], limit_s: float) -> bool:
+        """Whether a feature unseen since a first miss (remembered now if this is it) is past ``limit_s``."""
+        return self.site.time - self._hidden.setdefault(key, self.site.time) > limit_s
 
     def _redetect(self, key: tuple[str, str], f: TargetPoint, image: np.ndarray) -> np.ndarray | None:
         """Search the whole image for a hidden target; on success it is tracked again from there."""

@@ -186,16 +186,13 @@ class LocalModel:
             if r is not None:
                 self.last_result, self.last_joints = r, self.joints()
         self.site.advance(self.dt)
-        self.history.append((now, self._arm()))
+        self.history.append((now, self.world.arm_q))
         self._cycles += 1
         if self._cycles % self.image_every == 0:
             self.last_image = self.renderer.render(self.world.data, "ext_left")
         if ground is not None and ground.telemetry is not None and ground.telemetry_sent != self._compared:
             self._compared = ground.telemetry_sent
             self.compare(ground.telemetry["joints"], ground.telemetry_sent)
-
-    def _arm(self) -> np.ndarray:
-        return self.world.arm_q.copy()
 
     def predicted(self, remote_time: float) -> np.ndarray | None:
         """The arm joints the model predicts the remote had at ``remote_time`` (link clock)."""

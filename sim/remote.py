@@ -90,7 +90,6 @@ class RemoteSite:
         self._last_tick = self.clock.now()
         self.images_sent = 0
         self.image_bytes_sent = 0
-        self.cycles = 0
         self.arrivals: dict[int, float] = {}  # operation id -> when its dispatch arrived
         self.stopped_at: dict[str, float] = {}  # estop / silence -> when motion was commanded to rest
         self.realtime_factor: float | None = None  # site time per wall second, when run in real time
@@ -122,7 +121,6 @@ class RemoteSite:
         self._report_limits()
         self._telemetry(now, frames, images_due)
         self.site.advance(self.dt)
-        self.cycles += 1
 
     def _report_limits(self) -> None:
         for e in self.site.limit_events():
