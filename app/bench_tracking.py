@@ -139,7 +139,7 @@ def bench_tracking(repeats: int = 200) -> tuple[dict, list[tuple[str, str, str]]
 
     def network_once():
         for (edges, corners, net), cam_name in zip(nets, images, strict=True):
-            all_edges = edges + [e for c in corners for e in c.edges]
+            all_edges = edges + [e for c in corners for e in c.segments]
             track_edges(images[cam_name], all_edges)
             for c in corners:
                 c.edges_tracked()

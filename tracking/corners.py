@@ -59,6 +59,11 @@ class Corner:
         self.name = name
         self.edges: tuple[EdgeSegment, EdgeSegment] | None = None
         self.arms: list[float] = [0.0, 0.0]
+        # A vertex's third edge, when it runs through the same point: it joins the corner's fit (the
+        # point nearest all three lines), which steadies a corner whose two arms meet at a narrow or
+        # a wide angle. Losing it later costs nothing but that help.
+        self.third: EdgeSegment | None = None
+        self.third_arm = 0.0
         self.state: CornerState | None = None
 
     # -- initialisation -------------------------------------------------------------------------------
@@ -85,7 +90,7 @@ class Corner:
         if miss > self.radius:
             return Verdict.reject(f"{self.name}: the edges found meet {miss:.0f} px from the click, not at it")
         self._reseed(state)
-        state = self._compose(track_edges(grey, list(self.edges)))  # re-measure from the seeded windows
+        state = self._compose(track_edges(grey, self.segments))  # re-measure from the seeded windows
         if state.lost:
             return Verdict.reject(state.reason)
         self.state = state
@@ -108,6 +113,7 @@ class Corner:
             if v:
                 edges.append(e)
         self.edges = (edges[0], edges[1])
+        self.third = None
         self.arms = [self._arm_of(e.state, candidate) for e in edges[:2]]
         state = self._compose([e.state for e in edges[:2]])
         if state.lost:
@@ -122,6 +128,10 @@ class Corner:
                         f"{self.name}: ambiguous: the edges meeting near the click do not meet in one point "
                         f"({np.linalg.norm(x[:2] / x[2] - state.point):.1f} px apart): pick a corner standing alone"
                     )
+        if len(edges) > 2:
+            self.third = edges[2]
+            self.third_arm = self._arm_of(edges[2].state, state.point)
+            state = self._compose([e.state for e in self.segments])
         return state
 
     def _snap(self, grey: np.ndarray, click: np.ndarray) -> np.ndarray | None:
@@ -192,12 +202,25 @@ class Corner:
             d = -d
         return float(np.arctan2(d[1], d[0]))
 
+    @property
+    def segments(self) -> list[EdgeSegment]:
+        """Every edge window the corner tracks: its two arms, and the vertex's third edge if it has one."""
+        if self.edges is None:
+            return []
+        return [*self.edges, *([self.third] if self.third is not None else [])]
+
     # -- up-link and down-link ------------------------------------------------------------------------
     def _compose(self, states: list[EdgeState]) -> CornerState:
-        lost = [s for s in states if s.lost]
+        lost = [s for s in states[:2] if s.lost]
         if lost:
             return CornerState(np.full(2, np.nan), tuple(self.arms), 0.0, True, lost[0].reason)
         x = intersect(states[0].line, states[1].line)
+        if len(states) > 2:
+            if states[2].lost:
+                self.third = None
+            elif abs(x[2]) > 1e-12:
+                x = self._nearest_all(states, x[:2] / x[2])
+        states = states[:2]
         arms = []
         for s, prev in zip(states, self.arms, strict=True):
             d = s.direction
@@ -218,8 +241,23 @@ class Corner:
         self.arms = arms
         return CornerState(x[:2] / x[2], (arms[0], arms[1]), quality)
 
+    def _nearest_all(self, states: list[EdgeState], meet: np.ndarray) -> np.ndarray:
+        """The point nearest all the lines (least squares), as a homogeneous point; the two arms' meet
+        if the third line no longer runs through it (a different edge has come into its window)."""
+        lines = np.array([s.line / np.linalg.norm(s.line[:2]) for s in states])
+        if abs(lines[2, :2] @ meet + lines[2, 2]) > self.vertex_tol:
+            self.third = None
+            return np.array([*meet, 1.0])
+        p = np.linalg.solve(lines[:, :2].T @ lines[:, :2], -lines[:, :2].T @ lines[:, 2])
+        third = states[2].direction
+        if third @ [np.cos(self.third_arm), np.sin(self.third_arm)] < 0:
+            third = -third
+        self.third_arm = float(np.arctan2(third[1], third[0]))
+        return np.array([*p, 1.0])
+
     def _reseed(self, state: CornerState) -> None:
-        for e, theta in zip(self.edges, state.arms, strict=True):
+        arms = [*state.arms, *([self.third_arm] if self.third is not None else [])]
+        for e, theta in zip(self.segments, arms, strict=True):
             d = np.array([np.cos(theta), np.sin(theta)])
             e.predict(state.point + (self.gap + self.geometry.length / 2) * d)
 
@@ -229,14 +267,14 @@ class Corner:
             raise RuntimeError(f"{self.name} is not initialised")
         if self.state is not None and self.state.lost:
             return self.state
-        track_edges(to_grey(image), list(self.edges))
+        track_edges(to_grey(image), self.segments)
         return self.edges_tracked()
 
     def edges_tracked(self) -> CornerState:
         """Up-link then down-link, once the edges have tracked (alone, or batched with a network's)."""
         if self.state is not None and self.state.lost:
             return self.state
-        self.state = self._compose([e.state for e in self.edges])
+        self.state = self._compose([e.state for e in self.segments])
         if not self.state.lost:
             self._reseed(self.state)
         return self.state

@@ -2,8 +2,8 @@
 
 OpenCV finds and decodes the markers; its corner refinement is not good enough for calibration-grade
 centres (about 0.35 px median corner error on our renders), so each of the four sides of the black
-square is re-measured as a contrast edge: the gradient peak across the side, sampled along it, fitted
-with a line. Adjacent sides meet at the corners and the diagonals meet at the centre, which is the
+square is re-measured as a contrast edge: the centroid of the gradient across the side, sampled along
+it, fitted with a line. Adjacent sides meet at the corners and the diagonals meet at the centre, which is the
 projection of the square's centre in any perspective view.
 """
 
@@ -19,6 +19,7 @@ from tracking.network import cross3
 
 _DICTIONARY = cv2.aruco.DICT_4X4_50
 _CELLS = 6  # marker side in cells: 4 data + 2 border
+_PEAK_HALF_WIDTH_PX = 1.5
 
 
 @dataclass(frozen=True)
@@ -127,14 +128,16 @@ class TargetDetector:
             cv2.INTER_LINEAR,
             borderMode=cv2.BORDER_REPLICATE,
         )
+        # The edge is the centroid of the gradient within 1.5 px of its peak. A parabola through the
+        # three samples at the peak is biased by the flat top that linear interpolation gives the
+        # gradient (median 0.05 px, worst 0.29 px on our renders against 0.007 and 0.08 px); a wider
+        # window reaches the next cell's edge on small markers.
         grad = np.abs(np.diff(prof, axis=1))
-        k = np.argmax(grad[:, 1:-1], axis=1) + 1
-        rows = np.arange(len(k))
-        y0, y1, y2 = grad[rows, k - 1], grad[rows, k], grad[rows, k + 1]
-        denom = y0 - 2 * y1 + y2
-        ok = np.abs(denom) > 1e-9
-        frac = np.where(ok, 0.5 * (y0 - y2) / np.where(ok, denom, 1.0), 0.0)
-        s = (offsets[0] + (k + 0.5 + frac) * self._step).reshape(4, -1)  # diff sits between samples
+        mid = offsets[:-1] + 0.5 * self._step
+        k = np.argmax(grad, axis=1)
+        near = np.abs(mid[None, :] - mid[k][:, None]) <= _PEAK_HALF_WIDTH_PX + 1e-9
+        w = np.where(near, grad, 0.0)
+        s = ((w @ mid) / np.maximum(w.sum(axis=1), 1e-9)).reshape(4, -1)
         edge = base + s[..., None] * normal[:, None, :]
         fit = _fit_lines(edge)
         if fit is None:

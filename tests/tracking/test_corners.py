@@ -64,9 +64,10 @@ def test_occluded_corner_is_lost():
 
 
 # Box corners of the drive and the ORU, clicked within 1.5 px, on the 12 views of the three scenarios.
-# Measured: 34 of 65 accepted (the rest rejected with a reason: a thin face seen edge-on, arms too
-# short, a vertex's third edge close to an arm), median 0.07 px, RMS 0.08 px, worst 0.18-0.27 px
-# depending on where the click falls. (Which corners are left out, and why: sim/accuracy.py.)
+# Measured: 31-32 of 65 accepted (the rest rejected with a reason: a thin face seen edge-on, arms too
+# short, a vertex's third edge close to an arm), median 0.054 px, RMS 0.064 px, worst 0.13 px over
+# three seeds of the click. Before a vertex's third edge joined the fit, the worst was 0.27 px (two
+# arms 45 degrees apart). (Which corners are left out, and why: sim/accuracy.py.)
 @pytest.fixture(scope="module")
 def rendered_corners(world, renderer, catalogue):
     return rendered_corner_errors(world, renderer, catalogue)
@@ -75,12 +76,61 @@ def rendered_corners(world, renderer, catalogue):
 def test_rendered_corners_lie_on_their_true_projection(rendered_corners):
     errs = np.array([r[3] for r in rendered_corners if not isinstance(r[3], str)])
     assert len(errs) >= 25 and len(errs) >= 0.4 * len(rendered_corners)
-    assert np.median(errs) <= 0.1
-    assert np.sqrt(np.mean(errs**2)) <= 0.15
-    assert errs.max() <= 0.3
+    assert np.median(errs) <= 0.08
+    assert np.sqrt(np.mean(errs**2)) <= 0.1  # issue 3: 0.15 px
+    assert errs.max() <= 0.2  # issue 2: every corner within 0.25 px
 
 
 def test_every_rejected_corner_says_why(rendered_corners):
     for r in rendered_corners:
         if isinstance(r[3], str):
             assert r[3].startswith("corner") and len(r[3]) > 30, r
+
+
+def test_a_vertex_third_edge_joins_the_fit(world, renderer, catalogue):
+    """The ORU's top back right vertex in the left palm camera: two arms 45 degrees apart alone put the
+    corner 0.27 px off; with the third edge through the vertex it lies within 0.15 px."""
+    from sim.meters import feature_world
+    from sim.render import mujoco_camera
+
+    world.reset("floppy")
+    cam = mujoco_camera(world.model, world.data, "palm_left")
+    img = renderer.render(world.data, "palm_left")
+    f = next(f for f in catalogue.of_kind("corner") if f.label == "oru.corner.top_back_right")
+    p = cam.project(feature_world(world, f)[0])[0]
+    c = Corner()
+    assert c.initialise(img, p + [0.5, 0.5])
+    assert c.third is not None and len(c.segments) == 3
+    assert np.linalg.norm(c.track(img).point - p) <= 0.15
+
+
+def test_rendered_corner_holds_its_lock_under_a_panning_head_and_is_lost_after_a_jump(world, renderer, catalogue):
+    from sim.meters import feature_world
+    from sim.render import mujoco_camera
+
+    world.reset("home")
+    f = next(f for f in catalogue.of_kind("corner") if f.label == "drive.corner.top_front_left")
+
+    def truth():
+        return mujoco_camera(world.model, world.data, "ext_left").project(feature_world(world, f)[0])[0]
+
+    p0 = truth()
+    c = Corner()
+    v = c.initialise(renderer.render(world.data, "ext_left"), p0 + [1.0, 1.0])
+    assert v, v.reason
+    pan, errs = 0.0, []
+    for _ in range(5):
+        pan += np.radians(0.6)
+        world.aim_head("left", pan, 0.0)
+        world.step(150)
+        s = c.track(renderer.render(world.data, "ext_left"))
+        assert not s.lost, s.reason
+        errs.append(np.linalg.norm(s.point - truth()))
+    moved = np.linalg.norm(truth() - p0)
+    assert moved > 20.0  # several search ranges in all, 4-5 px a frame (the search is 6 px)
+    assert max(errs) <= 0.15, errs
+    world.aim_head("left", pan + np.radians(4.0), 0.0)  # about 40 px in one frame: beyond the search
+    world.step(300)
+    s = c.track(renderer.render(world.data, "ext_left"))
+    assert s.lost, f"locked {np.linalg.norm(s.point - truth()):.1f} px from the corner after a jump"
+    world.reset("home")

@@ -7,11 +7,11 @@ from sim.meters import feature_world, target_detectable
 from sim.render import CAMERA_NAMES, RIGS, mujoco_camera
 from tracking.targets import TargetDetector
 
-# Measured over the three scenarios' 12 views (70 detections): median 0.05 px, 90th percentile 0.21 px,
-# worst 0.36 px (a back-panel marker seen at 55 degrees from face-on).
-MAX_PX = 0.4
-P90_MAX_PX = 0.25
-MEDIAN_MAX_PX = 0.1
+# Measured over the three scenarios' 12 views (80 detections, 71 wholly visible): median 0.007 px,
+# 90th percentile 0.017 px, worst 0.042 px. Issue 3 asks 0.1 px of every target centre.
+MAX_PX = 0.1
+P90_MAX_PX = 0.05
+MEDIAN_MAX_PX = 0.02
 
 
 @pytest.fixture(scope="module")
@@ -87,7 +87,7 @@ def test_target_feature_is_picked_by_a_click_and_tracked_in_a_window(world, rend
     world.step(300)
     s = t.track(renderer.render(world.data, "ext_left"))
     q = mujoco_camera(world.model, world.data, "ext_left").project(feature_world(world, f)[0])[0]
-    assert not s.lost and np.linalg.norm(q - p) > 5.0 and np.linalg.norm(s.centre - q) < 0.4
+    assert not s.lost and np.linalg.norm(q - p) > 5.0 and np.linalg.norm(s.centre - q) < 0.1
     img = renderer.render(world.data, "ext_left").copy()
     u, v = s.centre.astype(int)
     img[v - 20 : v + 21, u - 20 : u + 21] = 128
