@@ -16,7 +16,7 @@ from sim.meters import feature_world
 from sim.render import Renderer, mujoco_camera
 from sim.world import World
 from tracking.corners import Corner
-from tracking.edges import EdgeGeometry, EdgeSegment, measure_edges, track_edges
+from tracking.edges import EdgeGeometry, EdgeSegment, measure_edges, track_edges_in
 from tracking.network import FeatureNetwork, Value, line_through, line_towards, vanishing_point
 from tracking.ssd import SSDPattern
 from tracking.window import to_grey
@@ -138,9 +138,14 @@ def bench_tracking(repeats: int = 200) -> tuple[dict, list[tuple[str, str, str]]
         nets.append(_network(images[cam_name], world, catalogue, cam_name))
 
     def network_once():
-        for (edges, corners, net), cam_name in zip(nets, images, strict=True):
-            all_edges = edges + [e for c in corners for e in c.segments]
-            track_edges(images[cam_name], all_edges)
+        # both images' windows in one batch per geometry, then each image's composites
+        track_edges_in(
+            [
+                (images[cam_name], edges + [e for c in corners for e in c.segments])
+                for (edges, corners, _), cam_name in zip(nets, images, strict=True)
+            ]
+        )
+        for _, corners, net in nets:
             for c in corners:
                 c.edges_tracked()
             net.evaluate()

@@ -7,6 +7,7 @@ few pixels from the vertex where the other edge would disturb the mask.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -35,6 +36,13 @@ class CornerState:
 def intersect(l1: np.ndarray, l2: np.ndarray) -> np.ndarray:
     """Homogeneous intersection of two homogeneous lines (never divides; at infinity for parallels)."""
     return cross3(l1, l2)
+
+
+def _towards(angle: float, previous: float) -> float:
+    """An edge's direction (defined up to a half turn) as the arm that points like the previous one."""
+    if math.cos(angle - previous) < 0:
+        angle += math.pi
+    return math.atan2(math.sin(angle), math.cos(angle))
 
 
 class Corner:
@@ -211,25 +219,21 @@ class Corner:
 
     # -- up-link and down-link ------------------------------------------------------------------------
     def _compose(self, states: list[EdgeState]) -> CornerState:
+        # Plain floats throughout: this runs for every corner in every frame, on 3-vectors.
         lost = [s for s in states[:2] if s.lost]
         if lost:
             return CornerState(np.full(2, np.nan), tuple(self.arms), 0.0, True, lost[0].reason)
-        x = intersect(states[0].line, states[1].line)
+        (a0, b0, c0), (a1, b1, c1) = states[0].line.tolist(), states[1].line.tolist()
+        w = a0 * b1 - a1 * b0
+        x = [b0 * c1 - b1 * c0, c0 * a1 - c1 * a0, w]  # the meet of the two arms
         if len(states) > 2:
             if states[2].lost:
                 self.third = None
-            elif abs(x[2]) > 1e-12:
-                x = self._nearest_all(states, x[:2] / x[2])
-        states = states[:2]
-        arms = []
-        for s, prev in zip(states, self.arms, strict=True):
-            d = s.direction
-            if d @ [np.cos(prev), np.sin(prev)] < 0:
-                d = -d
-            arms.append(float(np.arctan2(d[1], d[0])))
-        quality = min(s.quality for s in states)
-        sin_open = abs(np.sin(arms[1] - arms[0]))
-        if sin_open < np.sin(np.radians(self.min_opening)):
+            elif abs(w) > 1e-12:
+                x = self._nearest_all(states, x[0] / w, x[1] / w)
+        arms = [_towards(s.angle, prev) for s, prev in zip(states[:2], self.arms, strict=False)]
+        quality = min(states[0].quality, states[1].quality)
+        if abs(math.sin(arms[1] - arms[0])) < math.sin(math.radians(self.min_opening)):
             return CornerState(
                 np.full(2, np.nan),
                 (arms[0], arms[1]),
@@ -239,27 +243,36 @@ class Corner:
                 "the corner is ill-defined",
             )
         self.arms = arms
-        return CornerState(x[:2] / x[2], (arms[0], arms[1]), quality)
+        return CornerState(np.array([x[0] / x[2], x[1] / x[2]]), (arms[0], arms[1]), quality)
 
-    def _nearest_all(self, states: list[EdgeState], meet: np.ndarray) -> np.ndarray:
-        """The point nearest all the lines (least squares), as a homogeneous point; the two arms' meet
-        if the third line no longer runs through it (a different edge has come into its window)."""
-        lines = np.array([s.line / np.linalg.norm(s.line[:2]) for s in states])
-        if abs(lines[2, :2] @ meet + lines[2, 2]) > self.vertex_tol:
+    def _nearest_all(self, states: list[EdgeState], u: float, v: float) -> list[float]:
+        """The point nearest all the lines (least squares), homogeneous; the two arms' meet if the
+        third line no longer runs through it (a different edge has come into its window)."""
+        lines = []
+        for st in states:
+            a, b, c = st.line.tolist()
+            n = math.hypot(a, b)
+            lines.append((a / n, b / n, c / n))
+        a, b, c = lines[2]
+        if abs(a * u + b * v + c) > self.vertex_tol:
             self.third = None
-            return np.array([*meet, 1.0])
-        p = np.linalg.solve(lines[:, :2].T @ lines[:, :2], -lines[:, :2].T @ lines[:, 2])
-        third = states[2].direction
-        if third @ [np.cos(self.third_arm), np.sin(self.third_arm)] < 0:
-            third = -third
-        self.third_arm = float(np.arctan2(third[1], third[0]))
-        return np.array([*p, 1.0])
+            return [u, v, 1.0]
+        # normal equations of sum (a u + b v + c)^2, solved by hand (2 x 2)
+        saa = sum(l[0] * l[0] for l in lines)
+        sab = sum(l[0] * l[1] for l in lines)
+        sbb = sum(l[1] * l[1] for l in lines)
+        sac = sum(l[0] * l[2] for l in lines)
+        sbc = sum(l[1] * l[2] for l in lines)
+        det = saa * sbb - sab * sab
+        self.third_arm = _towards(states[2].angle, self.third_arm)
+        return [(-sac * sbb + sbc * sab) / det, (-sbc * saa + sac * sab) / det, 1.0]
 
     def _reseed(self, state: CornerState) -> None:
         arms = [*state.arms, *([self.third_arm] if self.third is not None else [])]
+        r = self.gap + self.geometry.length / 2
+        u, v = state.point.tolist()
         for e, theta in zip(self.segments, arms, strict=True):
-            d = np.array([np.cos(theta), np.sin(theta)])
-            e.predict(state.point + (self.gap + self.geometry.length / 2) * d)
+            e.predict(np.array([u + r * math.cos(theta), v + r * math.sin(theta)]))
 
     # -- tracking -------------------------------------------------------------------------------------
     def track(self, image: np.ndarray) -> CornerState:

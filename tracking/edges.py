@@ -13,14 +13,13 @@ per-call overhead, not arithmetic, is what a Python tracker pays for.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
 
 from tracking.feature import Verdict
-from tracking.window import Window, sample_windows, to_grey
+from tracking.window import Window, remap_into, sample_windows, to_grey, window_maps
 
 
 @dataclass(frozen=True)
@@ -79,12 +78,18 @@ def measure_edges(
 
     Written for few numpy calls rather than few flops: at 20 rows a window, call overhead is the cost.
     """
+    return measure_samples(sample_windows(grey, windows), geometry, polarity)
+
+
+def measure_samples(samples: np.ndarray, geometry: EdgeGeometry, polarity: np.ndarray) -> EdgeMeasurement:
+    """``measure_edges`` on windows already sampled, (n, rows, columns): windows from several images
+    are measured together."""
     T = _T_CACHE.get(geometry)
     if T is None:
         T = _T_CACHE[geometry] = geometry.toeplitz()
-    n, L = len(windows), geometry.length
+    n, L = len(samples), geometry.length
     N, h = geometry.search, geometry.mask // 2
-    P = sample_windows(grey, windows).reshape(n * L, -1)
+    P = samples.reshape(n * L, -1)
     R = P @ T  # (n*L, 2N+1): the mask's response at every offset of every row
     pol = np.repeat(np.asarray(polarity, float), L)
     if not pol.any():
@@ -335,69 +340,91 @@ class EdgeSegment:
             reason=reason,
         )
 
-    def _update(
-        self,
-        shape: tuple[int, ...],
-        off: float,
-        slope: float,
-        contrast: float,
-        inliers: float,
-        border: float,
-        rms: float,
-    ) -> EdgeState:
-        """Move the window onto the measured edge (plain floats: this runs once per edge per frame)."""
-        w = self.window
-        ca, sa = math.cos(w.angle), math.sin(w.angle)
-        cx, cy = float(w.centre[0]) + off * ca, float(w.centre[1]) + off * sa
-        phi = w.angle - math.atan(slope)
-        c = contrast * self.polarity
-        reason = ""
-        if c < 0.5 * self.reference_contrast:
-            reason = f"{self.name}: lost: contrast fell from {self.reference_contrast:.0f} to {c:.0f} grey levels"
-        elif inliers < 0.5:
-            reason = f"{self.name}: lost: only {inliers:.0%} of rows see the edge"
-        elif c > 2.0 * self.reference_contrast:
-            reason = f"{self.name}: lost: contrast jumped from {self.reference_contrast:.0f} to {c:.0f} (another edge)"
-        elif border > 0.3:
-            reason = f"{self.name}: lost: the edge moved beyond the +-{self.geometry.search} px search"
-        else:
-            win = Window(np.array([cx, cy]), phi, w.width, w.height)
-            if not win.inside(shape):
-                reason = f"{self.name}: lost: the edge left the image"
-        if reason:
-            self.state = replace(self.state, lost=True, reason=reason)
-            return self.state
-        self.window = win
-        theta = phi + math.pi / 2
-        nx, ny = -math.sin(theta), math.cos(theta)
-        self.state = EdgeState(
-            np.array([cx, cy]), theta, np.array([nx, ny, -(nx * cx + ny * cy)]), contrast, inliers, rms
-        )
+    def _lose(self, reason: str) -> EdgeState:
+        self.state = replace(self.state, lost=True, reason=reason)
         return self.state
+
+    def _why_lost(self, contrast: float, inliers: float, border: float) -> str:
+        c = contrast * self.polarity
+        if c < 0.5 * self.reference_contrast:
+            return f"{self.name}: lost: contrast fell from {self.reference_contrast:.0f} to {c:.0f} grey levels"
+        if inliers < 0.5:
+            return f"{self.name}: lost: only {inliers:.0%} of rows see the edge"
+        if c > 2.0 * self.reference_contrast:
+            return f"{self.name}: lost: contrast jumped from {self.reference_contrast:.0f} to {c:.0f} (another edge)"
+        if border > 0.3:
+            return f"{self.name}: lost: the edge moved beyond the +-{self.geometry.search} px search"
+        return ""
+
+
+def _update_all(edges: list[EdgeSegment], shapes: list[tuple[int, ...]], m: EdgeMeasurement) -> list[EdgeState]:
+    """Move every window onto its measured edge: the geometry for all of them in a few array
+    operations, then one state object each (this runs for every edge in every frame)."""
+    geo = np.array([(e.window.centre[0], e.window.centre[1], e.window.angle) for e in edges])
+    ca, sa = np.cos(geo[:, 2]), np.sin(geo[:, 2])
+    cx, cy = geo[:, 0] + m.offset * ca, geo[:, 1] + m.offset * sa
+    phi = geo[:, 2] - np.arctan(m.slope)
+    theta = phi + np.pi / 2
+    nx, ny = -np.sin(theta), np.cos(theta)
+    lines = np.stack([nx, ny, -(nx * cx + ny * cy)], axis=1)
+    centres = np.stack([cx, cy], axis=1)
+    pol = np.array([e.polarity for e in edges], float)
+    ref = np.array([e.reference_contrast for e in edges])
+    c = m.contrast * pol
+    fine = (c >= 0.5 * ref) & (m.inliers >= 0.5) & (c <= 2.0 * ref) & (m.at_border <= 0.3)
+    out = []
+    for i, e in enumerate(edges):
+        if not fine[i]:
+            out.append(e._lose(e._why_lost(float(m.contrast[i]), float(m.inliers[i]), float(m.at_border[i]))))
+            continue
+        w = e.window
+        win = Window(centres[i], float(phi[i]), w.width, w.height)
+        if not win.inside(shapes[i]):
+            out.append(e._lose(f"{e.name}: lost: the edge left the image"))
+            continue
+        e.window = win
+        e.state = EdgeState(
+            centres[i], float(theta[i]), lines[i], float(m.contrast[i]), float(m.inliers[i]), float(m.residual[i])
+        )
+        out.append(e.state)
+    return out
 
 
 def track_edges(grey: np.ndarray, edges: list[EdgeSegment]) -> list[EdgeState]:
     """Track several initialised edge segments in one image, batching those of one geometry."""
-    out: list[EdgeState | None] = [None] * len(edges)
-    groups: dict[EdgeGeometry, list[int]] = {}
-    for i, e in enumerate(edges):
-        if e.window is None:
-            raise RuntimeError(f"{e.name} is not initialised")
-        if e.state is not None and e.state.lost:
-            out[i] = e.state  # a lost feature stays lost until re-initialised
-            continue
-        groups.setdefault(e.geometry, []).append(i)
+    return track_edges_in([(grey, edges)])[0]
+
+
+def track_edges_in(frames: list[tuple[np.ndarray, list[EdgeSegment]]]) -> list[list[EdgeState]]:
+    """Track the edge segments of several images (a stereo pair's), measuring all the windows of one
+    geometry in one batch: the measurement's cost is mostly per call, not per window."""
+    out: list[list[EdgeState | None]] = [[None] * len(edges) for _, edges in frames]
+    groups: dict[EdgeGeometry, list[tuple[int, int]]] = {}
+    for f, (_, edges) in enumerate(frames):
+        for i, e in enumerate(edges):
+            if e.window is None:
+                raise RuntimeError(f"{e.name} is not initialised")
+            if e.state is not None and e.state.lost:
+                out[f][i] = e.state  # a lost feature stays lost until re-initialised
+                continue
+            groups.setdefault(e.geometry, []).append((f, i))
     for geometry, idx in groups.items():
-        m = measure_edges(grey, geometry, [edges[i].window for i in idx], np.array([edges[i].polarity for i in idx]))
-        cols = zip(
-            m.offset.tolist(),
-            m.slope.tolist(),
-            m.contrast.tolist(),
-            m.inliers.tolist(),
-            m.at_border.tolist(),
-            m.residual.tolist(),
-            strict=True,
+        # One map for all the group's windows; each image fills its own rows of one sample array.
+        wins = [frames[f][1][i].window for f, i in idx]
+        mu, mv = window_maps(wins)
+        samples = np.empty(mu.shape, np.float32)
+        frame_of = np.repeat([f for f, _ in idx], geometry.length)
+        for f, (grey, _) in enumerate(frames):
+            rows = np.flatnonzero(frame_of == f)
+            if len(rows):
+                a, b = rows[0], rows[-1] + 1  # contiguous: the windows are in frame order
+                remap_into(grey, mu[a:b], mv[a:b], samples[a:b])
+        m = measure_samples(
+            samples.reshape(len(wins), geometry.length, -1),
+            geometry,
+            np.array([frames[f][1][i].polarity for f, i in idx]),
         )
-        for i, row in zip(idx, cols, strict=True):
-            out[i] = edges[i]._update(grey.shape, *row)
+        states = _update_all([frames[f][1][i] for f, i in idx], [frames[f][0].shape for f, _ in idx], m)
+        for (f, i), st in zip(idx, states, strict=True):
+            out[f][i] = st
     return out

@@ -108,12 +108,17 @@ def vanishing_point(lines: list[Value]) -> Value:
     """
     if len(lines) < 2:
         raise ValueError("a vanishing point needs at least two lines")
+    ok = all(l.ok for l in lines)
+    reason = next((l.reason for l in lines if l.reason), "")
+    if len(lines) == 2:
+        x = cross3(lines[0].h, lines[1].h)  # the null vector of two lines, without an SVD
+        if np.linalg.norm(x) < 1e-12:
+            return Value("point", np.array([0.0, 0.0, 1.0]), False, "the two lines are the same line: no single point")
+        return Value("point", normalise_point(x), ok, reason)
     L = np.array([l.h for l in lines])
     _, s, vt = np.linalg.svd(L)
     v = normalise_point(vt[-1])
-    ok = all(l.ok for l in lines)
-    reason = next((l.reason for l in lines if l.reason), "")
-    if len(lines) > 2 and s[-1] > 0.02 * s[-2]:
+    if s[-1] > 0.02 * s[-2]:
         return Value("point", v, False, f"the lines do not meet in one point (residual ratio {s[-1] / s[-2]:.3f})")
     return Value("point", v, ok, reason)
 

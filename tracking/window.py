@@ -8,6 +8,7 @@ with sub-pixel accuracy.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -56,7 +57,7 @@ class Window:
 
     def inside(self, shape: tuple[int, ...], margin: float = 0.0) -> bool:
         """True when every sample lies within the image (pixel centres 0..W-1, 0..H-1)."""
-        c, s = abs(np.cos(self.angle)), abs(np.sin(self.angle))
+        c, s = abs(math.cos(self.angle)), abs(math.sin(self.angle))
         hx, hy = (self.width - 1) / 2, (self.height - 1) / 2
         bu, bv = c * hx + s * hy, s * hx + c * hy  # half sizes of the bounding box
         u, v = float(self.centre[0]), float(self.centre[1])
@@ -68,8 +69,9 @@ class Window:
         return sample_windows(grey, [self])[0]
 
 
-def sample_windows(grey: np.ndarray, windows: list[Window]) -> np.ndarray:
-    """Samples of several windows of one size in a single remap call: (n, height, width)."""
+def window_maps(windows: list[Window]) -> tuple[np.ndarray, np.ndarray]:
+    """Image coordinates of every sample of several windows of one size: two (n * height, width)
+    float32 maps, the windows one below the other."""
     w0 = windows[0]
     x, y = (v.astype(np.float32) for v in w0.coordinates())
     geo = np.array([(w.centre[0], w.centre[1], w.angle) for w in windows])
@@ -80,7 +82,16 @@ def sample_windows(grey: np.ndarray, windows: list[Window]) -> np.ndarray:
     xs, ys = x[None, None, :], y[None, :, None]
     mu = u0[:, None, None] + xs * c[:, None, None] - ys * s[:, None, None]
     mv = v0[:, None, None] + xs * s[:, None, None] + ys * c[:, None, None]
-    n = len(windows)
-    shape = (n * w0.height, w0.width)
-    out = cv2.remap(grey, mu.reshape(shape), mv.reshape(shape), cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    return out.reshape(n, w0.height, w0.width)
+    shape = (len(windows) * w0.height, w0.width)
+    return mu.reshape(shape), mv.reshape(shape)
+
+
+def remap_into(grey: np.ndarray, mu: np.ndarray, mv: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """Bilinear samples of the image at the maps' coordinates (into ``out``, rows of a larger array)."""
+    return cv2.remap(grey, mu, mv, cv2.INTER_LINEAR, dst=out, borderMode=cv2.BORDER_REPLICATE)
+
+
+def sample_windows(grey: np.ndarray, windows: list[Window]) -> np.ndarray:
+    """Samples of several windows of one size in a single remap call: (n, height, width)."""
+    w0 = windows[0]
+    return remap_into(grey, *window_maps(windows)).reshape(len(windows), w0.height, w0.width)
