@@ -1,7 +1,8 @@
 """Task encodings (paper section 2.1.1): errors in pixels and their Jacobians in the manipulator's twist.
 
 A task is a set of image-level constraints between features on the manipulator (which move with its
-twist) and features in the scene (which do not). Measurements are what the trackers report, per
+twist) and features in the scene (which do not); which of a constraint's features is which is the
+task's role assignment, and either side may hold the points or the lines. Measurements are what the trackers report, per
 camera of the rig: image points by name and image lines by name. The Jacobian needs the robot
 points' 3-D positions, which come from triangulation with the believed calibration: calibration
 shapes the Jacobian, never the goal, so where the error is zero the task holds whatever the
@@ -108,10 +109,17 @@ class PointToPoint(Task):
 
 @dataclass
 class PointOnLine(Task):
-    """The manipulator's point on a scene line: l_i . g_i(P) = 0 in each camera (2 constraints)."""
+    """A point on a line: l_i . g_i(P) = 0 in each camera (2 constraints), l with unit (a, b) so the
+    error is the point's distance from the line in pixels.
+
+    The paper's roles: the point is the manipulator's, the line the scene's. With ``through`` the
+    roles are swapped: the line is the manipulator's, the image line through two of its points,
+    and the point is the scene's; the error is the same, the Jacobian is the line's motion.
+    """
 
     point: str
     line: str
+    through: tuple[str, str] | None = None  # the manipulator's two points the line runs through
     dof: int = 2
 
     def error(self, m: Measurement, rig: Rig | None = None) -> np.ndarray:
@@ -119,10 +127,30 @@ class PointOnLine(Task):
         return np.array([l[i][:2] @ p[i] + l[i][2] for i in range(2)])
 
     def jacobian(self, m: Measurement, rig: Rig, origin: np.ndarray) -> np.ndarray:
+        if self.through is not None:
+            return self._line_jacobian(m, rig, origin)
         P = rig.point(m, self.point)
         G = point_velocity_map(P, origin)
         l = m.lines[self.line]
         return np.array([l[0][:2] @ dg_dP(rig.cams[0], P), l[1][:2] @ dg_dP(rig.cams[1], P)]) @ G
+
+    def _line_jacobian(self, m: Measurement, rig: Rig, origin: np.ndarray) -> np.ndarray:
+        """d/dtwist of e = (l . q) / |l_ab| with l = a x b, a and b the images of the hand's points."""
+        A, B = (rig.point(m, n) for n in self.through)
+        GA, GB = point_velocity_map(A, origin), point_velocity_map(B, origin)
+        rows = []
+        for i, cam in enumerate(rig.cams):
+            a, b = (np.array([*m.points[n][i], 1.0]) for n in self.through)
+            q = np.array([*m.points[self.point][i], 1.0])
+            da = np.vstack([dg_dP(cam, A) @ GA, np.zeros(6)])
+            db = np.vstack([dg_dP(cam, B) @ GB, np.zeros(6)])
+            l = np.cross(a, b)
+            dl = np.cross(da.T, b).T + np.cross(a, db.T).T  # d(a x b) = da x b + a x db
+            n = np.hypot(l[0], l[1])
+            row = q @ dl / n - (l @ q) * (l[:2] @ dl[:2]) / n**3
+            # the measured line may run the other way round (its sign is the error's sign)
+            rows.append(row if l @ m.lines[self.line][i] >= 0 else -row)
+        return np.array(rows)
 
     def check(self, m: Measurement, rig: Rig) -> str | None:
         if self.point not in m.points:
@@ -185,11 +213,19 @@ class Stack(Task):
         return ", ".join(t.describe() for t in self.tasks)
 
 
-def regulator_6dof(P: str, R: str, S: str, L: str, M: str) -> Stack:
-    """Eq. (4): P and R on L, S on M: all six degrees of freedom."""
-    return Stack([PointOnLine(P, L), PointOnLine(R, L), PointOnLine(S, M)], name="6-DOF regulator")
+def regulator_6dof(
+    P: str, R: str, S: str, L: str, M: str, hand_lines: dict[str, tuple[str, str]] | None = None
+) -> Stack:
+    """Eq. (4): P and R on L, S on M: all six degrees of freedom. ``hand_lines`` swaps the roles:
+    the lines named in it are the manipulator's, through the two points given for each."""
+    through = hand_lines or {}
+    return Stack(
+        [PointOnLine(P, L, through.get(L)), PointOnLine(R, L, through.get(L)), PointOnLine(S, M, through.get(M))],
+        name="6-DOF regulator",
+    )
 
 
-def alignment_4dof(P: str, R: str, L: str) -> Stack:
+def alignment_4dof(P: str, R: str, L: str, hand_lines: dict[str, tuple[str, str]] | None = None) -> Stack:
     """P and R on L: four DOF; rotation about L and translation along it are left to the operator."""
-    return Stack([PointOnLine(P, L), PointOnLine(R, L)], name="4-DOF alignment")
+    through = (hand_lines or {}).get(L)
+    return Stack([PointOnLine(P, L, through), PointOnLine(R, L, through)], name="4-DOF alignment")

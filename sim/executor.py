@@ -15,7 +15,7 @@ import numpy as np
 from servo.control import Monitor, PIRegulator, twist_to_joints
 from servo.tasks import Measurement, PointToPoint, Rig, Task, alignment_4dof, regulator_6dof
 from sim.approach import Approach
-from sim.operation import ROLES, LineThrough, Meet, Midpoint, OperationSpec, PatternPoint, TargetPoint
+from sim.operation import ROLES, LineThrough, Meet, Midpoint, OperationSpec, PatternPoint, TargetPoint, hand_features
 from sim.site import TWIST_FRAME, Frame, SiteIO
 from tracking.network import Value, finite, intersection, line_through, midpoint
 from tracking.ssd import SSDPattern
@@ -57,9 +57,13 @@ def build_task(spec: OperationSpec) -> Task:
     r = spec.roles
     if spec.kind == "positioning":
         return PointToPoint(r["P"], r["Q"])
+    hand_lines = None
+    if spec.hand == "lines":
+        by_name = {f.name: f for f in spec.features}
+        hand_lines = {r[k]: (by_name[r[k]].a, by_name[r[k]].b) for k in ("L", "M") if k in r}
     if spec.kind == "alignment":
-        return alignment_4dof(r["P"], r["R"], r["L"])
-    return regulator_6dof(r["P"], r["R"], r["S"], r["L"], r["M"])
+        return alignment_4dof(r["P"], r["R"], r["L"], hand_lines)
+    return regulator_6dof(r["P"], r["R"], r["S"], r["L"], r["M"], hand_lines)
 
 
 class Executor:
@@ -158,7 +162,7 @@ class Executor:
 
     @staticmethod
     def _robot_names(spec: OperationSpec) -> set[str]:
-        return {spec.roles[r] for r in ROLES[spec.kind][0]}
+        return hand_features(spec)
 
     def _robot_fallback(
         self, spec: OperationSpec, f: TargetPoint, cam: str, image: np.ndarray, enc: dict[str, float], rig: Rig

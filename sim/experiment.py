@@ -45,9 +45,24 @@ ROLES = {"P": "P", "R": "R", "S": "S", "Q": "Q", "L": "L", "M": "M"}
 PLATE = {"P": 10, "R": 12, "S": 11}  # R 70 mm up the plate from P, S 70 mm across
 
 
-def spec(kind: str, **kw) -> OperationSpec:
+# The roles swapped: the hand holds the line H through P and R; the fixture's A and B go onto it.
+# Its goal is the alignment's (line PR on line AB), so it is measured the same way.
+HAND_LINE_FEATURES = (
+    TargetPoint("P", 10),
+    TargetPoint("R", 12),
+    TargetPoint("A", 13),
+    TargetPoint("B", 14),
+    LineThrough("H", "P", "R"),
+)
+
+
+def spec(kind: str, hand: str = "points", **kw) -> OperationSpec:
     kw.setdefault("tolerance_px", 0.12)
     kw.setdefault("settle_cycles", 8)
+    if hand == "lines":
+        if kind != "alignment":
+            raise ValueError("the experiment swaps roles for the alignment only")
+        return OperationSpec(kind, HAND_LINE_FEATURES, {"P": "A", "R": "B", "L": "H"}, rig=RIG, hand="lines", **kw)
     if kind == "alignment":
         kw.setdefault("operator_toward", "Q")  # the operator keeps the plate near Q along L
     return OperationSpec(kind, FEATURES, dict(ROLES), rig=RIG, **kw)
@@ -218,9 +233,9 @@ class Experiment:
     def site(self, believed: Calibration) -> SiteIO:
         return SiteIO(self.world, self.renderer, believed)
 
-    def servo(self, kind: str, believed: Calibration, q_start: np.ndarray) -> OperationResult:
+    def servo(self, kind: str, believed: Calibration, q_start: np.ndarray, hand: str = "points") -> OperationResult:
         self.reset(q_start)
-        return Executor(self.site(believed)).run(spec(kind))
+        return Executor(self.site(believed)).run(spec(kind, hand))
 
     def look_then_move(self, believed: Calibration, q_start: np.ndarray) -> float:
         """Baseline for positioning: triangulate Q and P with the believed rig, move P there open loop.

@@ -80,6 +80,15 @@ PROJECTIVE = (TargetPoint, PatternPoint, LineThrough, Meet)  # what a projective
 _FEATURE_TYPES = {c.__name__: c for c in (TargetPoint, PatternPoint, LineThrough, Meet, Midpoint)}
 
 
+def hand_features(spec: OperationSpec) -> set[str]:
+    """Names of the features that move with the manipulator: its points, or the points its lines run through."""
+    robot, goal = ROLES[spec.kind]
+    if spec.hand == "lines":
+        by_name = {f.name: f for f in spec.features}
+        return {x for r in goal if r in ("L", "M") for x in (by_name[spec.roles[r]].a, by_name[spec.roles[r]].b)}
+    return {spec.roles[r] for r in robot}
+
+
 @dataclass(frozen=True)
 class OperationSpec:
     kind: OperationKind
@@ -94,6 +103,9 @@ class OperationSpec:
     operator_toward: str | None = None
     frame_id: int | None = None  # the frame the features were picked on (for catch-up)
     extra: dict = field(default_factory=dict)
+    # Which side the manipulator holds: "points" (P, R, S on the hand, the lines in the scene: the
+    # paper's assignment) or "lines" (L, M through the hand's points, P, R, S in the scene).
+    hand: Literal["points", "lines"] = "points"
 
     def problems(self) -> list[str]:
         """Everything wrong with the spec itself, as sentences (empty when it is well formed)."""
@@ -119,6 +131,10 @@ class OperationSpec:
                     out.append(f"{f.name} was clicked on an image, but the spec names no frame it was picked on")
         if self.kind == "approach":
             out += self._approach_problems()
+        if self.hand not in ("points", "lines"):
+            out.append(f"hand must be 'points' or 'lines', not {self.hand!r}")
+        elif self.hand == "lines" and not out:
+            out += self._hand_line_problems()
         if self.operator_toward is not None and self.operator_toward not in names:
             out.append(f"operator_toward names {self.operator_toward!r}, which is not among the features")
         defined: set[str] = set()
@@ -138,6 +154,34 @@ class OperationSpec:
             for f in self.features
             if not isinstance(f, PROJECTIVE)
         ]
+
+    def _hand_line_problems(self) -> list[str]:
+        if self.kind not in ("alignment", "insertion"):
+            return [f"a {self.kind} has no line for the hand to hold: hand='lines' is for alignment and insertion"]
+        by_name = {f.name: f for f in self.features}
+        out = []
+        lines = [r for r in ("L", "M") if r in ROLES[self.kind][1]]
+        for role in lines:
+            f = by_name[self.roles[role]]
+            if not isinstance(f, LineThrough) or not all(
+                isinstance(by_name.get(x), TargetPoint | PatternPoint) for x in (f.a, f.b)
+            ):
+                out.append(
+                    f"{role} ({f.name}) must be the line through two of the hand's points when the hand holds the lines"
+                )
+        on_hand = hand_features(self) if not out else set()
+        for role in ROLES[self.kind][0]:
+            if self.roles[role] in on_hand:
+                out.append(
+                    f"{role} ({self.roles[role]}) is one of the hand's points: "
+                    "with the lines on the hand, it must be the scene's"
+                )
+        if self.operator_toward is not None:
+            out.append(
+                "operator_toward steers the hand's point P, which is the scene's when the hand holds the lines: "
+                "give operator_twist"
+            )
+        return out
 
     def _approach_problems(self) -> list[str]:
         goal = self.extra.get("goal", {})

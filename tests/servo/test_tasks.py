@@ -17,6 +17,8 @@ ROBOT = {"P": np.array([0.01, -0.15, 0.28]), "R": np.array([0.01, -0.126, 0.312]
 L = (np.array([0.0, -0.16, 0.30]), np.array([0.0, 0.6, 0.8]))
 M = (np.array([0.0, -0.16, 0.30]), np.array([1.0, -0.6, -0.8]) / np.sqrt(2.0))
 Q = np.array([0.0, -0.16, 0.30])
+# swapped roles: scene points near the hand's line H through P and R
+SCENE = {"A": np.array([0.012, -0.19, 0.24]), "B": np.array([0.006, -0.09, 0.36])}
 
 
 def moved(twist, dt=1.0):
@@ -33,9 +35,10 @@ def moved(twist, dt=1.0):
 
 def measure(robot, rig=RIG):
     m = Measurement()
-    for k, p in {**robot, "Q": Q}.items():
+    for k, p in {**robot, "Q": Q, **SCENE}.items():
         m.points[k] = tuple(c.project(p[None])[0] for c in rig.cams)
     m.lines["L"] = tuple(h(c, *L) for c in rig.cams)
+    m.lines["H"] = tuple(h(c, robot["P"], robot["R"] - robot["P"]) for c in rig.cams)
     m.lines["M"] = tuple(h(c, *M) for c in rig.cams)
     return m
 
@@ -45,6 +48,8 @@ TASKS = [
     PointOnLine("P", "L"),
     alignment_4dof("P", "R", "L"),
     regulator_6dof("P", "R", "S", "L", "M"),
+    PointOnLine("A", "H", through=("P", "R")),
+    alignment_4dof("A", "B", "H", hand_lines={"H": ("P", "R")}),
 ]
 
 

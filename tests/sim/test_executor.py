@@ -115,3 +115,23 @@ def test_a_blocked_path_stops_the_arm_on_the_wrist_force(ex):
     finally:
         m.body_pos[drive] = original
     assert np.all(ex.world.arm_command == 0.0)
+
+
+def test_swapped_roles_put_the_fixture_points_on_the_hands_line(ex, start, believed):
+    """The hand holds the line through P and R; the fixture's A and B are the points put on it."""
+    r = ex.servo("alignment", believed, start, hand="lines")
+    mm, deg = true_errors(ex.world, ex.catalogue, "alignment")
+    assert r.status == "converged", r.reason
+    assert mm < 0.2 and deg < 0.1  # measured over seeds 0-3: 0.04-0.07 mm, 0.002-0.024 deg
+
+
+def test_swapped_roles_that_leave_a_point_on_the_hand_are_rejected(ex, start, believed):
+    ex.reset(start)
+    s = spec("alignment", hand="lines")
+    bad = OperationSpec("alignment", s.features, {**s.roles, "P": "P"}, rig=s.rig, hand="lines")
+    r = Executor(ex.site(believed)).run(bad)
+    assert r.status == "rejected" and "P (P) is one of the hand's points" in r.reason
+    r = Executor(ex.site(believed)).run(
+        OperationSpec("positioning", s.features, {"P": "A", "Q": "B"}, rig=s.rig, hand="lines")
+    )
+    assert r.status == "rejected" and "hand='lines' is for alignment and insertion" in r.reason
