@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from servo.geometry import E_matrix, dg_dP, line_conditioning, point_velocity_map, triangulate
+from servo.geometry import E_matrix, dg_dP, line_conditioning, point_velocity_map, triangulate, triangulate_line
 from sim.camera import PinholeCamera
 
 MIN_POINT_SEPARATION_PX = 5.0
@@ -36,11 +36,29 @@ class Measurement:
 
 @dataclass(frozen=True)
 class Rig:
-    cams: tuple[PinholeCamera, PinholeCamera]  # believed cameras, at the current head encoders
+    cams: tuple[PinholeCamera, PinholeCamera]  # believed cameras, at the current encoders
     names: tuple[str, str] = ("left", "right")
+    # Carried by the manipulator (the palm pair): then the hand's features stand still in the
+    # images and the scene's move, with the opposite of the hand's twist.
+    on_hand: bool = False
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "_P", (self.cams[0].projection_matrix, self.cams[1].projection_matrix))
+
+    def motion(self, hand: bool) -> float:
+        """How a feature moves in the images per unit of the hand's twist: +1, 0 or -1 times the
+        velocity map of the point (the hand's features, or the scene's, relative to the cameras)."""
+        if hand:
+            return 0.0 if self.on_hand else 1.0
+        return -1.0 if self.on_hand else 0.0
+
+    def line_points(self, m: Measurement, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """Two world points of the line seen as ``name`` (triangulated: their images are the line)."""
+        key = (name, id(self), "line")
+        if key not in m.cache:
+            X, d = triangulate_line(*self.cams, *m.lines[name])
+            m.cache[key] = (X, X + 0.05 * d)
+        return m.cache[key]
 
     def point(self, m: Measurement, name: str) -> np.ndarray:
         """The point's 3-D estimate, triangulated once per measurement and rig."""
@@ -88,8 +106,14 @@ class PointToPoint(Task):
 
     def jacobian(self, m: Measurement, rig: Rig, origin: np.ndarray) -> np.ndarray:
         P = rig.point(m, self.robot)
-        J4 = np.vstack([dg_dP(rig.cams[0], P), dg_dP(rig.cams[1], P)])
-        return E_matrix(*rig.cams, P) @ J4 @ point_velocity_map(P, origin)
+        J = np.zeros((3, 6))
+        # e = E (g(P) - g(Q)): the hand's P moves with a fixed rig, the scene's Q with a carried one
+        for name, sign in ((self.robot, rig.motion(True)), (self.goal, -rig.motion(False))):
+            if sign:
+                X = rig.point(m, name)
+                J4 = np.vstack([dg_dP(rig.cams[0], X), dg_dP(rig.cams[1], X)])
+                J += sign * (E_matrix(*rig.cams, P) @ J4 @ point_velocity_map(X, origin))
+        return J
 
     def check(self, m: Measurement, rig: Rig) -> str | None:
         for name in (self.robot, self.goal):
@@ -127,20 +151,32 @@ class PointOnLine(Task):
         return np.array([l[i][:2] @ p[i] + l[i][2] for i in range(2)])
 
     def jacobian(self, m: Measurement, rig: Rig, origin: np.ndarray) -> np.ndarray:
-        if self.through is not None:
-            return self._line_jacobian(m, rig, origin)
-        P = rig.point(m, self.point)
-        G = point_velocity_map(P, origin)
-        l = m.lines[self.line]
-        return np.array([l[0][:2] @ dg_dP(rig.cams[0], P), l[1][:2] @ dg_dP(rig.cams[1], P)]) @ G
+        # Which of the two moves in the images: the hand's one with a fixed rig, the scene's one
+        # with a rig on the hand (then opposite to the hand's twist). Both terms are kept general.
+        point_hand = self.through is None
+        J = np.zeros((2, 6))
+        sign = rig.motion(point_hand)
+        if sign:
+            P = rig.point(m, self.point)
+            G = point_velocity_map(P, origin)
+            l = m.lines[self.line]
+            J += sign * np.array([l[0][:2] @ dg_dP(rig.cams[0], P), l[1][:2] @ dg_dP(rig.cams[1], P)]) @ G
+        sign = rig.motion(not point_hand)
+        if sign:
+            if self.through is not None:
+                A, B = (rig.point(m, n) for n in self.through)
+            else:
+                A, B = rig.line_points(m, self.line)
+            J += sign * self._line_jacobian(m, rig, A, B, origin)
+        return J
 
-    def _line_jacobian(self, m: Measurement, rig: Rig, origin: np.ndarray) -> np.ndarray:
-        """d/dtwist of e = (l . q) / |l_ab| with l = a x b, a and b the images of the hand's points."""
-        A, B = (rig.point(m, n) for n in self.through)
+    def _line_jacobian(self, m: Measurement, rig: Rig, A: np.ndarray, B: np.ndarray, origin: np.ndarray) -> np.ndarray:
+        """d/dtwist of e = (l . q) / |l_ab| with l = a x b, a and b the images of world points A and
+        B of the line moving with the twist, q the point's image."""
         GA, GB = point_velocity_map(A, origin), point_velocity_map(B, origin)
         rows = []
         for i, cam in enumerate(rig.cams):
-            a, b = (np.array([*m.points[n][i], 1.0]) for n in self.through)
+            a, b = (np.array([*cam.project(X[None])[0], 1.0]) for X in (A, B))
             q = np.array([*m.points[self.point][i], 1.0])
             da = np.vstack([dg_dP(cam, A) @ GA, np.zeros(6)])
             db = np.vstack([dg_dP(cam, B) @ GB, np.zeros(6)])

@@ -15,7 +15,17 @@ import numpy as np
 from servo.control import Monitor, PIRegulator, twist_to_joints
 from servo.tasks import Measurement, PointToPoint, Rig, Task, alignment_4dof, regulator_6dof
 from sim.approach import Approach
-from sim.operation import ROLES, LineThrough, Meet, Midpoint, OperationSpec, PatternPoint, TargetPoint, hand_features
+from sim.operation import (
+    ROLES,
+    ImagePoint,
+    LineThrough,
+    Meet,
+    Midpoint,
+    OperationSpec,
+    PatternPoint,
+    TargetPoint,
+    hand_features,
+)
 from sim.site import TWIST_FRAME, Frame, SiteIO
 from tracking.network import Value, finite, intersection, line_through, midpoint
 from tracking.ssd import SSDPattern
@@ -33,6 +43,9 @@ class OperationResult:
     error_history: list[float] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
     joint_history: list[list[float]] = field(default_factory=list)
+
+
+MIN_CONDITIONING = 1e-3  # weakest over strongest singular value of J at the start
 
 
 def needed_features(spec: OperationSpec) -> tuple:
@@ -112,7 +125,7 @@ class Executor:
                         return f"{f.name} (target {f.target_id}) is not seen by {cam}"
                     s = self._trackers[key].track(images[cam])
                     if s.lost:
-                        seen = self._scene_fallback(spec, f, cam, images[cam])
+                        seen = self._scene_fallback(spec, f, cam, images[cam], rig)
                         if seen is None:
                             seen = self._robot_fallback(spec, f, cam, images[cam], enc, rig)
                         if seen is None:
@@ -123,6 +136,8 @@ class Executor:
                         self._hidden.pop(key, None)
                         self._last[key] = s.centre
                         values[key] = Value("point", np.array([*s.centre, 1.0]))
+                elif isinstance(f, ImagePoint):
+                    values[key] = Value("point", np.array([*f.click(cam), 1.0]))
                 elif isinstance(f, PatternPoint):
                     s = self._trackers[key].track(images[cam])
                     if s.lost:
@@ -191,16 +206,22 @@ class Executor:
         moved = rig.cams[i].project((p_now + R_now @ local)[None])[0] - then.project((p_then + R_then @ local)[None])[0]
         return Value("point", np.array([*(seen[i] + moved), 1.0]))
 
-    def _scene_fallback(self, spec: OperationSpec, f: TargetPoint, cam: str, image: np.ndarray) -> Value | None:
+    def _scene_fallback(
+        self, spec: OperationSpec, f: TargetPoint, cam: str, image: np.ndarray, rig: Rig
+    ) -> Value | None:
         """A scene target hidden for a moment (the hand passing in front): the scene does not move.
 
-        The rig is fixed while servoing, so a scene feature's last image position stands in for it
-        (the rigid scene's down-link) and the whole image is searched for it again each cycle; a
-        manipulator's feature has no such stand-in, nor does one hidden longer than ``max_hidden_s``.
+        A fixed rig stays put while servoing, so a scene feature's last image position stands in for
+        it (the rigid scene's down-link) and the whole image is searched for it again each cycle; a
+        manipulator's feature has no such stand-in, nor does one hidden longer than ``max_hidden_s``,
+        nor one seen by cameras the hand carries (there the scene moves): only the search is left.
         """
         key = (f.name, cam)
         if f.name in self._robot_names(spec) or key not in self._last:
             return None
+        if rig.on_hand:
+            again = self._redetect(key, f, image)
+            return None if again is None else Value("point", np.array([*again, 1.0]))
         if self._hidden_too_long(key, self.max_hidden_s):
             return None
         again = self._redetect(key, f, image)
@@ -224,7 +245,8 @@ class Executor:
 
     def _rig(self, spec: OperationSpec, encoders: dict[str, float]) -> Rig:
         b = self.site.believed
-        return Rig((b.camera(spec.rig[0], encoders), b.camera(spec.rig[1], encoders)), spec.rig)
+        on_hand = b.kinematics.carried_by(spec.rig[0], self.joints)
+        return Rig((b.camera(spec.rig[0], encoders), b.camera(spec.rig[1], encoders)), spec.rig, on_hand)
 
     # -- the loop -------------------------------------------------------------------------------------
     @property
@@ -259,6 +281,9 @@ class Executor:
         self._hidden.clear()
         self._on_hand.clear()
         self._approach = None
+        why = self._image_point_problem(spec)
+        if why:
+            return OperationResult(spec.kind, "rejected", why)
         if spec.kind == "approach":
             approach = Approach(self.site, spec)
             why = approach.initialise()
@@ -279,6 +304,20 @@ class Executor:
         self._force0 = np.asarray(self.site.sensors().wrist_force, float)
         self._pushing = 0
         return None
+
+    def _image_point_problem(self, spec: OperationSpec) -> str:
+        """An image point stands still in the images: it can only be the hand's on a rig the hand
+        carries, and only the scene's on a fixed one."""
+        carried = self.site.believed.kinematics.carried_by(spec.rig[0], self.joints)
+        hand = hand_features(spec) if spec.kind != "approach" else set()
+        for f in needed_features(spec) if spec.kind != "approach" else ():
+            if isinstance(f, ImagePoint) and (f.name in hand) != carried:
+                side, rig = ("the hand's", "fixed in the cell") if not carried else ("the scene's", "on the hand")
+                return (
+                    f"{f.name} is an image point, which cannot be {side} with the cameras {rig}: "
+                    "it would never move in the images"
+                )
+        return ""
 
     def _catch_up(self, spec: OperationSpec, history: Sequence[Mapping[str, Frame]]) -> str:
         patterns = [f for f in needed_features(spec) if isinstance(f, PatternPoint)]
@@ -374,6 +413,14 @@ class Executor:
             if self._sigma0 < 1e-6 * sigma[0]:
                 return self._stop(
                     "rejected", "the features constrain fewer directions than the task needs (J is singular)"
+                )
+            # Well-posed tasks here start at 1:100 or better; at 1:1000 the weakest direction is held
+            # by a few hundredths of a pixel, so image noise and model error steer it.
+            if self._sigma0 < MIN_CONDITIONING * sigma[0]:
+                return self._stop(
+                    "rejected",
+                    f"the features hold one direction of the hand only weakly (1:{sigma[0] / self._sigma0:.0f} "
+                    "against the strongest): pick features farther apart, or cameras farther apart",
                 )
         elif sigma[-1] < 0.1 * self._sigma0:
             return self._stop(

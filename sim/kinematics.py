@@ -85,6 +85,12 @@ class Kinematics:
     def has_frame(self, name: str) -> bool:
         return self.model.existFrame(name)
 
+    def carried_by(self, frame: str, joints: Iterable[str]) -> bool:
+        """Whether any of ``joints`` moves ``frame`` (lies on its chain from the world)."""
+        jid = self.model.frames[self.model.getFrameId(frame)].parentJoint
+        chain = {self.model.names[j] for j in self.model.supports[jid]}
+        return not chain.isdisjoint(joints)
+
     # --- functions over model and data -----------------------------------------------------------
     def frame_pose(self, q: np.ndarray, frame: str, body: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """World position and rotation of a frame (body, site or camera); ``body`` picks the body

@@ -2,8 +2,8 @@
 
 Data only. Features are named; a feature is a target's centre (found by its identity in both
 images), a pattern point (a textured spot the operator clicked in each image, on the frame the spec
-names), or an image construction on named features: the line through two points, the point where two
-lines meet, a midpoint.
+names), an image point (fixed in each image), or an image construction on named features: the line
+through two points, the point where two lines meet, a midpoint.
 The spec names which features are the manipulator's and which are the goal's; the roles decide the
 task encoding (paper section 2.1.1).
 """
@@ -51,6 +51,25 @@ class PatternPoint:
 
 
 @dataclass(frozen=True)
+class ImagePoint:
+    """A point fixed at (u, v) in each camera of the rig: nothing is tracked, it stays put.
+
+    On a rig the hand carries, that is a point of the hand: where the grasp point appears, or where
+    a scene point must appear when the hand is at its goal (taught by putting the hand there once).
+    On a fixed rig it is a point of the scene picked in both images, in free space if need be.
+    """
+
+    name: str
+    at: tuple[tuple[str, float, float], ...]  # (camera, u, v)
+
+    def click(self, camera: str) -> tuple[float, float] | None:
+        for c, u, v in self.at:
+            if c == camera:
+                return (u, v)
+        return None
+
+
+@dataclass(frozen=True)
 class LineThrough:
     name: str
     a: str
@@ -75,9 +94,10 @@ class Midpoint:
     b: str
 
 
-Feature = TargetPoint | PatternPoint | LineThrough | Meet | Midpoint
-PROJECTIVE = (TargetPoint, PatternPoint, LineThrough, Meet)  # what a projective change of view preserves
-_FEATURE_TYPES = {c.__name__: c for c in (TargetPoint, PatternPoint, LineThrough, Meet, Midpoint)}
+Feature = TargetPoint | PatternPoint | ImagePoint | LineThrough | Meet | Midpoint
+# what a projective change of view preserves
+PROJECTIVE = (TargetPoint, PatternPoint, ImagePoint, LineThrough, Meet)
+_FEATURE_TYPES = {c.__name__: c for c in (TargetPoint, PatternPoint, ImagePoint, LineThrough, Meet, Midpoint)}
 
 
 def hand_features(spec: OperationSpec) -> set[str]:
@@ -123,12 +143,12 @@ class OperationSpec:
             elif self.roles[role] not in names:
                 out.append(f"{role} names {self.roles[role]!r}, which is not among the features")
         for f in self.features:
-            if isinstance(f, PatternPoint):
+            if isinstance(f, PatternPoint | ImagePoint):
                 missing = [c for c in self.rig if f.click(c) is None]
                 if missing:
                     out.append(f"{f.name} has no click in {', '.join(missing)}")
-                if self.frame_id is None:
-                    out.append(f"{f.name} was clicked on an image, but the spec names no frame it was picked on")
+            if isinstance(f, PatternPoint) and self.frame_id is None:
+                out.append(f"{f.name} was clicked on an image, but the spec names no frame it was picked on")
         if self.kind == "approach":
             out += self._approach_problems()
         if self.hand not in ("points", "lines"):
@@ -164,7 +184,7 @@ class OperationSpec:
         for role in lines:
             f = by_name[self.roles[role]]
             if not isinstance(f, LineThrough) or not all(
-                isinstance(by_name.get(x), TargetPoint | PatternPoint) for x in (f.a, f.b)
+                isinstance(by_name.get(x), TargetPoint | PatternPoint | ImagePoint) for x in (f.a, f.b)
             ):
                 out.append(
                     f"{role} ({f.name}) must be the line through two of the hand's points when the hand holds the lines"
@@ -217,7 +237,7 @@ class OperationSpec:
                 kind = _FEATURE_TYPES.get(e.pop("type", None))
                 if kind is None:
                     raise ValueError(f"unknown feature type in {e}; known: {', '.join(_FEATURE_TYPES)}")
-                if kind is PatternPoint:
+                if kind in (PatternPoint, ImagePoint):
                     e["at"] = tuple((str(c), float(u), float(v)) for c, u, v in e.get("at", ()))
                 feats.append(kind(**e))
             kw = {k: v for k, v in d.items() if k != "features"}

@@ -71,6 +71,40 @@ def test_task_jacobian_matches_finite_differences_of_the_image_error(task):
     assert J.shape == (task.dof, 6)
 
 
+def carried(twist, dt=1.0):
+    """The rig after the same rigid motion as the hand: a rig the manipulator carries."""
+    v, w = twist[:3] * dt, twist[3:] * dt
+    th = np.linalg.norm(w)
+    Rm = (
+        np.eye(3)
+        if th < 1e-15
+        else np.eye(3) + np.sin(th) / th * skew(w) + (1 - np.cos(th)) / th**2 * skew(w) @ skew(w)
+    )
+    cams = tuple(PinholeCamera(c.intrinsics, Rm @ c.R, ORIGIN + v + Rm @ (c.c - ORIGIN)) for c in RIG.cams)
+    return Rig(cams, on_hand=True)
+
+
+@pytest.mark.parametrize("task", TASKS, ids=lambda t: t.describe())
+def test_task_jacobian_on_a_rig_the_hand_carries_matches_finite_differences(task):
+    """With the cameras on the hand the hand's features stand still in the images and the scene's
+    move: the Jacobian is the other half of the same expression, with the opposite sign."""
+    rig = carried(np.zeros(6))
+    J = task.jacobian(measure(ROBOT, rig), rig, ORIGIN)
+    eps = 1e-6
+    E_rig = None if isinstance(task, PointToPoint) else rig
+    num = np.column_stack(
+        [
+            (task.error(measure(moved(d), carried(d)), E_rig) - task.error(measure(moved(-d), carried(-d)), E_rig))
+            / (2 * eps)
+            for d in np.eye(6) * eps
+        ]
+    )
+    if E_rig is None:
+        num = E_matrix(*rig.cams, ROBOT["P"]) @ num
+    assert np.allclose(J, num, rtol=1e-5, atol=1e-3)
+    assert np.abs(num).max() > 10.0  # the scene's features do move in the carried cameras
+
+
 def test_the_6dof_regulator_is_full_rank_and_the_alignment_leaves_two_free():
     assert np.linalg.matrix_rank(regulator_6dof("P", "R", "S", "L", "M").jacobian(measure(ROBOT), RIG, ORIGIN)) == 6
     J = alignment_4dof("P", "R", "L").jacobian(measure(ROBOT), RIG, ORIGIN)
