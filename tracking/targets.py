@@ -88,9 +88,13 @@ class TargetDetector:
             # Two passes: the first centres the search bands on the sides, the second measures. A
             # tracked marker's last sub-pixel corners, moved as the detected quad moved, centre them
             # well enough already.
+            refined = None
             if prior is not None and np.abs(q0 - prior).max() < 3.0:
-                refined = self._refine(g, prior + (q0 - prior).mean(axis=0), q0)
-            else:
+                # judged against the moved prior too: OpenCV's own corners of an oblique marker can
+                # be more than 2 px off, which threw away a marker that had moved 1.6 px
+                anchor = prior + (q0 - prior).mean(axis=0)
+                refined = self._refine(g, anchor, anchor)
+            if refined is None:
                 first = self._refine(g, q0, q0)
                 refined = None if first is None else self._refine(g, first[1], q0)
             if refined is None:

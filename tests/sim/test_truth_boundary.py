@@ -25,6 +25,7 @@ MAY_TOUCH_TRUTH = {
     "sim/meters.py",
     "sim/accuracy.py",
     "sim/experiment.py",
+    "sim/hand_experiment.py",
     "sim/render.py",
     "sim/mj.py",
     "sim/site.py",
