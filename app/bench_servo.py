@@ -4,6 +4,8 @@ Each trial: a seeded believed calibration at a magnitude (1 = focal 10 %, princi
 camera rotation 3 deg, position 30 mm, joint zeros 1 deg), a start pose 10-20 cm and 10-20 deg from
 the goal, the task servoed on rendered images to convergence, and the error measured in the true
 world. The baseline triangulates with the same believed calibration and moves there open loop.
+Beside them: the alignment with the roles swapped (the hand holds the line), and the cameras the
+hand carries above the ORU (the one-camera approach and the palm pair's positioning).
 """
 
 from __future__ import annotations
@@ -20,8 +22,10 @@ from servo.control import PIRegulator
 from servo.tasks import Measurement, Rig, regulator_6dof
 from sim.camera import Intrinsics, PinholeCamera, look_at
 from sim.experiment import Experiment, Trial
+from sim.hand_experiment import HandExperiment, HandTrial
 
 KINDS = ("positioning", "alignment", "insertion")
+HAND_KINDS = ("approach", "palm positioning")
 
 
 def _measurement() -> tuple[Measurement, Rig, np.ndarray]:
@@ -97,6 +101,52 @@ def plot(trials: list[Trial], path: Path) -> None:
     cv2.imwrite(str(path), img)
 
 
+def _median(values: list[float]) -> float:
+    return float(statistics.median(values)) if values else float("nan")
+
+
+def _others(swapped: list[Trial], hand: list[HandTrial]) -> dict:
+    sw = [t for t in swapped if t.status == "converged"]
+    out = {
+        "swapped_alignment_error_mm": _median([t.servo_mm for t in sw]),
+        "swapped_alignment_success_rate": len(sw) / max(len(swapped), 1),
+    }
+    for kind, key in (("approach", "approach"), ("palm positioning", "palm_positioning")):
+        runs = [t for t in hand if t.kind == kind]
+        ok = [t for t in runs if t.status == "converged"]
+        out[f"{key}_error_mm"] = _median([t.error_mm for t in ok])
+        if kind == "approach":
+            out["approach_error_deg"] = _median([t.error_deg for t in ok])
+        out[f"{key}_success_rate"] = len(ok) / max(len(runs), 1)
+    return out
+
+
+def _other_rows(swapped: list[Trial], hand: list[HandTrial]) -> list[tuple[str, str, str]]:
+    rows = []
+    sw = [t for t in swapped if t.status == "converged"]
+    rows.append(
+        (
+            "alignment, the hand holding the line",
+            f"{_median([t.servo_mm for t in sw]):.3f} mm",
+            f"{_median([t.servo_deg for t in sw]):.3f} deg; {len(sw)} of {len(swapped)} converged",
+        )
+    )
+    for kind in HAND_KINDS:
+        runs = [t for t in hand if t.kind == kind]
+        ok = [t for t in runs if t.status == "converged"]
+        deg = f"{_median([t.error_deg for t in ok]):.3f} deg; " if kind == "approach" else ""
+        fails = "; ".join(f"seed {t.seed}: {t.reason}" for t in runs if t.status != "converged")
+        rows.append(
+            (
+                f"{kind} above the ORU (palm cameras)",
+                f"{_median([t.error_mm for t in ok]):.3f} mm",
+                f"{deg}from {_median([t.start_mm for t in runs]):.0f} mm; {len(ok)} of {len(runs)} converged"
+                + (f" ({fails})" if fails else ""),
+            )
+        )
+    return rows
+
+
 def bench_servo(
     seeds: int = 10, magnitudes: tuple[float, ...] = (0.0, 1.0, 2.0), plot_path: Path | None = None, log=print
 ) -> tuple[dict, list[tuple[str, str, str]]]:
@@ -110,7 +160,23 @@ def bench_servo(
                 tr = ex.trial(seed, kind, mag)
                 trials.append(tr)
                 log(json.dumps(tr.__dict__))
+    # the same alignment with the roles swapped: the hand holds the line, the fixture the points
+    swapped = []
+    for seed in range(max(3, seeds // 5)):
+        tr = ex.trial(seed, "alignment", 1.0, hand="lines")
+        swapped.append(tr)
+        log(json.dumps(tr.__dict__))
     ex.close()
+    # the cameras the hand carries, above the ORU: the approach (one palm camera, 6 DOF) and the
+    # palm pair's positioning (3 DOF), each onto a goal taught by putting the hand there once
+    hx = HandExperiment()
+    hand_trials: list[HandTrial] = []
+    for seed in range(max(3, seeds // 5)):
+        for kind in HAND_KINDS:
+            tr = hx.trial(seed, kind)
+            hand_trials.append(tr)
+            log(json.dumps(tr.__dict__))
+    hx.close()
     at1 = [t for t in trials if t.magnitude == 1.0]
     ok = [t for t in at1 if t.status == "converged"]
 
@@ -130,6 +196,7 @@ def bench_servo(
         "servo_trials": len(trials),
         "servo_convergence_s": float(statistics.median([t.sim_time_s for t in ok])) if ok else float("nan"),
         "servo_cycles": float(statistics.median([t.cycles for t in ok])) if ok else float("nan"),
+        **_others(swapped, hand_trials),
     }
     if plot_path is not None:
         plot(trials, plot_path)
@@ -156,6 +223,7 @@ def bench_servo(
                     f"{statistics.median(t.cycles for t in k):.0f} cycles",
                 )
             )
+    rows += _other_rows(swapped, hand_trials)
     fails = [t for t in at1 if t.status != "converged"]
     rows.append(
         (

@@ -171,6 +171,7 @@ class Trial:
     sim_time_s: float
     start_offset_mm: float
     start_offset_deg: float
+    hand: str = "points"  # which side the hand holds: its points (the paper's roles) or the lines
 
 
 class Experiment:
@@ -269,15 +270,15 @@ class Experiment:
         self.world.place_arm(q_new)
         return true_errors(self.world, self.catalogue, "positioning")[0]
 
-    def trial(self, seed: int, kind: str, magnitude: float = 1.0) -> Trial:
+    def trial(self, seed: int, kind: str, magnitude: float = 1.0, hand: str = "points") -> Trial:
         rng = np.random.default_rng(seed)
         q0, dmm, ddeg = self.start_pose(rng)
         mags = CalibrationErrorMagnitudes().scaled(magnitude)
         believed = CalibrationError.sample(seed, mags).believed(self.truth)
         base = self.look_then_move(believed, q0) if kind == "positioning" else float("nan")
-        r = self.servo(kind, believed, q0)
+        r = self.servo(kind, believed, q0, hand)
         mm, deg = true_errors(self.world, self.catalogue, kind)
-        return Trial(seed, kind, magnitude, mm, deg, base, r.status, r.reason, r.cycles, r.sim_time_s, dmm, ddeg)
+        return Trial(seed, kind, magnitude, mm, deg, base, r.status, r.reason, r.cycles, r.sim_time_s, dmm, ddeg, hand)
 
     def close(self) -> None:
         self.renderer.close()
