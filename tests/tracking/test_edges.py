@@ -172,3 +172,29 @@ def test_a_rendered_edge_is_held_while_the_camera_pans_and_lost_when_it_jumps(wo
     assert line_error(e.state, p2, d)[0] > 20.0  # it really jumped beyond the +-10 px search...
     assert s.lost and "lost" in s.reason  # ...and the tracker says so instead of locking elsewhere
     world.reset("floppy")
+
+
+def test_windows_of_two_geometries_in_two_images_fit_together_as_they_would_apart():
+    """track_edges_in fits every geometry's lines in one go, rows padded to the longest window."""
+    from tracking.edges import track_edges_in
+
+    img = convex_image([[(np.array([40.0, 30.0]), 0.2 + np.pi), (np.array([120.0, 40.0]), 1.9 + np.pi)]])
+    other = np.ascontiguousarray(np.roll(img, (3, -2), axis=(0, 1)))
+    short = EdgeGeometry(length=14, search=6, mask=5)
+
+    def segments():
+        out = []
+        for im in (img, other):
+            es = [EdgeSegment(), EdgeSegment(short)]
+            assert es[0].initialise(im, np.array([70.0, 37.0]), 0.2)
+            assert es[1].initialise(im, np.array([110.0, 70.0]), 1.9)
+            out.append(es)
+        return out
+
+    together, apart = segments(), segments()
+    states = track_edges_in([(to_grey(img), together[0]), (to_grey(other), together[1])])
+    for im, es, got in zip((img, other), apart, states, strict=True):
+        for e, s in zip(es, got, strict=True):
+            one = e.track(im)
+            assert not s.lost and np.allclose(s.point, one.point, atol=1e-9)
+            assert s.angle == pytest.approx(one.angle, abs=1e-12)
