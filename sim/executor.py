@@ -17,7 +17,7 @@ from servo.tasks import Measurement, PointToPoint, Rig, Task, alignment_4dof, re
 from sim.approach import Approach
 from sim.operation import (
     ROLES,
-    ImagePoint,
+    FixedPoint,
     LineThrough,
     Meet,
     Midpoint,
@@ -27,7 +27,7 @@ from sim.operation import (
     hand_features,
 )
 from sim.site import TWIST_FRAME, Frame, SiteIO
-from tracking.network import Value, finite, intersection, line_through, midpoint
+from tracking.network import RigidGroup, Value, finite, intersection, line_through, midpoint
 from tracking.ssd import SSDPattern
 from tracking.targets import Target
 
@@ -46,6 +46,9 @@ class OperationResult:
 
 
 MIN_CONDITIONING = 1e-3  # weakest over strongest singular value of J at the start
+# A hidden scene target carried by the others' affine motion counts as measured while they agree
+# with one affine map to this (their tracking noise is a few hundredths of a pixel).
+MAX_GROUP_RESIDUAL_PX = 0.3
 
 
 def needed_features(spec: OperationSpec) -> tuple:
@@ -94,8 +97,12 @@ class Executor:
         self._trackers: dict[tuple[str, str], Target | SSDPattern] = {}
         self._last: dict[tuple[str, str], np.ndarray] = {}
         self._hidden: dict[tuple[str, str], float] = {}
+        self._group_ref: dict[tuple[str, str], dict[str, np.ndarray]] = {}
         self.max_hidden_s = 3.0
-        self.max_hidden_hand_s = 1.0
+        # A hand target predicted from the encoders is off by the believed model's error on the
+        # motion since it was seen (a few percent of it); cycles on it never count. A plate marker
+        # turned edge-on for 1.1 s on its way in (bench seed 31) outlasted the earlier 1 s.
+        self.max_hidden_hand_s = 2.0
         self._on_hand: dict[str, tuple[np.ndarray, dict[str, float], tuple[np.ndarray, np.ndarray]]] = {}
         self.predicted = False
         self.operator_gain = 1.0  # 1/s
@@ -117,33 +124,43 @@ class Executor:
         m = Measurement()
         values: dict[tuple[str, str], Value] = {}
         features = needed_features(spec)
+        basics = [f for f in features if isinstance(f, TargetPoint | PatternPoint | FixedPoint)]
+        before = dict(self._last)  # where each target was seen last, before this cycle's images
         for cam in spec.rig:
-            for f in features:
+            hidden: list[tuple[TargetPoint, str]] = []
+            for f in basics:
                 key = (f.name, cam)
                 if isinstance(f, TargetPoint):
                     if first and self._redetect(key, f, images[cam]) is None:
                         return f"{f.name} (target {f.target_id}) is not seen by {cam}"
                     s = self._trackers[key].track(images[cam])
                     if s.lost:
-                        seen = self._scene_fallback(spec, f, cam, images[cam], rig)
-                        if seen is None:
-                            seen = self._robot_fallback(spec, f, cam, images[cam], enc, rig)
-                        if seen is None:
-                            return f"{f.name}: {s.reason} in {cam}"
-                        self.predicted = True
-                        values[key] = seen
+                        hidden.append((f, s.reason))  # once the rest of this image is measured
                     else:
                         self._hidden.pop(key, None)
+                        self._group_ref.pop(key, None)
                         self._last[key] = s.centre
                         values[key] = Value("point", np.array([*s.centre, 1.0]))
-                elif isinstance(f, ImagePoint):
+                elif isinstance(f, FixedPoint):
                     values[key] = Value("point", np.array([*f.click(cam), 1.0]))
-                elif isinstance(f, PatternPoint):
+                else:
                     s = self._trackers[key].track(images[cam])
                     if s.lost:
                         return f"{f.name}: {s.reason}"
                     values[key] = Value("point", np.array([*s.centre, 1.0]))
-                elif isinstance(f, LineThrough):
+            seen_here = {n: v for (n, c), v in values.items() if c == cam}
+            for f, reason in hidden:
+                key = (f.name, cam)
+                held = self._scene_fallback(spec, f, cam, images[cam], rig, seen_here, before)
+                if held is None:
+                    held = self._robot_fallback(spec, f, cam, images[cam], enc, rig)
+                    self.predicted = self.predicted or held is not None
+                if held is None:
+                    return f"{f.name}: {reason} in {cam}"
+                values[key] = held
+            for f in features:
+                key = (f.name, cam)
+                if isinstance(f, LineThrough):
                     values[key] = line_through(values[(f.a, cam)], values[(f.b, cam)])
                 elif isinstance(f, Meet):
                     values[key] = intersection(values[(f.a, cam)], values[(f.b, cam)])
@@ -207,26 +224,52 @@ class Executor:
         return Value("point", np.array([*(seen[i] + moved), 1.0]))
 
     def _scene_fallback(
-        self, spec: OperationSpec, f: TargetPoint, cam: str, image: np.ndarray, rig: Rig
+        self,
+        spec: OperationSpec,
+        f: TargetPoint,
+        cam: str,
+        image: np.ndarray,
+        rig: Rig,
+        seen: Mapping[str, Value],
+        before: Mapping[tuple[str, str], np.ndarray],
     ) -> Value | None:
-        """A scene target hidden for a moment (the hand passing in front): the scene does not move.
+        """A scene target hidden (the hand passing in front, or resting there at the goal).
 
-        A fixed rig stays put while servoing, so a scene feature's last image position stands in for
-        it (the rigid scene's down-link) and the whole image is searched for it again each cycle; a
-        manipulator's feature has no such stand-in, nor does one hidden longer than ``max_hidden_s``,
-        nor one seen by cameras the hand carries (there the scene moves): only the search is left.
+        The whole image is searched for it again each cycle. Meanwhile the scene's other targets
+        stand in for it, the rigid scene's down-link: three or more of them seen now, and where
+        they were when it was last seen, give the affine map that carries it along, a measurement
+        as good as theirs when they agree to ``MAX_GROUP_RESIDUAL_PX``. Without them a fixed rig's
+        last image position stands in for up to ``max_hidden_s``, as a prediction that never
+        counts towards convergence. A manipulator's feature has none of this, nor does a scene
+        feature seen by cameras the hand carries without its group (there the scene moves).
         """
         key = (f.name, cam)
         if f.name in self._robot_names(spec) or key not in self._last:
             return None
-        if rig.on_hand:
-            again = self._redetect(key, f, image)
-            return None if again is None else Value("point", np.array([*again, 1.0]))
-        if self._hidden_too_long(key, self.max_hidden_s):
-            return None
+        # where the others were when this one was last seen: remembered at its first miss
+        ref = self._group_ref.setdefault(
+            key,
+            {
+                n: before[(n, cam)]
+                for n in seen
+                if (n, cam) in before and n != f.name and n not in self._robot_names(spec)
+            },
+        )
         again = self._redetect(key, f, image)
         if again is not None:
             self._last[key] = again
+            self._group_ref.pop(key, None)
+            return Value("point", np.array([*again, 1.0]))
+        self._hidden.setdefault(key, self.site.time)
+        now = {n: seen[n].uv for n in ref if n in seen and seen[n].kind == "point" and seen[n].uv is not None}
+        if len(now) >= 3:
+            group = RigidGroup({**{n: ref[n] for n in now}, f.name: self._last[key]})
+            out, why = group.predict(now)
+            if not why and group.residual_px <= MAX_GROUP_RESIDUAL_PX:
+                return Value("point", np.array([*out[f.name], 1.0]))
+        if rig.on_hand or self._hidden_too_long(key, self.max_hidden_s):
+            return None
+        self.predicted = True
         return Value("point", np.array([*self._last[key], 1.0]))
 
     def _hidden_too_long(self, key: tuple[str, str], limit_s: float) -> bool:
@@ -279,9 +322,10 @@ class Executor:
         self._trackers.clear()
         self._last.clear()
         self._hidden.clear()
+        self._group_ref.clear()
         self._on_hand.clear()
         self._approach = None
-        why = self._image_point_problem(spec)
+        why = self._fixed_point_problem(spec)
         if why:
             return OperationResult(spec.kind, "rejected", why)
         if spec.kind == "approach":
@@ -305,16 +349,16 @@ class Executor:
         self._pushing = 0
         return None
 
-    def _image_point_problem(self, spec: OperationSpec) -> str:
-        """An image point stands still in the images: it can only be the hand's on a rig the hand
+    def _fixed_point_problem(self, spec: OperationSpec) -> str:
+        """A fixed point stands still in the images: it can only be the hand's on a rig the hand
         carries, and only the scene's on a fixed one."""
         carried = self.site.believed.kinematics.carried_by(spec.rig[0], self.joints)
         hand = hand_features(spec) if spec.kind != "approach" else set()
         for f in needed_features(spec) if spec.kind != "approach" else ():
-            if isinstance(f, ImagePoint) and (f.name in hand) != carried:
+            if isinstance(f, FixedPoint) and (f.name in hand) != carried:
                 side, rig = ("the hand's", "fixed in the cell") if not carried else ("the scene's", "on the hand")
                 return (
-                    f"{f.name} is an image point, which cannot be {side} with the cameras {rig}: "
+                    f"{f.name} is a fixed point, which cannot be {side} with the cameras {rig}: "
                     "it would never move in the images"
                 )
         return ""

@@ -21,7 +21,7 @@ from sim.draws import random_unit
 from sim.executor import Executor, OperationResult
 from sim.experiment import solve_ik
 from sim.meters import feature_world, target_detectable
-from sim.operation import ImagePoint, OperationSpec, TargetPoint
+from sim.operation import FixedPoint, OperationSpec, TargetPoint
 from sim.render import Renderer, mujoco_camera
 from sim.site import SiteIO
 from sim.world import World
@@ -76,9 +76,9 @@ class HandExperiment:
         goal = {f"T{i}": self.taught[PALM[0]][i].tolist() for i in ids if i in self.taught[PALM[0]]}
         return OperationSpec("approach", feats, {}, rig=PALM, tolerance_px=0.2, settle_cycles=8, extra={"goal": goal})
 
-    def taught_point(self, name: str, tid: int) -> ImagePoint:
+    def taught_point(self, name: str, tid: int) -> FixedPoint:
         """The hand's point where target ``tid`` appeared in each palm camera at the goal."""
-        return ImagePoint(name, tuple((c, *map(float, self.taught[c][tid])) for c in PALM))
+        return FixedPoint(name, tuple((c, *map(float, self.taught[c][tid])) for c in PALM))
 
     def positioning_spec(self, tid: int = POSITIONING_ID) -> OperationSpec:
         feats = (TargetPoint("Q", tid), self.taught_point("P", tid))

@@ -2,8 +2,8 @@
 
 Data only. Features are named; a feature is a target's centre (found by its identity in both
 images), a pattern point (a textured spot the operator clicked in each image, on the frame the spec
-names), an image point (fixed in each image), or an image construction on named features: the line
-through two points, the point where two lines meet, a midpoint.
+names), a fixed point (given coordinates in each image, never tracked), or an image construction on
+named features: the line through two points, the point where two lines meet, a midpoint.
 The spec names which features are the manipulator's and which are the goal's; the roles decide the
 task encoding (paper section 2.1.1).
 """
@@ -51,7 +51,7 @@ class PatternPoint:
 
 
 @dataclass(frozen=True)
-class ImagePoint:
+class FixedPoint:
     """A point fixed at (u, v) in each camera of the rig: nothing is tracked, it stays put.
 
     On a rig the hand carries, that is a point of the hand: where the grasp point appears, or where
@@ -94,10 +94,10 @@ class Midpoint:
     b: str
 
 
-Feature = TargetPoint | PatternPoint | ImagePoint | LineThrough | Meet | Midpoint
+Feature = TargetPoint | PatternPoint | FixedPoint | LineThrough | Meet | Midpoint
 # what a projective change of view preserves
-PROJECTIVE = (TargetPoint, PatternPoint, ImagePoint, LineThrough, Meet)
-_FEATURE_TYPES = {c.__name__: c for c in (TargetPoint, PatternPoint, ImagePoint, LineThrough, Meet, Midpoint)}
+PROJECTIVE = (TargetPoint, PatternPoint, FixedPoint, LineThrough, Meet)
+_FEATURE_TYPES = {c.__name__: c for c in (TargetPoint, PatternPoint, FixedPoint, LineThrough, Meet, Midpoint)}
 
 
 def hand_features(spec: OperationSpec) -> set[str]:
@@ -143,7 +143,7 @@ class OperationSpec:
             elif self.roles[role] not in names:
                 out.append(f"{role} names {self.roles[role]!r}, which is not among the features")
         for f in self.features:
-            if isinstance(f, PatternPoint | ImagePoint):
+            if isinstance(f, PatternPoint | FixedPoint):
                 missing = [c for c in self.rig if f.click(c) is None]
                 if missing:
                     out.append(f"{f.name} has no click in {', '.join(missing)}")
@@ -184,7 +184,7 @@ class OperationSpec:
         for role in lines:
             f = by_name[self.roles[role]]
             if not isinstance(f, LineThrough) or not all(
-                isinstance(by_name.get(x), TargetPoint | PatternPoint | ImagePoint) for x in (f.a, f.b)
+                isinstance(by_name.get(x), TargetPoint | PatternPoint | FixedPoint) for x in (f.a, f.b)
             ):
                 out.append(
                     f"{role} ({f.name}) must be the line through two of the hand's points when the hand holds the lines"
@@ -237,7 +237,7 @@ class OperationSpec:
                 kind = _FEATURE_TYPES.get(e.pop("type", None))
                 if kind is None:
                     raise ValueError(f"unknown feature type in {e}; known: {', '.join(_FEATURE_TYPES)}")
-                if kind in (PatternPoint, ImagePoint):
+                if kind in (PatternPoint, FixedPoint):
                     e["at"] = tuple((str(c), float(u), float(v)) for c, u, v in e.get("at", ()))
                 feats.append(kind(**e))
             kw = {k: v for k, v in d.items() if k != "features"}

@@ -202,6 +202,7 @@ class RigidGroup:
         if len(reference) < 3:
             raise ValueError("a rigid group needs at least three members")
         self.reference = {k: np.asarray(v, float) for k, v in reference.items()}
+        self.residual_px = float("nan")  # the seen members' worst miss of the last fitted map
 
     def predict(self, seen: dict[str, np.ndarray]) -> tuple[dict[str, np.ndarray], str]:
         """Positions of every member, the unseen ones predicted; and a reason when it cannot."""
@@ -213,6 +214,7 @@ class RigidGroup:
         if np.linalg.matrix_rank(X, tol=1e-6 * np.abs(X).max()) < 3:
             return {}, "the members seen lie on one line: the group's motion across it is unknown"
         A, *_ = np.linalg.lstsq(X, Y, rcond=None)
+        self.residual_px = float(np.max(np.linalg.norm(X @ A - Y, axis=1)))
         out = {k: np.asarray(seen[k], float) for k in names}
         for k, ref in self.reference.items():
             if k not in out:

@@ -135,3 +135,41 @@ def test_swapped_roles_that_leave_a_point_on_the_hand_are_rejected(ex, start, be
         OperationSpec("positioning", s.features, {"P": "A", "Q": "B"}, rig=s.rig, hand="lines")
     )
     assert r.status == "rejected" and "hand='lines' is for alignment and insertion" in r.reason
+
+
+class CoveringSite(SiteIO):
+    """A site where a grey card covers one fixture marker in both images from some frame on."""
+
+    __slots__ = ("after", "box")
+
+    def capture(self, cameras):
+        frames = super().capture(cameras)
+        if self._frame_index <= self.after:
+            return frames
+        out = {}
+        for c, f in frames.items():
+            img = f.image.copy()
+            (u0, v0), (u1, v1) = self.box[c]
+            img[v0:v1, u0:u1] = 128
+            out[c] = Frame(f.camera, f.index, f.time, img)
+        return out
+
+
+def test_a_scene_target_hidden_to_the_end_is_carried_by_the_rest_of_the_fixture(ex, start, believed):
+    """A hidden for the last 3.5 s of a positioning (longer than a last position may stand in): B, C
+    and D, seen, carry it by their common image motion, and the servo converges on them."""
+    from tracking.targets import TargetDetector
+
+    ex.reset(start)
+    site = CoveringSite(ex.world, ex.renderer, believed)
+    site.after = 20
+    site.box = {}
+    for c in ("ext_left", "ext_right"):
+        d = next(d for d in TargetDetector().detect(ex.renderer.render(ex.world.data, c)) if d.target_id == 13)
+        lo, hi = d.corners.min(0) - 6, d.corners.max(0) + 6
+        site.box[c] = (lo.astype(int), hi.astype(int))
+    r = Executor(site).run(spec("positioning"))
+    assert r.status == "converged", r.reason
+    assert r.sim_time_s - 0.04 * site.after > 3.5  # covered for longer than max_hidden_s
+    mm, _ = true_errors(ex.world, ex.catalogue, "positioning")
+    assert mm < 0.35

@@ -9,7 +9,7 @@ import pytest
 
 from sim.calibration import CalibrationError
 from sim.hand_experiment import HandExperiment
-from sim.operation import ImagePoint, LineThrough, OperationSpec, TargetPoint
+from sim.operation import FixedPoint, LineThrough, OperationSpec, TargetPoint
 
 
 @pytest.fixture(scope="module")
@@ -55,7 +55,7 @@ def test_a_weakly_held_6dof_task_on_the_palm_pair_is_refused_before_it_moves(hx)
 
 def test_an_image_point_cannot_be_the_hands_on_a_fixed_rig(hx):
     ext = ("ext_left", "ext_right")
-    P = ImagePoint("P", ((ext[0], 320.0, 240.0), (ext[1], 300.0, 240.0)))
+    P = FixedPoint("P", ((ext[0], 320.0, 240.0), (ext[1], 300.0, 240.0)))
     spec = OperationSpec("positioning", (P, TargetPoint("Q", 0)), {"P": "P", "Q": "Q"}, rig=ext)
     res = hx.run(spec, CalibrationError.sample(0).believed(hx.truth))
-    assert res.status == "rejected" and "P is an image point, which cannot be the hand's" in res.reason
+    assert res.status == "rejected" and "P is a fixed point, which cannot be the hand's" in res.reason
