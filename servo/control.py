@@ -15,8 +15,13 @@ import numpy as np
 def pinv_rows(J: np.ndarray, damping: float = 0.0, weights: np.ndarray | None = None) -> np.ndarray:
     """J+ = W J^T (J W J^T + damping^2 I)^-1 for a wide or square J of full row rank.
 
-    With weights W (diagonal, per column) it is the solution of least W^-1-weighted norm.
+    With weights W (diagonal, per column) it is the solution of least W^-1-weighted norm. A tall J
+    (more constraints than directions: four points of an approach, points and lines together) has
+    no right inverse: J J^T is singular, and inverting it anyway gave a twist of noise. Its J+ is
+    the least-squares one, unique when J has full column rank (so the weights do not enter).
     """
+    if J.shape[0] > J.shape[1]:
+        return np.linalg.pinv(J, rcond=1e-10)
     JW = J.T if weights is None else weights[:, None] * J.T
     return JW @ np.linalg.inv(J @ JW + damping**2 * np.eye(J.shape[0]))
 

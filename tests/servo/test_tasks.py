@@ -175,6 +175,19 @@ def test_pseudo_inverse_is_a_right_inverse():
     assert np.allclose(J @ pinv_rows(J, weights=w), np.eye(4))
 
 
+def test_pseudo_inverse_of_more_constraints_than_directions_is_least_squares():
+    """Eight rows (four image points) on six directions: J J^T is singular, J+ is (J^T J)^-1 J^T, and
+    the PI law's step is the least-squares twist, noise-free when the error is consistent."""
+    rng = np.random.default_rng(1)
+    J = rng.normal(size=(8, 6))
+    w = np.array([1, 1, 1, 0.1, 0.1, 0.1])
+    assert np.allclose(pinv_rows(J, weights=w), np.linalg.solve(J.T @ J, J.T))
+    assert np.allclose(pinv_rows(J, weights=w) @ J, np.eye(6))
+    twist = rng.normal(size=6) * 0.01
+    u = PIRegulator(k1=1.0, k2=0.0, max_linear=1.0, max_angular=1.0)(J @ twist, J, 0.04)
+    assert np.allclose(u, -twist)
+
+
 def test_joints_at_their_limits_are_held_and_reported():
     J = np.random.default_rng(1).normal(size=(6, 6))
     lo, hi = -np.ones(6), np.ones(6)
