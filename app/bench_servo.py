@@ -22,10 +22,9 @@ from servo.control import PIRegulator
 from servo.tasks import Measurement, Rig, regulator_6dof
 from sim.camera import Intrinsics, PinholeCamera, look_at
 from sim.experiment import Experiment, Trial
-from sim.hand_experiment import HandExperiment, HandTrial
+from sim.hand_experiment import HAND_KINDS, HandExperiment, HandTrial
 
 KINDS = ("positioning", "alignment", "insertion")
-HAND_KINDS = ("approach", "palm positioning")
 
 
 def _measurement() -> tuple[Measurement, Rig, np.ndarray]:
@@ -111,12 +110,13 @@ def _others(swapped: list[Trial], hand: list[HandTrial]) -> dict:
         "swapped_alignment_error_mm": _median([t.servo_mm for t in sw]),
         "swapped_alignment_success_rate": len(sw) / max(len(swapped), 1),
     }
-    for kind, key in (("approach", "approach"), ("palm positioning", "palm_positioning")):
+    for kind in HAND_KINDS:
+        key = kind.replace(" ", "_")
         runs = [t for t in hand if t.kind == kind]
         ok = [t for t in runs if t.status == "converged"]
         out[f"{key}_error_mm"] = _median([t.error_mm for t in ok])
-        if kind == "approach":
-            out["approach_error_deg"] = _median([t.error_deg for t in ok])
+        if kind != "palm positioning":
+            out[f"{key}_error_deg"] = _median([t.error_deg for t in ok])
         out[f"{key}_success_rate"] = len(ok) / max(len(runs), 1)
     return out
 
@@ -134,7 +134,7 @@ def _other_rows(swapped: list[Trial], hand: list[HandTrial]) -> list[tuple[str, 
     for kind in HAND_KINDS:
         runs = [t for t in hand if t.kind == kind]
         ok = [t for t in runs if t.status == "converged"]
-        deg = f"{_median([t.error_deg for t in ok]):.3f} deg; " if kind == "approach" else ""
+        deg = f"{_median([t.error_deg for t in ok]):.3f} deg; " if kind != "palm positioning" else ""
         fails = "; ".join(f"seed {t.seed}: {t.reason}" for t in runs if t.status != "converged")
         rows.append(
             (

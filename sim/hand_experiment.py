@@ -10,33 +10,41 @@ the servo sees only what a SiteIO gives it.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
 
+from sim.approach import EDGE_GEOMETRY
 from sim.calibration import Calibration, CalibrationError, CalibrationErrorMagnitudes, true_calibration
 from sim.catalogue import load_catalogue
 from sim.draws import random_unit
 from sim.executor import Executor, OperationResult
 from sim.experiment import solve_ik
 from sim.meters import feature_world, target_detectable
-from sim.operation import FixedPoint, OperationSpec, TargetPoint
+from sim.operation import EdgeLine, FixedPoint, OperationSpec, TargetPoint
 from sim.render import Renderer, mujoco_camera
 from sim.site import SiteIO
 from sim.world import World
+from tracking.edges import EdgeSegment
 from tracking.targets import TargetDetector
 
 SCENARIO = "oru"
 PALM = ("palm_left", "palm_right")
 APPROACH_IDS = (0, 1, 9)  # around the ORU, seen by the left palm camera from above it
 POSITIONING_ID = 0  # the target the palm pair's positioning brings onto the hand's taught point
+# the one-camera approach on targets, the same with the ORU's markings too (6 DOF), the palm pair's
+# positioning (3 DOF)
+HAND_KINDS = ("approach", "marking approach", "palm positioning")
+MARKING_EDGES = ("oru.marking.l1_edge", "oru.marking.l2_edge")  # the paper's fig. 5 lines
+MARKING_CLICK_AT = 0.25  # along each edge: clear of the markings' cross and of the handle
 
 
 @dataclass
 class HandTrial:
     seed: int
-    kind: str  # "approach" (one palm camera, 6 DOF) or "palm positioning" (the palm pair, 3 DOF)
+    kind: str  # one of HAND_KINDS
     error_mm: float  # approach: the palm from its taught pose; positioning: the target from the taught point
     error_deg: float  # approach only
     start_mm: float
@@ -66,6 +74,15 @@ class HandExperiment:
         # the teach: where the targets are in the palm images with the hand at the goal
         self.taught = {c: self._seen(c) for c in PALM}
         self.taught_in_palm = self.in_palm(POSITIONING_ID)
+        # the markings' edges as the left palm camera sees them there (tracked from a click)
+        image = self.renderer.render(self.world.data, PALM[0])
+        self.taught_lines = {}
+        for label in MARKING_EDGES:
+            e = EdgeSegment(EDGE_GEOMETRY)
+            v = e.initialise(image, *self.edge_click(label))
+            if not v:
+                raise RuntimeError(f"the taught image has no edge at {label}: {v.reason}")
+            self.taught_lines[label] = e.state.line
 
     def _seen(self, camera: str) -> dict[int, np.ndarray]:
         return {d.target_id: d.centre for d in TargetDetector().detect(self.renderer.render(self.world.data, camera))}
@@ -75,6 +92,29 @@ class HandExperiment:
         feats = tuple(TargetPoint(f"T{i}", i) for i in ids)
         goal = {f"T{i}": self.taught[PALM[0]][i].tolist() for i in ids if i in self.taught[PALM[0]]}
         return OperationSpec("approach", feats, {}, rig=PALM, tolerance_px=0.2, settle_cycles=8, extra={"goal": goal})
+
+    def edge_click(self, label: str, t: float = MARKING_CLICK_AT) -> tuple[np.ndarray, float]:
+        """Where an operator drags along a marking's edge in the left palm image: a little off it,
+        a few degrees askew. (point, angle in radians)"""
+        cam = mujoco_camera(self.world.model, self.world.data, PALM[0])
+        P, _ = feature_world(self.world, self.catalogue[label])
+        uv = cam.project(P)
+        p, d = uv[0] + t * (uv[1] - uv[0]), uv[1] - uv[0]
+        return p + 1.0 * np.array([-d[1], d[0]]) / np.linalg.norm(d), float(np.arctan2(d[1], d[0])) + np.radians(2.0)
+
+    def marking_spec(self, ids: tuple[int, ...] = APPROACH_IDS) -> OperationSpec:
+        """The approach on the targets and on the ORU's two markings, clicked in the present image."""
+        spec = self.approach_spec(ids)
+        picks = [self.edge_click(label) for label in MARKING_EDGES]
+        lines = tuple(
+            EdgeLine(f"m{k}", ((PALM[0], float(p[0]), float(p[1]), float(np.degrees(a))),))
+            for k, (p, a) in enumerate(picks, 1)
+        )
+        goal = {
+            **spec.extra["goal"],
+            **{f.name: self.taught_lines[lb].tolist() for f, lb in zip(lines, MARKING_EDGES, strict=True)},
+        }
+        return dataclasses.replace(spec, features=(*spec.features, *lines), extra={"goal": goal})
 
     def taught_point(self, name: str, tid: int) -> FixedPoint:
         """The hand's point where target ``tid`` appeared in each palm camera at the goal."""
@@ -149,12 +189,16 @@ class HandExperiment:
         return Executor(self.site(believed)).run(spec)
 
     def trial(self, seed: int, kind: str, magnitudes: CalibrationErrorMagnitudes | None = None) -> HandTrial:
-        spec = self.approach_spec() if kind == "approach" else self.positioning_spec()
+        """One run from a seeded start: ``kind`` is one of HAND_KINDS."""
+        pose = kind != "palm positioning"  # the approaches end at a pose, the positioning at a point
+        spec = self.positioning_spec() if not pose else self.approach_spec()
         self.start_pose(np.random.default_rng(seed), spec)
-        before = self.pose_error()[0] if kind == "approach" else self.point_error()
+        if kind == "marking approach":
+            spec = self.marking_spec()  # the markings clicked in the start's image
+        before = self.pose_error()[0] if pose else self.point_error()
         believed = CalibrationError.sample(seed, magnitudes).believed(self.truth)
         r = self.run(spec, believed)
-        mm, deg = self.pose_error() if kind == "approach" else (self.point_error(), float("nan"))
+        mm, deg = self.pose_error() if pose else (self.point_error(), float("nan"))
         return HandTrial(seed, kind, mm, deg, before, r.status, r.reason, r.cycles, r.sim_time_s)
 
     def close(self) -> None:

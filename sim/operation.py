@@ -70,6 +70,23 @@ class FixedPoint:
 
 
 @dataclass(frozen=True)
+class EdgeLine:
+    """A contrast edge picked in the approach's camera by a drag along it: at (u, v), running at
+    ``angle_deg`` in the image. Tracked as an edge segment, its state is the image line; the
+    approach's goal gives the line (a, b, c), a u + b v + c = 0 in pixels, that it must lie on when
+    the hand is there (the ORU's markings, the paper's fig. 5)."""
+
+    name: str
+    at: tuple[tuple[str, float, float, float], ...]  # (camera, u, v, angle_deg)
+
+    def click(self, camera: str) -> tuple[float, float, float] | None:
+        for c, u, v, a in self.at:
+            if c == camera:
+                return (u, v, a)
+        return None
+
+
+@dataclass(frozen=True)
 class LineThrough:
     name: str
     a: str
@@ -94,10 +111,10 @@ class Midpoint:
     b: str
 
 
-Feature = TargetPoint | PatternPoint | FixedPoint | LineThrough | Meet | Midpoint
+Feature = TargetPoint | PatternPoint | FixedPoint | EdgeLine | LineThrough | Meet | Midpoint
 # what a projective change of view preserves
-PROJECTIVE = (TargetPoint, PatternPoint, FixedPoint, LineThrough, Meet)
-_FEATURE_TYPES = {c.__name__: c for c in (TargetPoint, PatternPoint, FixedPoint, LineThrough, Meet, Midpoint)}
+PROJECTIVE = (TargetPoint, PatternPoint, FixedPoint, EdgeLine, LineThrough, Meet)
+_FEATURE_TYPES = {c.__name__: c for c in (TargetPoint, PatternPoint, FixedPoint, EdgeLine, LineThrough, Meet, Midpoint)}
 
 
 def hand_features(spec: OperationSpec) -> set[str]:
@@ -151,6 +168,10 @@ class OperationSpec:
                 out.append(f"{f.name} was clicked on an image, but the spec names no frame it was picked on")
         if self.kind == "approach":
             out += self._approach_problems()
+        elif any(isinstance(f, EdgeLine) for f in self.features):
+            out.append(
+                "edge lines are servoed by the approach (one camera); a stereo task takes the line through two points"
+            )
         if self.hand not in ("points", "lines"):
             out.append(f"hand must be 'points' or 'lines', not {self.hand!r}")
         elif self.hand == "lines" and not out:
@@ -207,6 +228,13 @@ class OperationSpec:
         goal = self.extra.get("goal", {})
         points = [f for f in self.features if isinstance(f, TargetPoint) and f.name in goal]
         out = [f"the goal of {f.name} must be one image position (u, v)" for f in points if len(goal[f.name]) != 2]
+        for f in self.features:
+            if isinstance(f, EdgeLine):
+                if f.click(self.rig[0]) is None:
+                    out.append(f"{f.name} has no click in {self.rig[0]}")
+                g = goal.get(f.name)
+                if g is None or len(g) != 3 or abs(g[0]) + abs(g[1]) == 0:
+                    out.append(f"the goal of {f.name} must be one image line (a, b, c), a u + b v + c = 0")
         if len(points) < 3:
             out.append(
                 "the approach needs three or more targets with goal image positions (u, v): "
@@ -239,6 +267,8 @@ class OperationSpec:
                     raise ValueError(f"unknown feature type in {e}; known: {', '.join(_FEATURE_TYPES)}")
                 if kind in (PatternPoint, FixedPoint):
                     e["at"] = tuple((str(c), float(u), float(v)) for c, u, v in e.get("at", ()))
+                if kind is EdgeLine:
+                    e["at"] = tuple((str(c), float(u), float(v), float(a)) for c, u, v, a in e.get("at", ()))
                 feats.append(kind(**e))
             kw = {k: v for k, v in d.items() if k != "features"}
             kw["rig"] = tuple(kw.get("rig", ("ext_left", "ext_right")))

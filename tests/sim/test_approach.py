@@ -10,6 +10,7 @@ import pytest
 
 from sim.calibration import CalibrationError
 from sim.hand_experiment import HandExperiment
+from sim.operation import EdgeLine, OperationSpec
 
 
 @pytest.fixture(scope="module")
@@ -59,3 +60,33 @@ def test_the_remote_runs_a_dispatched_approach_on_its_own(hx):
     assert ls.run_until(lambda: ls.ground.result(op) is not None, 5.0)
     assert ls.ground.result(op)["status"] == "converged", ls.ground.result(op)["reason"]
     assert at_end < 1.0  # measured 0.55 mm from this start (three points: rotation and sideways shift trade)
+
+
+@pytest.mark.parametrize("offset", [(0.01, 0.0, 3.0), (-0.01, 0.01, 4.0)], ids=["right-3deg", "left-up-4deg"])
+def test_the_approach_on_the_orus_markings_too_reaches_the_taught_pose(hx, offset):
+    """The paper's fig. 5: the markings l1, l2 as image lines (rho, theta) beside the three targets;
+    their edge windows move with the targets' image motion before they search."""
+    dx, dy, deg = offset
+    hx.place(dx, dy, 0.03, deg)
+    spec = hx.marking_spec()
+    assert sum(isinstance(f, EdgeLine) for f in spec.features) == 2
+    res = hx.run(spec, CalibrationError.sample(0).believed(hx.truth))
+    assert res.status == "converged", res.reason
+    mm, deg_off = hx.pose_error()
+    assert mm < 0.5 and deg_off < 0.1  # measured 0.24-0.31 mm, 0.03-0.04 deg
+
+
+def test_edge_lines_without_a_goal_off_any_edge_or_in_a_stereo_task_are_refused(hx):
+    hx.place(0.0, 0.0, 0.03, 0.0)
+    spec = hx.marking_spec()
+    assert OperationSpec.from_message(spec.to_message()) == spec  # it crosses the link whole
+    no_goal = dataclasses.replace(spec, extra={"goal": {k: v for k, v in spec.extra["goal"].items() if k != "m1"}})
+    assert any("the goal of m1 must be one image line" in p for p in no_goal.problems())
+    stereo = OperationSpec("positioning", spec.features, {"P": "T0", "Q": "T1"}, rig=spec.rig)
+    assert any("edge lines are servoed by the approach" in p for p in stereo.problems())
+    off = tuple(
+        EdgeLine(f.name, ((f.at[0][0], 600.0, 30.0, f.at[0][3]),)) if isinstance(f, EdgeLine) else f
+        for f in spec.features
+    )
+    res = hx.run(dataclasses.replace(spec, features=off), CalibrationError.sample(0).believed(hx.truth))
+    assert res.status == "rejected" and "no edge with contrast" in res.reason
