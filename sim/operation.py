@@ -26,6 +26,19 @@ ROLES: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
 }
 
 
+class _Picked:
+    """A feature picked at image positions, one entry (camera, u, v, ...) per camera."""
+
+    at: tuple[tuple, ...]
+
+    def click(self, camera: str) -> tuple[float, ...] | None:
+        """The pick in ``camera`` without the camera's name: (u, v, ...), or None if it has none."""
+        for c, *rest in self.at:
+            if c == camera:
+                return tuple(rest)
+        return None
+
+
 @dataclass(frozen=True)
 class TargetPoint:
     name: str
@@ -33,7 +46,7 @@ class TargetPoint:
 
 
 @dataclass(frozen=True)
-class PatternPoint:
+class PatternPoint(_Picked):
     """A textured spot clicked at (u, v) in each camera of the rig, on the spec's frame.
 
     It has no identity to search for, so the remote must find it on that very frame and follow it
@@ -43,15 +56,9 @@ class PatternPoint:
     name: str
     at: tuple[tuple[str, float, float], ...]  # (camera, u, v)
 
-    def click(self, camera: str) -> tuple[float, float] | None:
-        for c, u, v in self.at:
-            if c == camera:
-                return (u, v)
-        return None
-
 
 @dataclass(frozen=True)
-class FixedPoint:
+class FixedPoint(_Picked):
     """A point fixed at (u, v) in each camera of the rig: nothing is tracked, it stays put.
 
     On a rig the hand carries, that is a point of the hand: where the grasp point appears, or where
@@ -62,15 +69,9 @@ class FixedPoint:
     name: str
     at: tuple[tuple[str, float, float], ...]  # (camera, u, v)
 
-    def click(self, camera: str) -> tuple[float, float] | None:
-        for c, u, v in self.at:
-            if c == camera:
-                return (u, v)
-        return None
-
 
 @dataclass(frozen=True)
-class EdgeLine:
+class EdgeLine(_Picked):
     """A contrast edge picked in the approach's camera by a drag along it: at (u, v), running at
     ``angle_deg`` in the image. Tracked as an edge segment, its state is the image line; the
     approach's goal gives the line (a, b, c), a u + b v + c = 0 in pixels, that it must lie on when
@@ -78,12 +79,6 @@ class EdgeLine:
 
     name: str
     at: tuple[tuple[str, float, float, float], ...]  # (camera, u, v, angle_deg)
-
-    def click(self, camera: str) -> tuple[float, float, float] | None:
-        for c, u, v, a in self.at:
-            if c == camera:
-                return (u, v, a)
-        return None
 
 
 @dataclass(frozen=True)

@@ -21,15 +21,18 @@ Q = np.array([0.0, -0.16, 0.30])
 SCENE = {"A": np.array([0.012, -0.19, 0.24]), "B": np.array([0.006, -0.09, 0.36])}
 
 
-def moved(twist, dt=1.0):
-    """The robot points after a small rigid motion (twist about ORIGIN for dt)."""
+def rigid_motion(twist, dt=1.0):
+    """Translation and rotation of a small rigid motion (twist about ORIGIN for dt), by Rodrigues."""
     v, w = twist[:3] * dt, twist[3:] * dt
     th = np.linalg.norm(w)
-    Rm = (
-        np.eye(3)
-        if th < 1e-15
-        else np.eye(3) + np.sin(th) / th * skew(w) + (1 - np.cos(th)) / th**2 * skew(w) @ skew(w)
-    )
+    if th < 1e-15:
+        return v, np.eye(3)
+    return v, np.eye(3) + np.sin(th) / th * skew(w) + (1 - np.cos(th)) / th**2 * skew(w) @ skew(w)
+
+
+def moved(twist, dt=1.0):
+    """The robot points after a small rigid motion (twist about ORIGIN for dt)."""
+    v, Rm = rigid_motion(twist, dt)
     return {k: ORIGIN + v + Rm @ (p - ORIGIN) for k, p in ROBOT.items()}
 
 
@@ -73,13 +76,7 @@ def test_task_jacobian_matches_finite_differences_of_the_image_error(task):
 
 def carried(twist, dt=1.0):
     """The rig after the same rigid motion as the hand: a rig the manipulator carries."""
-    v, w = twist[:3] * dt, twist[3:] * dt
-    th = np.linalg.norm(w)
-    Rm = (
-        np.eye(3)
-        if th < 1e-15
-        else np.eye(3) + np.sin(th) / th * skew(w) + (1 - np.cos(th)) / th**2 * skew(w) @ skew(w)
-    )
+    v, Rm = rigid_motion(twist, dt)
     cams = tuple(PinholeCamera(c.intrinsics, Rm @ c.R, ORIGIN + v + Rm @ (c.c - ORIGIN)) for c in RIG.cams)
     return Rig(cams, on_hand=True)
 
