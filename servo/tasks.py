@@ -2,11 +2,11 @@
 
 A task is a set of image-level constraints between features on the manipulator (which move with its
 twist) and features in the scene (which do not); which of a constraint's features is which is the
-task's role assignment, and either side may hold the points or the lines. Measurements are what the trackers report, per
-camera of the rig: image points by name and image lines by name. The Jacobian needs the robot
-points' 3-D positions, which come from triangulation with the believed calibration: calibration
-shapes the Jacobian, never the goal, so where the error is zero the task holds whatever the
-calibration.
+task's role assignment, and either side may hold the points or the lines. Measurements are what the
+trackers report, per camera of the rig: image points by name and image lines by name. The Jacobian
+needs the robot points' 3-D positions, which come from triangulation with the believed calibration:
+calibration shapes the Jacobian, never the goal, so where the error is zero the task holds whatever
+the calibration.
 
 The twist is (v, omega) in world axes, v the velocity of ``origin`` (the tool point).
 """

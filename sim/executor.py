@@ -352,9 +352,11 @@ class Executor:
     def _fixed_point_problem(self, spec: OperationSpec) -> str:
         """A fixed point stands still in the images: it can only be the hand's on a rig the hand
         carries, and only the scene's on a fixed one."""
+        if spec.kind == "approach":
+            return ""  # its goal image positions are its own, not features
         carried = self.site.believed.kinematics.carried_by(spec.rig[0], self.joints)
-        hand = hand_features(spec) if spec.kind != "approach" else set()
-        for f in needed_features(spec) if spec.kind != "approach" else ():
+        hand = hand_features(spec)
+        for f in needed_features(spec):
             if isinstance(f, FixedPoint) and (f.name in hand) != carried:
                 side, rig = ("the hand's", "fixed in the cell") if not carried else ("the scene's", "on the hand")
                 return (
