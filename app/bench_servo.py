@@ -138,7 +138,7 @@ def _other_rows(swapped: list[Trial], hand: list[HandTrial]) -> list[tuple[str, 
         fails = "; ".join(f"seed {t.seed}: {t.reason}" for t in runs if t.status != "converged")
         rows.append(
             (
-                f"{kind} above the ORU (palm cameras)",
+                f"{kind}, palm cameras",
                 f"{_median([t.error_mm for t in ok]):.3f} mm",
                 f"{deg}from {_median([t.start_mm for t in runs]):.0f} mm; {len(ok)} of {len(runs)} converged"
                 + (f" ({fails})" if fails else ""),
