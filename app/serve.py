@@ -60,7 +60,7 @@ class Workstation:
             reset = gui.add_button("reset e-stop")
             reset.on_click(lambda _: self.station.reset())
         with gui.add_folder("Operation"):
-            self.kind = gui.add_dropdown("kind", OPERATIONS, initial_value="positioning")
+            self.kind = gui.add_dropdown("kind", tuple(OPERATIONS), initial_value="positioning")
             preview = gui.add_button("preview on the local model")
             preview.on_click(lambda _: self.station.preview(self.kind.value))
             dispatch = gui.add_button("dispatch to the remote")

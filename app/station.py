@@ -27,10 +27,16 @@ from sim.link.log import SessionLog
 from sim.link.protocol import Endpoint, load_key
 from sim.link.transport import ZmqCarrier, in_process
 from sim.local import Drift, LocalModel, Preview, drift_between
-from sim.operation import ROLES
+from sim.operation import OperationSpec
 from sim.remote_process import start_in_thread
 
-OPERATIONS = tuple(ROLES)
+# The fixture scene's operations, by the name the page lists them under.
+OPERATIONS: dict[str, Callable[[], OperationSpec]] = {
+    "positioning": lambda: fixture_spec("positioning"),
+    "alignment": lambda: fixture_spec("alignment"),
+    "alignment, the hand holding the line": lambda: fixture_spec("alignment", hand="lines"),
+    "insertion": lambda: fixture_spec("insertion"),
+}
 
 
 @dataclass(frozen=True)
@@ -153,7 +159,7 @@ class Station:
                 return
 
     def _dispatch(self, kind: str) -> None:
-        s = fixture_spec(kind)
+        s = OPERATIONS[kind]()
         self._watching = self.link.dispatch(s)
         self.drift_at_end = None
         if self.local is not None:
@@ -162,7 +168,7 @@ class Station:
     def _preview(self, kind: str) -> None:
         if self.local is not None:
             # at half the remote's rate: twice the sim time per rendered frame, faster than real time here
-            self.previews[kind] = self.local.preview(fixture_spec(kind), between=self._keep_alive, rate_hz=12.5)
+            self.previews[kind] = self.local.preview(OPERATIONS[kind](), between=self._keep_alive, rate_hz=12.5)
 
     # -- what the page shows ---------------------------------------------------------------------------
     def _refresh(self) -> None:

@@ -103,3 +103,14 @@ def test_the_workstation_commands_the_remote_over_the_link_and_shows_what_comes_
     finally:
         ws.close()
         thread.join(timeout=10)
+
+
+def test_every_operation_the_page_offers_is_a_well_formed_spec():
+    """The page's list: each entry builds a spec the remote will take (an approach, which needs a
+    taught goal image, is not among them in the fixture scene), the swapped roles included."""
+    from app.station import OPERATIONS
+
+    for name, build in OPERATIONS.items():
+        s = build()
+        assert s.problems() == [], (name, s.problems())
+    assert OPERATIONS["alignment, the hand holding the line"]().hand == "lines"
