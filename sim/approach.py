@@ -102,8 +102,7 @@ class Approach:
         _, why = group.predict({str(i): p for i, p in enumerate(now)})
         if why:
             return
-        X = np.array([[*p, 1.0] for p in before])
-        A = np.linalg.lstsq(X, np.array(now), rcond=None)[0]  # (3, 2): [u v 1] @ A
+        A = group.affine
         for e in self.edges:
             c = e.window.centre
             d = np.array([np.cos(e.state.angle), np.sin(e.state.angle)]) @ A[:2]

@@ -203,6 +203,7 @@ class RigidGroup:
             raise ValueError("a rigid group needs at least three members")
         self.reference = {k: np.asarray(v, float) for k, v in reference.items()}
         self.residual_px = float("nan")  # the seen members' worst miss of the last fitted map
+        self.affine: np.ndarray | None = None  # that map, (3, 2): [u v 1] @ affine
 
     def predict(self, seen: dict[str, np.ndarray]) -> tuple[dict[str, np.ndarray], str]:
         """Positions of every member, the unseen ones predicted; and a reason when it cannot."""
@@ -214,6 +215,7 @@ class RigidGroup:
         if np.linalg.matrix_rank(X, tol=1e-6 * np.abs(X).max()) < 3:
             return {}, "the members seen lie on one line: the group's motion across it is unknown"
         A, *_ = np.linalg.lstsq(X, Y, rcond=None)
+        self.affine = A
         self.residual_px = float(np.max(np.linalg.norm(X @ A - Y, axis=1)))
         out = {k: np.asarray(seen[k], float) for k in names}
         for k, ref in self.reference.items():
