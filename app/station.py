@@ -94,6 +94,7 @@ class Station:
         self.drift_at_end: Drift | None = None
         self._watching: int | None = None
         self.ready = threading.Event()
+        self._done = threading.Event()  # the station's loop has left: its link may be closed
 
     # -- actions (any thread) -------------------------------------------------------------------------
     def estop(self) -> None:
@@ -136,6 +137,7 @@ class Station:
                 time.sleep(max(0.0, period - (time.monotonic() - t)))
         finally:
             self.local.close()  # in this thread: its GL context was made here
+            self._done.set()
 
     def tick(self) -> None:
         self._drain(self._urgent)
@@ -222,6 +224,9 @@ class Station:
 
     def close(self) -> None:
         self._stop.set()
+        if self.ready.is_set():
+            # a tick polling the socket while it closes raised in the loop's thread (seen once in CI)
+            self._done.wait(10)
         if self._remote_thread is not None:
             self._remote_thread.join(10)
         if self._carrier is not None:
