@@ -19,9 +19,9 @@ from sim.catalogue import Catalogue, load_catalogue
 from sim.draws import random_unit
 from sim.executor import Executor, OperationResult
 from sim.kinematics import Kinematics
-from sim.meters import feature_world, point_line_distance, target_detectable
+from sim.meters import feature_world, point_line_distance, targets_in_view
 from sim.operation import LineThrough, Meet, OperationSpec, TargetPoint
-from sim.render import Renderer, mujoco_camera
+from sim.render import Renderer
 from sim.site import SiteIO
 from sim.world import ARM_JOINTS, World
 from tracking.targets import TargetDetector
@@ -200,15 +200,7 @@ class Experiment:
 
     def all_seen(self) -> bool:
         """Every task target in view of both cameras and found by the detector (as an operator checks)."""
-        for cam_name in RIG:
-            cam = mujoco_camera(self.world.model, self.world.data, cam_name)
-            for tid in range(10, 17):
-                if not target_detectable(self.world, cam, self.catalogue.target(tid)):
-                    return False
-            found = {d.target_id for d in self.detector.detect(self.renderer.render(self.world.data, cam_name))}
-            if not set(range(10, 17)) <= found:
-                return False
-        return True
+        return targets_in_view(self.world, self.renderer, self.catalogue, RIG, range(10, 17), self.detector)
 
     def start_pose(self, rng: np.random.Generator) -> tuple[np.ndarray, float, float]:
         """Arm joints 10-20 cm and 10-20 degrees from the goal, every target in view of both cameras."""

@@ -22,7 +22,7 @@ from sim.catalogue import load_catalogue
 from sim.draws import random_unit
 from sim.executor import Executor, OperationResult
 from sim.experiment import solve_ik
-from sim.meters import feature_world, target_detectable
+from sim.meters import feature_world, targets_in_view
 from sim.operation import EdgeLine, FixedPoint, OperationSpec, TargetPoint
 from sim.render import Renderer, mujoco_camera
 from sim.site import SiteIO
@@ -64,6 +64,7 @@ class HandExperiment:
         self.renderer = renderer or Renderer(self.world.model)
         self.truth = true_calibration(self.world.model)
         self.catalogue = load_catalogue()
+        self.detector = TargetDetector()
         p0, R0 = self.world.body_pose("palm")
         self.goal = (p0 + 0.02 * R0[:, 2], R0)
         q_goal = solve_ik(self.truth.kinematics, self.world.arm_q, "palm", *self.goal)
@@ -85,7 +86,7 @@ class HandExperiment:
             self.taught_lines[label] = e.state.line
 
     def _seen(self, camera: str) -> dict[int, np.ndarray]:
-        return {d.target_id: d.centre for d in TargetDetector().detect(self.renderer.render(self.world.data, camera))}
+        return {d.target_id: d.centre for d in self.detector.detect(self.renderer.render(self.world.data, camera))}
 
     # -- specs ----------------------------------------------------------------------------------------
     def approach_spec(self, ids: tuple[int, ...] = APPROACH_IDS) -> OperationSpec:
@@ -164,26 +165,16 @@ class HandExperiment:
             if self.world.arm_contacts():
                 continue
             cams = spec.rig[: 1 if spec.kind == "approach" else 2]
-            if not self._in_view(cams, ids):
+            if not targets_in_view(self.world, self.renderer, self.catalogue, cams, ids, self.detector):
                 continue
             # and still once the hand has settled for half a second (the fingers move a little)
             q = self.world.arm_q
             self.world.step(round(0.5 / self.world.timestep))
-            settled = self._in_view(cams, ids)
+            settled = targets_in_view(self.world, self.renderer, self.catalogue, cams, ids, self.detector)
             self.world.place_arm(q)
             if settled:
                 return
         raise RuntimeError("no start pose above the ORU with the targets in view")
-
-    def _in_view(self, cams: tuple[str, ...], ids: set[int]) -> bool:
-        """Every target wholly in view (a marker half behind a finger is found, then lost) and found."""
-        for c in cams:
-            cam = mujoco_camera(self.world.model, self.world.data, c)
-            if not all(target_detectable(self.world, cam, self.catalogue.target(i)) for i in ids):
-                return False
-            if not ids <= set(self._seen(c)):
-                return False
-        return True
 
     def run(self, spec: OperationSpec, believed: Calibration) -> OperationResult:
         return Executor(self.site(believed)).run(spec)

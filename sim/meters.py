@@ -10,6 +10,7 @@ import numpy as np
 
 from sim.catalogue import Feature
 from sim.mj import mujoco
+from sim.render import mujoco_camera
 from sim.world import World
 
 # A ray that grazes the corner it aims at may clip the corner's own faces a hair early.
@@ -70,3 +71,17 @@ def target_detectable(world: World, camera, feature: Feature) -> bool:
     view = (camera.c - P[0]) / np.linalg.norm(camera.c - P[0])
     uv = camera.project(C)
     return bool(normal @ view > 0.5 and np.min(np.linalg.norm(uv - np.roll(uv, 1, axis=0), axis=1)) >= 15)
+
+
+def targets_in_view(world: World, renderer, catalogue, cameras, ids, detector) -> bool:
+    """Every target of ``ids`` wholly visible to each camera (``target_detectable``: a marker half
+    behind something is found, then lost) and found by the detector in its rendered image: the check
+    an operator makes before picking them."""
+    ids = set(ids)
+    for name in cameras:
+        cam = mujoco_camera(world.model, world.data, name)
+        if not all(target_detectable(world, cam, catalogue.target(i)) for i in ids):
+            return False
+        if not ids <= {d.target_id for d in detector.detect(renderer.render(world.data, name))}:
+            return False
+    return True
