@@ -51,9 +51,9 @@ class Approach:
         for f in self.lines:
             e = EdgeSegment(EDGE_GEOMETRY, name=f.name)
             u, v, angle = f.click(self.camera)
-            v = e.initialise(image, np.array([u, v]), np.radians(angle))
-            if not v:
-                return v.reason
+            verdict = e.initialise(image, np.array([u, v]), np.radians(angle))
+            if not verdict:
+                return verdict.reason
             self.edges.append(e)
         if depth_from_rangefinders(self.site.sensors().ranges) is None:
             return "the fingertip rangefinders see nothing within 0.5 m: no depth for the approach"

@@ -231,7 +231,7 @@ class Corner:
                 self.third = None
             elif abs(w) > 1e-12:
                 x = self._nearest_all(states, x[0] / w, x[1] / w)
-        arms = [_towards(s.angle, prev) for s, prev in zip(states[:2], self.arms, strict=False)]
+        arms = [_towards(s.angle, prev) for s, prev in zip(states[:2], self.arms, strict=True)]
         quality = min(states[0].quality, states[1].quality)
         if abs(math.sin(arms[1] - arms[0])) < math.sin(math.radians(self.min_opening)):
             return CornerState(

@@ -359,7 +359,7 @@ class EdgeSegment:
 
 def _update_all(edges: list[EdgeSegment], shapes: list[tuple[int, ...]], m: EdgeMeasurement) -> list[EdgeState]:
     """Move every window onto its measured edge: the geometry for all of them in a few array
-    operations, then one state object each (this runs for every edge in every frame)."""
+    operations, then the checks and one state object each (this runs for every edge in every frame)."""
     geo = np.array([(e.window.centre[0], e.window.centre[1], e.window.angle) for e in edges])
     ca, sa = np.cos(geo[:, 2]), np.sin(geo[:, 2])
     cx, cy = geo[:, 0] + m.offset * ca, geo[:, 1] + m.offset * sa
@@ -368,24 +368,27 @@ def _update_all(edges: list[EdgeSegment], shapes: list[tuple[int, ...]], m: Edge
     nx, ny = -np.sin(theta), np.cos(theta)
     lines = np.stack([nx, ny, -(nx * cx + ny * cy)], axis=1)
     centres = np.stack([cx, cy], axis=1)
-    pol = np.array([e.polarity for e in edges], float)
-    ref = np.array([e.reference_contrast for e in edges])
-    c = m.contrast * pol
-    fine = (c >= 0.5 * ref) & (m.inliers >= 0.5) & (c <= 2.0 * ref) & (m.at_border <= 0.3)
+    rows = zip(
+        phi.tolist(),
+        theta.tolist(),
+        m.contrast.tolist(),
+        m.inliers.tolist(),
+        m.residual.tolist(),
+        m.at_border.tolist(),
+        strict=True,
+    )
     out = []
-    for i, e in enumerate(edges):
-        if not fine[i]:
-            out.append(e._lose(e._why_lost(float(m.contrast[i]), float(m.inliers[i]), float(m.at_border[i]))))
+    for i, (e, (ph, th, contrast, inliers, rms, border)) in enumerate(zip(edges, rows, strict=True)):
+        why = e._why_lost(contrast, inliers, border)
+        if why:
+            out.append(e._lose(why))
             continue
-        w = e.window
-        win = Window(centres[i], float(phi[i]), w.width, w.height)
+        win = Window(centres[i], ph, e.window.width, e.window.height)
         if not win.inside(shapes[i]):
             out.append(e._lose(f"{e.name}: lost: the edge left the image"))
             continue
         e.window = win
-        e.state = EdgeState(
-            centres[i], float(theta[i]), lines[i], float(m.contrast[i]), float(m.inliers[i]), float(m.residual[i])
-        )
+        e.state = EdgeState(centres[i], th, lines[i], contrast, inliers, rms)
         out.append(e.state)
     return out
 

@@ -3,8 +3,8 @@
 OpenCV finds and decodes the markers; its corner refinement is not good enough for calibration-grade
 centres (about 0.35 px median corner error on our renders), so each of the four sides of the black
 square is re-measured as a contrast edge: the centroid of the gradient across the side, sampled along
-it, fitted with a line. Adjacent sides meet at the corners and the diagonals meet at the centre, which is the
-projection of the square's centre in any perspective view.
+it, fitted with a line. Adjacent sides meet at the corners and the diagonals meet at the centre, which
+is the projection of the square's centre in any perspective view.
 """
 
 from __future__ import annotations
