@@ -13,13 +13,14 @@ per-call overhead, not arithmetic, is what a Python tracker pays for.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
+from typing import NamedTuple
 
 import cv2
 import numpy as np
 
 from tracking.feature import Verdict
-from tracking.window import Window, remap_into, sample_windows, to_grey, window_maps
+from tracking.window import Window, inside_image, remap_into, sample_windows, to_grey, window_maps
 
 
 @dataclass(frozen=True)
@@ -68,7 +69,24 @@ class EdgeMeasurement:
     response: np.ndarray  # (n, rows, offsets) signed mask response
 
 
-_T_CACHE: dict[EdgeGeometry, np.ndarray] = {}
+_ARRAYS: dict[tuple, tuple[np.ndarray, ...]] = {}
+
+
+def _constants(geometry: EdgeGeometry) -> tuple[np.ndarray, ...]:
+    """Arrays that depend on the geometry only, made once: the mask as a matrix, the span of
+    samples around a peak, the centroid's weights and the rows' moments for the line fit."""
+    c = _ARRAYS.get(geometry)
+    if c is None:
+        h, L = geometry.mask // 2, geometry.length
+        y = np.arange(L, dtype=np.float32) - (L - 1) / 2
+        c = _ARRAYS[geometry] = (
+            geometry.toeplitz(),
+            np.arange(2 * h + 1),
+            np.stack([np.arange(2 * h, dtype=np.float32), np.ones(2 * h, np.float32)], 1),
+            y,
+            np.stack([np.ones(L, np.float32), y, y * y], 1),
+        )
+    return c
 
 
 def measure_edges(
@@ -83,69 +101,80 @@ def measure_edges(
 
 def measure_samples(samples: np.ndarray, geometry: EdgeGeometry, polarity: np.ndarray) -> EdgeMeasurement:
     """``measure_edges`` on windows already sampled, (n, rows, columns): windows from several images
-    are measured together."""
-    T = _T_CACHE.get(geometry)
-    if T is None:
-        T = _T_CACHE[geometry] = geometry.toeplitz()
+    are measured together.
+
+    Every step is one numpy call over all the rows of all the windows, in float32, and sums are
+    matrix products: at 20 rows a window a call costs more than its arithmetic.
+    """
+    T, span, J, y, Y = _constants(geometry)
     n, L = len(samples), geometry.length
     N, h = geometry.search, geometry.mask // 2
-    P = samples.reshape(n * L, -1)
+    W = samples.shape[2]
+    nL = n * L
+    P = samples.reshape(nL, W)
     R = P @ T  # (n*L, 2N+1): the mask's response at every offset of every row
-    pol = np.repeat(np.asarray(polarity, float), L)
+    pol = np.asarray(polarity, np.float32)
     if not pol.any():
         score = np.abs(R)
+    elif (pol == 1).all():
+        score = R
     elif pol.all():
-        score = R * pol[:, None]
+        score = R * np.repeat(pol, L)[:, None]
     else:
-        score = np.where(pol[:, None] == 0, np.abs(R), R * pol[:, None])
+        pr = np.repeat(pol, L)[:, None]
+        score = np.where(pr == 0, np.abs(R), R * pr)
     k = score.argmax(1)
-    rows = np.arange(n * L)
-    peak = R[rows, k]
-    y1 = np.abs(peak)
+    first = np.arange(nL) * W  # each row's first sample in the flattened P
+    peak = R.ravel()[first // W * (2 * N + 1) + k]
     # Sub-pixel: the centroid of the image derivative across the mask's span around the peak. For a
     # step blurred by any symmetric spread, area sampling included, that centroid is the edge itself
     # (the mask response's own shape is not Gaussian enough for a peak fit to be that exact).
     # The derivative between samples j and j+1 sits at x = j + 0.5 - (N + h); the 2h of them around
-    # the peak are gathered in one go.
-    D = np.diff(P, axis=1)
-    dj = D[rows[:, None], k[:, None] + np.arange(2 * h)] * np.sign(peak)[:, None]
+    # the peak come from the 2h + 1 samples there, gathered in one go.
+    seg = P.ravel().take((first + k)[:, None] + span)
+    dj = seg[:, 1:] - seg[:, :-1]
+    dj *= np.sign(peak)[:, None]
     np.maximum(dj, 0.0, out=dj)
-    moment = dj @ np.arange(2 * h, dtype=dj.dtype)
-    x = (k + moment / np.maximum(dj.sum(1), 1e-9) + 0.5 - (N + h)).reshape(n, L)
-    y = np.arange(L) - (L - 1) / 2
-    y1 = y1.reshape(n, L)
+    moment, total = (dj @ J).T
+    x = moment / np.maximum(total, 1e-9)
+    x += k.astype(np.float32)
+    x += 0.5 - (N + h)
+    x = x.reshape(n, L)
+    strength = np.abs(peak).reshape(n, L)
     border = ((k == 0) | (k == 2 * N)).reshape(n, L)
 
-    # Robust line x = a + b y: rows with weak peaks go first (a broken edge), then rows far from the fit.
-    keep = y1 > 0.35 * y1.mean(1, keepdims=True)
-    syy0 = y @ y
+    # Robust line x = a + b y: rows with weak peaks go first (a broken edge), then rows far from the
+    # fit. The weighted sums come from the moments of the rows kept: [1 y y^2] and x [1 y].
+    keep = strength > (0.35 / L) * strength.sum(1)[:, None]
+    eps = 1e-9 * float(y @ y)
     for _ in range(3):
-        w = keep.astype(float)
-        sw = np.maximum(w.sum(1), 1.0)
-        ym = (w @ y) / sw
-        xm = (w * x).sum(1) / sw
-        yc = y[None, :] - ym[:, None]
-        b = (w * yc * (x - xm[:, None])).sum(1) / np.maximum((w * yc * yc).sum(1), 1e-9 * syy0)
-        a = xm - b * ym
+        w = keep.astype(np.float32)
+        s0, s1, s2 = (w @ Y).T
+        sx, sxy = ((w * x) @ Y[:, :2]).T
+        sw = np.maximum(s0, 1.0)
+        b = (sxy - s1 * sx / sw) / np.maximum(s2 - s1 * s1 / sw, eps)
+        a = (sx - b * s1) / sw
         r = x - a[:, None] - b[:, None] * y
-        rms = np.sqrt((w * r * r).sum(1) / sw)
-        keep &= np.abs(r) < np.maximum(2.5 * rms, 0.2)[:, None]
+        r2 = r * r
+        ms = np.einsum("ij,ij->i", w, r2) / sw
+        keep &= r2 < np.maximum(6.25 * ms, 0.04)[:, None]  # |r| < max(2.5 rms, 0.2 px)
     nk = keep.sum(1)
-    rms = np.sqrt((keep * r * r).sum(1) / np.maximum(nk, 1))
-    contrast = (keep * peak.reshape(n, L)).sum(1) / np.maximum(nk, 1)
+    d = np.maximum(nk, 1)
+    w = keep.astype(np.float32)
     return EdgeMeasurement(
         offset=a,
         slope=b,
-        contrast=contrast,
+        contrast=np.einsum("ij,ij->i", w, peak.reshape(n, L)) / d,
         inliers=nk / L,
-        residual=rms,
-        at_border=(keep & border).sum(1) / np.maximum(nk, 1),
+        residual=np.sqrt(np.einsum("ij,ij->i", w, r2) / d),
+        at_border=(keep & border).sum(1) / d,
         response=R.reshape(n, L, -1),
     )
 
 
-@dataclass(frozen=True)
-class EdgeState:
+class EdgeState(NamedTuple):
+    """An edge's state in one frame: a value made for every edge in every frame, hence a tuple."""
+
     point: np.ndarray  # (2,) on the edge, at the window's centre row
     angle: float  # direction of the edge in the image, radians
     line: np.ndarray  # (3,) normalised homogeneous line: p . line = signed distance in px
@@ -341,7 +370,7 @@ class EdgeSegment:
         )
 
     def _lose(self, reason: str) -> EdgeState:
-        self.state = replace(self.state, lost=True, reason=reason)
+        self.state = self.state._replace(lost=True, reason=reason)
         return self.state
 
     def _why_lost(self, contrast: float, inliers: float, border: float) -> str:
@@ -357,20 +386,25 @@ class EdgeSegment:
         return ""
 
 
-def _update_all(edges: list[EdgeSegment], shapes: list[tuple[int, ...]], m: EdgeMeasurement) -> list[EdgeState]:
-    """Move every window onto its measured edge: the geometry for all of them in a few array
-    operations, then the checks and one state object each (this runs for every edge in every frame)."""
+def _update_all(edges: list[EdgeSegment], size: np.ndarray, m: EdgeMeasurement) -> list[EdgeState]:
+    """Move every window (all of one geometry) onto its measured edge: the geometry and the image
+    bounds for all of them in a few array operations, then the checks and one state each (this
+    runs for every edge in every frame). ``size`` is (n, 2), each window's image width and height."""
     geo = np.array([(e.window.centre[0], e.window.centre[1], e.window.angle) for e in edges])
     ca, sa = np.cos(geo[:, 2]), np.sin(geo[:, 2])
-    cx, cy = geo[:, 0] + m.offset * ca, geo[:, 1] + m.offset * sa
     phi = geo[:, 2] - np.arctan(m.slope)
-    theta = phi + np.pi / 2
-    nx, ny = -np.sin(theta), np.cos(theta)
-    lines = np.stack([nx, ny, -(nx * cx + ny * cy)], axis=1)
-    centres = np.stack([cx, cy], axis=1)
+    # rows: the new centre (u, v), then the edge's normalised line; the normal is the window's
+    # x axis turned back: (-cos phi, -sin phi)
+    g = np.empty((len(edges), 5))
+    g[:, 0] = geo[:, 0] + m.offset * ca
+    g[:, 1] = geo[:, 1] + m.offset * sa
+    g[:, 2], g[:, 3] = -np.cos(phi), -np.sin(phi)
+    g[:, 4] = -(g[:, 2] * g[:, 0] + g[:, 3] * g[:, 1])
+    w0 = edges[0].window
+    inside = inside_image(g[:, 0], g[:, 1], phi, w0.width, w0.height, size[:, 0], size[:, 1]).tolist()
     rows = zip(
         phi.tolist(),
-        theta.tolist(),
+        (phi + np.pi / 2).tolist(),
         m.contrast.tolist(),
         m.inliers.tolist(),
         m.residual.tolist(),
@@ -378,18 +412,17 @@ def _update_all(edges: list[EdgeSegment], shapes: list[tuple[int, ...]], m: Edge
         strict=True,
     )
     out = []
-    for i, (e, (ph, th, contrast, inliers, rms, border)) in enumerate(zip(edges, rows, strict=True)):
+    for i, (e, (ph, theta, contrast, inliers, rms, border)) in enumerate(zip(edges, rows, strict=True)):
         why = e._why_lost(contrast, inliers, border)
         if why:
             out.append(e._lose(why))
-            continue
-        win = Window(centres[i], ph, e.window.width, e.window.height)
-        if not win.inside(shapes[i]):
+        elif not inside[i]:
             out.append(e._lose(f"{e.name}: lost: the edge left the image"))
-            continue
-        e.window = win
-        e.state = EdgeState(centres[i], th, lines[i], contrast, inliers, rms)
-        out.append(e.state)
+        else:
+            centre = g[i, :2]
+            e.window = Window(centre, ph, w0.width, w0.height)
+            e.state = EdgeState(centre, theta, g[i, 2:], contrast, inliers, rms)
+            out.append(e.state)
     return out
 
 
@@ -412,22 +445,26 @@ def track_edges_in(frames: list[tuple[np.ndarray, list[EdgeSegment]]]) -> list[l
                 continue
             groups.setdefault(e.geometry, []).append((f, i))
     for geometry, idx in groups.items():
-        # One map for all the group's windows; each image fills its own rows of one sample array.
-        wins = [frames[f][1][i].window for f, i in idx]
-        mu, mv = window_maps(wins)
+        # One map for all the group's windows; each image fills its own rows of one sample array
+        # (the windows are in frame order, so an image's rows are contiguous).
+        edges = [frames[f][1][i] for f, i in idx]
+        mu, mv = window_maps([e.window for e in edges])
         samples = np.empty(mu.shape, np.float32)
-        frame_of = np.repeat([f for f, _ in idx], geometry.length)
-        for f, (grey, _) in enumerate(frames):
-            rows = np.flatnonzero(frame_of == f)
-            if len(rows):
-                a, b = rows[0], rows[-1] + 1  # contiguous: the windows are in frame order
+        counts = [0] * len(frames)
+        for f, _ in idx:
+            counts[f] += 1
+        a = 0
+        for (grey, _), c in zip(frames, counts, strict=True):
+            if c:
+                b = a + c * geometry.length
                 remap_into(grey, mu[a:b], mv[a:b], samples[a:b])
+                a = b
         m = measure_samples(
-            samples.reshape(len(wins), geometry.length, -1),
+            samples.reshape(len(edges), geometry.length, -1),
             geometry,
-            np.array([frames[f][1][i].polarity for f, i in idx]),
+            np.array([e.polarity for e in edges]),
         )
-        states = _update_all([frames[f][1][i] for f, i in idx], [frames[f][0].shape for f, _ in idx], m)
-        for (f, i), st in zip(idx, states, strict=True):
+        size = np.repeat([grey.shape[1::-1] for grey, _ in frames], counts, axis=0)
+        for (f, i), st in zip(idx, _update_all(edges, size, m), strict=True):
             out[f][i] = st
     return out

@@ -8,8 +8,7 @@ with sub-pixel accuracy.
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -22,8 +21,9 @@ def to_grey(image: np.ndarray) -> np.ndarray:
     return image.astype(np.float32, copy=False)
 
 
-@dataclass(frozen=True)
-class Window:
+class Window(NamedTuple):
+    """An immutable value; a tuple because a tracker makes one for every feature in every frame."""
+
     centre: np.ndarray  # (2,) pixels, OpenCV convention
     angle: float  # radians: direction of the window's x axis in the image
     width: int  # samples along x
@@ -57,33 +57,46 @@ class Window:
 
     def inside(self, shape: tuple[int, ...], margin: float = 0.0) -> bool:
         """True when every sample lies within the image (pixel centres 0..W-1, 0..H-1)."""
-        c, s = abs(math.cos(self.angle)), abs(math.sin(self.angle))
-        hx, hy = (self.width - 1) / 2, (self.height - 1) / 2
-        bu, bv = c * hx + s * hy, s * hx + c * hy  # half sizes of the bounding box
-        u, v = float(self.centre[0]), float(self.centre[1])
         h, w = shape[:2]
-        return u - bu >= margin and v - bv >= margin and u + bu <= w - 1 - margin and v + bv <= h - 1 - margin
+        return bool(inside_image(self.centre[0], self.centre[1], self.angle, self.width, self.height, w, h, margin))
 
     def sample(self, grey: np.ndarray) -> np.ndarray:
         """The window's image (height, width), float32."""
         return sample_windows(grey, [self])[0]
 
 
+def inside_image(u, v, angle, width: int, height: int, image_w, image_h, margin: float = 0.0):
+    """Whether windows centred at (u, v) at these angles lie wholly within images of these sizes:
+    floats or arrays alike (a tracker checks all its windows at once)."""
+    c, s = np.abs(np.cos(angle)), np.abs(np.sin(angle))
+    hx, hy = (width - 1) / 2, (height - 1) / 2
+    bu, bv = c * hx + s * hy, s * hx + c * hy  # half sizes of the bounding box
+    return (u - bu >= margin) & (v - bv >= margin) & (u + bu <= image_w - 1 - margin) & (v + bv <= image_h - 1 - margin)
+
+
+_BASES: dict[tuple[int, int], np.ndarray] = {}
+
+
 def window_maps(windows: list[Window]) -> tuple[np.ndarray, np.ndarray]:
     """Image coordinates of every sample of several windows of one size: two (n * height, width)
     float32 maps, the windows one below the other."""
     w0 = windows[0]
-    x, y = (v.astype(np.float32) for v in w0.coordinates())
+    basis = _BASES.get((w0.width, w0.height))
+    if basis is None:
+        x, y = w0.coordinates()
+        yy, xx = np.meshgrid(y, x, indexing="ij")
+        basis = _BASES[w0.width, w0.height] = np.stack([np.ones(xx.size), xx.ravel(), yy.ravel()]).astype(np.float32)
+    n = len(windows)
+    # image = centre + x (cos, sin) + y (-sin, cos): affine in (1, x, y), so both maps of every
+    # window are one matrix product, as two contiguous float32 maps (a two-channel map makes remap
+    # convert it on every call: twice as slow here)
     geo = np.array([(w.centre[0], w.centre[1], w.angle) for w in windows])
-    c, s = np.cos(geo[:, 2]).astype(np.float32), np.sin(geo[:, 2]).astype(np.float32)
-    u0, v0 = geo[:, 0].astype(np.float32), geo[:, 1].astype(np.float32)
-    # image = centre + x * (cos, sin) + y * (-sin, cos), built as two contiguous float32 maps (a
-    # two-channel map makes remap convert it on every call: twice as slow here)
-    xs, ys = x[None, None, :], y[None, :, None]
-    mu = u0[:, None, None] + xs * c[:, None, None] - ys * s[:, None, None]
-    mv = v0[:, None, None] + xs * s[:, None, None] + ys * c[:, None, None]
-    shape = (len(windows) * w0.height, w0.width)
-    return mu.reshape(shape), mv.reshape(shape)
+    c, s = np.cos(geo[:, 2]), np.sin(geo[:, 2])
+    coef = np.empty((2, n, 3), np.float32)
+    coef[0, :, 0], coef[0, :, 1], coef[0, :, 2] = geo[:, 0], c, -s
+    coef[1, :, 0], coef[1, :, 1], coef[1, :, 2] = geo[:, 1], s, c
+    maps = (coef.reshape(2 * n, 3) @ basis).reshape(2, n * w0.height, w0.width)
+    return maps[0], maps[1]
 
 
 def remap_into(grey: np.ndarray, mu: np.ndarray, mv: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
