@@ -23,10 +23,20 @@ from tracking.window import to_grey
 
 PAPER_EDGE_MS = 1.5  # 20 px contour, +-10 px search, 15 px mask, Sun Sparc 2
 PAPER_SSD_MS = 70.0  # 20 x 20 SSD localisation
+SHIFTS = 30  # sub-pixel shifts on which SSD and KLT are compared
 
 
 def _median_us(fn, repeats: int, warmup: int = 5) -> float:
     return 1000 * _median_ms(fn, repeats, warmup)
+
+
+def _shifted(grey: np.ndarray, shift: np.ndarray) -> np.ndarray:
+    """The frame moved by a sub-pixel shift, clipped to grey levels: cubic interpolation overshoots at
+    the markers' black-white steps, and an overshoot cast to uint8 wraps round (-3 becomes 253),
+    which would hand KLT a corrupted frame."""
+    M = np.float32([[1, 0, shift[0]], [0, 1, shift[1]]])
+    moved = cv2.warpAffine(grey, M, grey.shape[::-1], flags=cv2.INTER_CUBIC, borderMode=cv2.BORDER_REPLICATE)
+    return np.clip(moved, 0, 255)
 
 
 def _edge_windows(world: World, catalogue, cam_name: str, geometry: EdgeGeometry, n: int) -> list:
@@ -100,35 +110,35 @@ def bench_tracking(repeats: int = 200) -> tuple[dict, list[tuple[str, str, str]]
     batch_us = _median_us(lambda: measure_edges(grey, paper, wins, pol), repeats) / n
     single_us = _median_us(lambda: measure_edges(grey, paper, wins[:1], pol[:1]), repeats)
 
-    # SSD against KLT on the same patch and the same sub-pixel shift of the rendered frame.
-    shift = np.array([1.3, -0.7])
-    moved = cv2.warpAffine(
-        grey,
-        np.float32([[1, 0, shift[0]], [0, 1, shift[1]]]),
-        grey.shape[::-1],
-        flags=cv2.INTER_CUBIC,
-        borderMode=cv2.BORDER_REPLICATE,
-    )
+    # SSD against KLT on the same patch and the same sub-pixel shifts of the rendered frame: timed on
+    # one shift, their errors compared over many (at one shift either can be the luckier).
     centre = mujoco_camera(world.model, world.data, "ext_left").project(feature_world(world, catalogue.target(2))[0])[0]
     s = SSDPattern(size=20, warp="translation", levels=1)
     if not s.initialise(grey, centre):
         raise RuntimeError("the SSD pattern would not initialise on target 2")
-
-    def ssd_once():
-        s.matrix[:2, 2] = centre
-        s.state = s.state.__class__(centre.copy(), s.matrix.copy(), 0.0, 0)
-        return s.track(moved)
-
-    ssd_us = _median_us(ssd_once, repeats)
-    ssd_shift_err = float(np.linalg.norm(ssd_once().centre - (centre + shift)))
-    g8, m8 = grey.astype(np.uint8), moved.astype(np.uint8)
+    g8 = np.rint(grey).astype(np.uint8)
     pts = centre[None].astype(np.float32)
 
-    def klt_once():
-        return cv2.calcOpticalFlowPyrLK(g8, m8, pts, None, winSize=(21, 21), maxLevel=0)
+    def ssd_once(moved: np.ndarray) -> np.ndarray:
+        s.matrix[:2, 2] = centre
+        s.state = s.state.__class__(centre.copy(), s.matrix.copy(), 0.0, 0)
+        return s.track(moved).centre
 
-    klt_us = _median_us(klt_once, repeats)
-    klt_shift_err = float(np.linalg.norm(klt_once()[0][0] - (centre + shift)))
+    def klt_once(moved8: np.ndarray) -> np.ndarray:
+        return cv2.calcOpticalFlowPyrLK(g8, moved8, pts, None, winSize=(21, 21), maxLevel=0)[0][0]
+
+    shifts = np.random.default_rng(0).uniform(-2.0, 2.0, (SHIFTS, 2))
+    shifts[0] = (1.3, -0.7)
+    shift_ssd, shift_klt = [], []
+    for shift in shifts:
+        moved = _shifted(grey, shift)
+        moved8 = np.rint(moved).astype(np.uint8)
+        shift_ssd.append(float(np.linalg.norm(ssd_once(moved) - (centre + shift))))
+        shift_klt.append(float(np.linalg.norm(klt_once(moved8) - (centre + shift))))
+    moved = _shifted(grey, shifts[0])
+    moved8 = np.rint(moved).astype(np.uint8)
+    ssd_us = _median_us(lambda: ssd_once(moved), repeats)
+    klt_us = _median_us(lambda: klt_once(moved8), repeats)
 
     # The stereo network of the floppy insertion.
     nets = []
@@ -171,6 +181,8 @@ def bench_tracking(repeats: int = 200) -> tuple[dict, list[tuple[str, str, str]]
         "edge_window_single_call_us": single_us,
         "ssd_20x20_us": ssd_us,
         "klt_20x20_us": klt_us,
+        "ssd_shift_median_px": float(np.median(shift_ssd)),
+        "klt_shift_median_px": float(np.median(shift_klt)),
         "stereo_network_ms": network_ms,
         "edge_rms_px": float(np.sqrt(np.mean(edge_pos**2))),
         "edge_angle_rms_deg": float(np.sqrt(np.mean(edge_ang**2))),
@@ -190,7 +202,12 @@ def bench_tracking(repeats: int = 200) -> tuple[dict, list[tuple[str, str, str]]
             f"paper {PAPER_SSD_MS:.0f} ms: {PAPER_SSD_MS * 1000 / ssd_us:.0f}x; "
             f"peer KLT {klt_us:.1f} us ({klt_us / ssd_us:.2f}x)",
         ),
-        ("SSD vs KLT error on that shift", f"{ssd_shift_err:.3f} px", f"KLT {klt_shift_err:.3f} px"),
+        (
+            f"SSD vs KLT error, {SHIFTS} shifts of up to 2 px",
+            f"{np.median(shift_ssd):.3f} px",
+            f"median; worst {max(shift_ssd):.3f} px; "
+            f"KLT median {np.median(shift_klt):.3f}, worst {max(shift_klt):.3f} px",
+        ),
         (
             "stereo network, floppy insertion",
             f"{network_ms:.2f} ms",
