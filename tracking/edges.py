@@ -1,26 +1,29 @@
 """Edge segments: an oriented window along a contrast edge (XVision's basic contour feature).
 
 Across the edge, every row of the window is convolved with a derivative mask (a derivative of a
-Gaussian ``mask`` px wide); the response peak is located to sub-pixel precision with a Gaussian
-interpolation, searching +-``search`` px. A robust straight-line fit through the row peaks gives
-position and angle; rows with weak or inconsistent peaks (a broken edge, a highlight) are dropped.
-Polarity (dark-to-bright across the window's x axis, or the reverse) is fixed at initialisation,
-so a nearby edge of the opposite sign never captures the tracker.
+Gaussian ``mask`` px wide), searching +-``search`` px; the response peak is located to sub-pixel
+precision by the centroid of the image derivative around it. A robust straight-line fit through
+the row peaks gives position and angle; rows with weak or inconsistent peaks (a broken edge, a
+highlight) are dropped. Polarity (dark-to-bright across the window's x axis, or the reverse) is
+fixed at initialisation, so a nearby edge of the opposite sign never captures the tracker.
 
-Many segments of one geometry are measured in a single vectorised call (``measure_edges``), since
-per-call overhead, not arithmetic, is what a Python tracker pays for.
+The measurement is one compiled loop over all the windows of one geometry (``measure_samples``),
+the windows of both images of a stereo pair included: in Python, or in numpy calls of 20 rows,
+per-call overhead rather than arithmetic would be the cost.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import cv2
+import numba
 import numpy as np
 
 from tracking.feature import Verdict
-from tracking.window import Window, inside_image, remap_into, sample_windows, to_grey, window_maps
+from tracking.window import FAST_MATH, Window, inside_image, sample_into, sample_windows, to_grey, window_geometry
 
 
 @dataclass(frozen=True)
@@ -43,17 +46,12 @@ class EdgeGeometry:
         # The window's x axis is the edge normal, its y axis runs along the edge.
         return Window(np.asarray(point, float), direction_angle - np.pi / 2, 2 * self.search + self.mask, self.length)
 
-    def toeplitz(self) -> np.ndarray:
-        """(samples across, offsets) matrix: one matmul convolves every row with the mask."""
+    def kernel(self) -> np.ndarray:
+        """The derivative mask across the edge, (mask,): a derivative of a Gaussian."""
         h = self.mask // 2
         k = np.arange(-h, h + 1, dtype=float)
         kernel = k * np.exp(-0.5 * (k / self.sigma) ** 2)
-        kernel /= kernel[k > 0].sum()  # a unit dark-to-bright step gives a peak response of 1
-        n_out = 2 * self.search + 1
-        T = np.zeros((n_out + 2 * h, n_out), np.float32)
-        for j in range(n_out):
-            T[j : j + self.mask, j] = kernel
-        return T
+        return kernel / kernel[k > 0].sum()  # a unit dark-to-bright step gives a peak response of 1
 
 
 @dataclass(frozen=True)
@@ -69,107 +67,132 @@ class EdgeMeasurement:
     response: np.ndarray  # (n, rows, offsets) signed mask response
 
 
-_ARRAYS: dict[tuple, tuple[np.ndarray, ...]] = {}
-
-
-def _constants(geometry: EdgeGeometry) -> tuple[np.ndarray, ...]:
-    """Arrays that depend on the geometry only, made once: the mask as a matrix, the span of
-    samples around a peak, the centroid's weights and the rows' moments for the line fit."""
-    c = _ARRAYS.get(geometry)
-    if c is None:
-        h, L = geometry.mask // 2, geometry.length
-        y = np.arange(L, dtype=np.float32) - (L - 1) / 2
-        c = _ARRAYS[geometry] = (
-            geometry.toeplitz(),
-            np.arange(2 * h + 1),
-            np.stack([np.arange(2 * h, dtype=np.float32), np.ones(2 * h, np.float32)], 1),
-            y,
-            np.stack([np.ones(L, np.float32), y, y * y], 1),
-        )
-    return c
+_KERNELS: dict[EdgeGeometry, np.ndarray] = {}
 
 
 def measure_edges(
     grey: np.ndarray, geometry: EdgeGeometry, windows: list[Window], polarity: np.ndarray
 ) -> EdgeMeasurement:
-    """Locate the edge in each window; polarity +1/-1 keeps that sign, 0 takes the stronger one.
-
-    Written for few numpy calls rather than few flops: at 20 rows a window, call overhead is the cost.
-    """
+    """Locate the edge in each window; polarity +1/-1 keeps that sign, 0 takes the stronger one."""
     return measure_samples(sample_windows(grey, windows), geometry, polarity)
 
 
 def measure_samples(samples: np.ndarray, geometry: EdgeGeometry, polarity: np.ndarray) -> EdgeMeasurement:
     """``measure_edges`` on windows already sampled, (n, rows, columns): windows from several images
-    are measured together.
-
-    Every step is one numpy call over all the rows of all the windows, in float32, and sums are
-    matrix products: at 20 rows a window a call costs more than its arithmetic.
-    """
-    T, span, J, y, Y = _constants(geometry)
+    are measured together."""
+    kernel = _KERNELS.get(geometry)
+    if kernel is None:
+        kernel = _KERNELS[geometry] = geometry.kernel()
     n, L = len(samples), geometry.length
-    N, h = geometry.search, geometry.mask // 2
-    W = samples.shape[2]
-    nL = n * L
-    P = samples.reshape(nL, W)
-    R = P @ T  # (n*L, 2N+1): the mask's response at every offset of every row
-    pol = np.asarray(polarity, np.float32)
-    if not pol.any():
-        score = np.abs(R)
-    elif (pol == 1).all():
-        score = R
-    elif pol.all():
-        score = R * np.repeat(pol, L)[:, None]
-    else:
-        pr = np.repeat(pol, L)[:, None]
-        score = np.where(pr == 0, np.abs(R), R * pr)
-    k = score.argmax(1)
-    first = np.arange(nL) * W  # each row's first sample in the flattened P
-    peak = R.ravel()[first // W * (2 * N + 1) + k]
-    # Sub-pixel: the centroid of the image derivative across the mask's span around the peak. For a
-    # step blurred by any symmetric spread, area sampling included, that centroid is the edge itself
-    # (the mask response's own shape is not Gaussian enough for a peak fit to be that exact).
-    # The derivative between samples j and j+1 sits at x = j + 0.5 - (N + h); the 2h of them around
-    # the peak come from the 2h + 1 samples there, gathered in one go.
-    seg = P.ravel().take((first + k)[:, None] + span)
-    dj = seg[:, 1:] - seg[:, :-1]
-    dj *= np.sign(peak)[:, None]
-    np.maximum(dj, 0.0, out=dj)
-    moment, total = (dj @ J).T
-    x = moment / np.maximum(total, 1e-9)
-    x += k.astype(np.float32)
-    x += 0.5 - (N + h)
-    x = x.reshape(n, L)
-    strength = np.abs(peak).reshape(n, L)
-    border = ((k == 0) | (k == 2 * N)).reshape(n, L)
-
-    # Robust line x = a + b y: rows with weak peaks go first (a broken edge), then rows far from the
-    # fit. The weighted sums come from the moments of the rows kept: [1 y y^2] and x [1 y].
-    keep = strength > (0.35 / L) * strength.sum(1)[:, None]
-    eps = 1e-9 * float(y @ y)
-    for _ in range(3):
-        w = keep.astype(np.float32)
-        s0, s1, s2 = (w @ Y).T
-        sx, sxy = ((w * x) @ Y[:, :2]).T
-        sw = np.maximum(s0, 1.0)
-        b = (sxy - s1 * sx / sw) / np.maximum(s2 - s1 * s1 / sw, eps)
-        a = (sx - b * s1) / sw
-        r = x - a[:, None] - b[:, None] * y
-        r2 = r * r
-        ms = np.einsum("ij,ij->i", w, r2) / sw
-        keep &= r2 < np.maximum(6.25 * ms, 0.04)[:, None]  # |r| < max(2.5 rms, 0.2 px)
-    nk = keep.sum(1)
-    d = np.maximum(nk, 1)
-    w = keep.astype(np.float32)
-    return EdgeMeasurement(
-        offset=a,
-        slope=b,
-        contrast=np.einsum("ij,ij->i", w, peak.reshape(n, L)) / d,
-        inliers=nk / L,
-        residual=np.sqrt(np.einsum("ij,ij->i", w, r2) / d),
-        at_border=(keep & border).sum(1) / d,
-        response=R.reshape(n, L, -1),
+    out = np.empty((6, n))
+    response = np.empty((n, L, 2 * geometry.search + 1), np.float32)
+    _measure(
+        np.ascontiguousarray(samples, np.float32),
+        kernel,
+        geometry.search,
+        np.asarray(polarity, np.float64),
+        out,
+        response,
     )
+    return EdgeMeasurement(*out, response)
+
+
+@numba.njit(cache=True, nogil=True, fastmath=FAST_MATH)
+def _measure(samples, kernel, N, polarity, out, response):
+    """Every window, row by row: the mask's response at each offset, its peak (of the polarity
+    kept), the peak's sub-pixel position; then a robust line x = a + b y through the rows.
+
+    Sub-pixel: the centroid of the image derivative across the mask's span around the peak. For a
+    step blurred by any symmetric spread, area sampling included, that centroid is the edge itself
+    (the mask response's own shape is not Gaussian enough for a peak fit to be that exact). The
+    derivative between samples j and j+1 sits at x = j + 0.5 - (N + h).
+
+    The line: rows with weak peaks go first (a broken edge), then, three times over, rows farther
+    from the fit than 2.5 RMS (at least 0.2 px). ``out`` rows: offset, slope, contrast (signed,
+    over the rows kept), fraction of rows kept, their RMS residual, and the fraction of them whose
+    peak sits at the end of the search.
+    """
+    n, L, _ = samples.shape
+    mask = kernel.shape[0]
+    h = mask // 2
+    offsets = 2 * N + 1
+    x = np.empty(L)
+    strength = np.empty(L)
+    peak = np.empty(L)
+    border = np.empty(L, np.bool_)
+    keep = np.empty(L, np.bool_)
+    r2 = np.empty(L)
+    y0 = (L - 1) / 2
+    syy = 0.0
+    for r in range(L):
+        syy += (r - y0) ** 2
+    eps = 1e-9 * syy
+    for i in range(n):
+        pol = polarity[i]
+        total_strength = 0.0
+        for r in range(L):
+            row = samples[i, r]
+            best, k = -1e300, 0
+            for o in range(offsets):
+                acc = 0.0
+                for t in range(mask):
+                    acc += row[o + t] * kernel[t]
+                response[i, r, o] = acc
+                score = abs(acc) if pol == 0 else acc * pol
+                if score > best:
+                    best, k = score, o
+            p = response[i, r, k]
+            sign = 1.0 if p > 0 else (-1.0 if p < 0 else 0.0)
+            moment, weight = 0.0, 0.0
+            for t in range(2 * h):
+                d = sign * (row[k + t + 1] - row[k + t])
+                if d > 0:
+                    moment += t * d
+                    weight += d
+            x[r] = k + moment / max(weight, 1e-9) + 0.5 - (N + h)
+            peak[r] = p
+            strength[r] = abs(p)
+            total_strength += abs(p)
+            border[r] = k == 0 or k == 2 * N
+        for r in range(L):
+            keep[r] = strength[r] > 0.35 * total_strength / L
+        a, b = 0.0, 0.0
+        for _ in range(3):
+            s0, s1, s2, sx, sxy = 0.0, 0.0, 0.0, 0.0, 0.0
+            for r in range(L):
+                if keep[r]:
+                    y = r - y0
+                    s0 += 1.0
+                    s1 += y
+                    s2 += y * y
+                    sx += x[r]
+                    sxy += x[r] * y
+            sw = max(s0, 1.0)
+            b = (sxy - s1 * sx / sw) / max(s2 - s1 * s1 / sw, eps)
+            a = (sx - b * s1) / sw
+            ss = 0.0
+            for r in range(L):
+                e = x[r] - a - b * (r - y0)
+                r2[r] = e * e
+                if keep[r]:
+                    ss += e * e
+            limit = max(6.25 * ss / sw, 0.04)  # |r| < max(2.5 rms, 0.2 px)
+            for r in range(L):
+                keep[r] = keep[r] and r2[r] < limit
+        nk, ss, contrast, at_border = 0, 0.0, 0.0, 0
+        for r in range(L):
+            if keep[r]:
+                nk += 1
+                ss += r2[r]
+                contrast += peak[r]
+                at_border += border[r]
+        d = max(nk, 1)
+        out[0, i] = a
+        out[1, i] = b
+        out[2, i] = contrast / d
+        out[3, i] = nk / L
+        out[4, i] = math.sqrt(ss / d)
+        out[5, i] = at_border / d
 
 
 class EdgeState(NamedTuple):
@@ -386,11 +409,11 @@ class EdgeSegment:
         return ""
 
 
-def _update_all(edges: list[EdgeSegment], size: np.ndarray, m: EdgeMeasurement) -> list[EdgeState]:
+def _update_all(edges: list[EdgeSegment], geo: np.ndarray, size: np.ndarray, m: EdgeMeasurement) -> list[EdgeState]:
     """Move every window (all of one geometry) onto its measured edge: the geometry and the image
     bounds for all of them in a few array operations, then the checks and one state each (this
-    runs for every edge in every frame). ``size`` is (n, 2), each window's image width and height."""
-    geo = np.array([(e.window.centre[0], e.window.centre[1], e.window.angle) for e in edges])
+    runs for every edge in every frame). ``geo`` is the windows' (u, v, angle) as they were
+    measured, ``size`` (n, 2) each window's image width and height."""
     ca, sa = np.cos(geo[:, 2]), np.sin(geo[:, 2])
     phi = geo[:, 2] - np.arctan(m.slope)
     # rows: the new centre (u, v), then the edge's normalised line; the normal is the window's
@@ -445,26 +468,21 @@ def track_edges_in(frames: list[tuple[np.ndarray, list[EdgeSegment]]]) -> list[l
                 continue
             groups.setdefault(e.geometry, []).append((f, i))
     for geometry, idx in groups.items():
-        # One map for all the group's windows; each image fills its own rows of one sample array
-        # (the windows are in frame order, so an image's rows are contiguous).
+        # Each image samples its own rows of one array (the windows are in frame order, so an
+        # image's rows are contiguous); then all of them are measured in one call.
         edges = [frames[f][1][i] for f, i in idx]
-        mu, mv = window_maps([e.window for e in edges])
-        samples = np.empty(mu.shape, np.float32)
+        geo = window_geometry([e.window for e in edges])
+        samples = np.empty((len(edges), geometry.length, edges[0].window.width), np.float32)
         counts = [0] * len(frames)
         for f, _ in idx:
             counts[f] += 1
         a = 0
         for (grey, _), c in zip(frames, counts, strict=True):
             if c:
-                b = a + c * geometry.length
-                remap_into(grey, mu[a:b], mv[a:b], samples[a:b])
-                a = b
-        m = measure_samples(
-            samples.reshape(len(edges), geometry.length, -1),
-            geometry,
-            np.array([e.polarity for e in edges]),
-        )
+                sample_into(np.ascontiguousarray(grey, np.float32), geo[a : a + c], samples[a : a + c])
+                a += c
+        m = measure_samples(samples, geometry, np.array([e.polarity for e in edges]))
         size = np.repeat([grey.shape[1::-1] for grey, _ in frames], counts, axis=0)
-        for (f, i), st in zip(idx, _update_all(edges, size, m), strict=True):
+        for (f, i), st in zip(idx, _update_all(edges, geo, size, m), strict=True):
             out[f][i] = st
     return out

@@ -11,8 +11,10 @@ order they were added, after the basic features have tracked, so a composite may
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -22,29 +24,44 @@ MIN_SINE = np.sin(np.radians(2.0))
 MIN_SEPARATION_PX = 5.0
 
 
+# The constructions below run for every node in every frame, on 3-vectors: they work in plain
+# floats (numpy's per-call cost on a 3-vector is many times its arithmetic).
+
+
+def _f3(p) -> list[float]:
+    return p.tolist() if isinstance(p, np.ndarray) else [float(x) for x in p]
+
+
 def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a x b for 3-vectors: the join of two points or the meet of two lines (np.cross is 20x slower here)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+    a0, a1, a2 = _f3(a)
+    b0, b1, b2 = _f3(b)
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
 def normalise_line(l: np.ndarray) -> np.ndarray:
-    n = np.hypot(l[0], l[1])
+    a, b, c = _f3(l)
+    n = math.hypot(a, b)
     if n < 1e-12:
         raise ValueError("not a line: (a, b) is zero (the points coincide or both lie at infinity)")
-    return l / n
+    return np.array([a / n, b / n, c / n])
 
 
 def normalise_point(p: np.ndarray) -> np.ndarray:
     """Unit-norm homogeneous point with w >= 0: finite points and points at infinity alike."""
-    p = p / np.linalg.norm(p)
-    return -p if p[2] < 0 else p
+    u, v, w = _f3(p)
+    n = math.hypot(u, v, w)
+    if w < 0:
+        n = -n
+    return np.array([u / n, v / n, w / n])
 
 
 def finite(p: np.ndarray) -> np.ndarray | None:
     """Pixel coordinates of a homogeneous point, or None when it lies at (or near) infinity."""
-    if abs(p[2]) < 1e-9 * np.linalg.norm(p[:2]):
+    u, v, w = _f3(p)
+    if abs(w) < 1e-9 * math.hypot(u, v):
         return None
-    return p[:2] / p[2]
+    return np.array([u / w, v / w])
 
 
 def hom(p: np.ndarray) -> np.ndarray:
@@ -52,9 +69,13 @@ def hom(p: np.ndarray) -> np.ndarray:
     return p if p.shape == (3,) else np.array([p[0], p[1], 1.0])
 
 
-@dataclass(frozen=True)
-class Value:
-    """The state of a node: a homogeneous point or line, and whether it can be trusted."""
+def _distance(a: np.ndarray, b: np.ndarray) -> float:
+    return math.hypot(float(a[0] - b[0]), float(a[1] - b[1]))
+
+
+class Value(NamedTuple):
+    """The state of a node: a homogeneous point or line, and whether it can be trusted (a tuple: one
+    is made for every node in every frame)."""
 
     kind: str  # "point" or "line"
     h: np.ndarray
@@ -70,23 +91,23 @@ class Value:
 def line_through(p: Value, q: Value) -> Value:
     a, b = hom(p.h), hom(q.h)
     pa, pb = finite(a), finite(b)
-    if pa is not None and pb is not None and np.linalg.norm(pa - pb) < MIN_SEPARATION_PX:
+    if pa is not None and pb is not None and _distance(pa, pb) < MIN_SEPARATION_PX:
         return Value(
             "line",
             np.array([0.0, 0.0, 1.0]),
             False,
-            f"the two points are {np.linalg.norm(pa - pb):.1f} px apart: the line through them is undefined",
+            f"the two points are {_distance(pa, pb):.1f} px apart: the line through them is undefined",
         )
     l = cross3(a, b)
-    if np.hypot(l[0], l[1]) < 1e-12:
+    if math.hypot(l[0], l[1]) < 1e-12:
         return Value("line", np.array([0.0, 0.0, 1.0]), False, "the points coincide: no line through them")
     return Value("line", normalise_line(l), p.ok and q.ok, p.reason or q.reason)
 
 
 def intersection(l1: Value, l2: Value) -> Value:
     x = cross3(l1.h, l2.h)
-    sine = abs(l1.h[0] * l2.h[1] - l1.h[1] * l2.h[0])  # both lines have unit (a, b)
-    if np.linalg.norm(x) < 1e-12:
+    sine = abs(float(x[2]))  # both lines have unit (a, b): the meet's w is the sine between them
+    if math.hypot(*x.tolist()) < 1e-12:
         return Value("point", np.array([0.0, 0.0, 1.0]), False, "the two lines are the same line: no single point")
     x = normalise_point(x)
     if sine < MIN_SINE:
@@ -112,7 +133,7 @@ def vanishing_point(lines: list[Value]) -> Value:
     reason = next((l.reason for l in lines if l.reason), "")
     if len(lines) == 2:
         x = cross3(lines[0].h, lines[1].h)  # the null vector of two lines, without an SVD
-        if np.linalg.norm(x) < 1e-12:
+        if math.hypot(*x.tolist()) < 1e-12:
             return Value("point", np.array([0.0, 0.0, 1.0]), False, "the two lines are the same line: no single point")
         return Value("point", normalise_point(x), ok, reason)
     L = np.array([l.h for l in lines])
@@ -126,10 +147,10 @@ def vanishing_point(lines: list[Value]) -> Value:
 def line_towards(p: Value, v: Value) -> Value:
     """Line through a point and a (possibly infinite) vanishing point: the paper's slot line L."""
     l = cross3(hom(p.h), v.h)
-    if np.hypot(l[0], l[1]) < 1e-12:
+    if math.hypot(l[0], l[1]) < 1e-12:
         return Value("line", np.array([0.0, 0.0, 1.0]), False, "the point is the vanishing point itself")
     pp, vv = finite(hom(p.h)), finite(v.h)
-    if pp is not None and vv is not None and np.linalg.norm(pp - vv) < MIN_SEPARATION_PX:
+    if pp is not None and vv is not None and _distance(pp, vv) < MIN_SEPARATION_PX:
         return Value("line", normalise_line(l), False, "the point is too close to the vanishing point")
     return Value("line", normalise_line(l), p.ok and v.ok, p.reason or v.reason)
 

@@ -8,9 +8,11 @@ with sub-pixel accuracy.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import cv2
+import numba
 import numpy as np
 
 
@@ -74,37 +76,52 @@ def inside_image(u, v, angle, width: int, height: int, image_w, image_h, margin:
     return (u - bu >= margin) & (v - bv >= margin) & (u + bu <= image_w - 1 - margin) & (v + bv <= image_h - 1 - margin)
 
 
-_BASES: dict[tuple[int, int], np.ndarray] = {}
+def window_geometry(windows: list[Window]) -> np.ndarray:
+    """(n, 3) centre u, centre v and angle of each window: what the sampler needs of them."""
+    return np.array([(w.centre[0], w.centre[1], w.angle) for w in windows])
 
 
-def window_maps(windows: list[Window]) -> tuple[np.ndarray, np.ndarray]:
-    """Image coordinates of every sample of several windows of one size: two (n * height, width)
-    float32 maps, the windows one below the other."""
-    w0 = windows[0]
-    basis = _BASES.get((w0.width, w0.height))
-    if basis is None:
-        x, y = w0.coordinates()
-        yy, xx = np.meshgrid(y, x, indexing="ij")
-        basis = _BASES[w0.width, w0.height] = np.stack([np.ones(xx.size), xx.ravel(), yy.ravel()]).astype(np.float32)
-    n = len(windows)
-    # image = centre + x (cos, sin) + y (-sin, cos): affine in (1, x, y), so both maps of every
-    # window are one matrix product, as two contiguous float32 maps (a two-channel map makes remap
-    # convert it on every call: twice as slow here)
-    geo = np.array([(w.centre[0], w.centre[1], w.angle) for w in windows])
-    c, s = np.cos(geo[:, 2]), np.sin(geo[:, 2])
-    coef = np.empty((2, n, 3), np.float32)
-    coef[0, :, 0], coef[0, :, 1], coef[0, :, 2] = geo[:, 0], c, -s
-    coef[1, :, 0], coef[1, :, 1], coef[1, :, 2] = geo[:, 1], s, c
-    maps = (coef.reshape(2 * n, 3) @ basis).reshape(2, n * w0.height, w0.width)
-    return maps[0], maps[1]
+# Reassociation lets the compiler vectorise sums; NaN and infinity stay IEEE (a lost window's NaN
+# must not become undefined behaviour).
+FAST_MATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
+_OFF = 4096.0  # shifts coordinates positive so that truncation is the floor
 
 
-def remap_into(grey: np.ndarray, mu: np.ndarray, mv: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-    """Bilinear samples of the image at the maps' coordinates (into ``out``, rows of a larger array)."""
-    return cv2.remap(grey, mu, mv, cv2.INTER_LINEAR, dst=out, borderMode=cv2.BORDER_REPLICATE)
+@numba.njit(cache=True, nogil=True, fastmath=FAST_MATH)
+def sample_into(grey: np.ndarray, geometry: np.ndarray, out: np.ndarray) -> None:
+    """Bilinear samples of windows of one size into ``out`` (n, height, width); pixels beyond the
+    image repeat its border. Exact in the sample position (OpenCV's remap rounds it to 1/32 px)."""
+    n, height, width = out.shape
+    rows, cols = grey.shape
+    for i in range(n):
+        u0, v0, angle = geometry[i, 0], geometry[i, 1], geometry[i, 2]
+        c, s = math.cos(angle), math.sin(angle)
+        for r in range(height):
+            y = r - (height - 1) / 2
+            # the row starts at x = -(width - 1) / 2 and steps (c, s) a sample
+            ur = u0 - (width - 1) / 2 * c - y * s + _OFF
+            vr = v0 - (width - 1) / 2 * s + y * c + _OFF
+            for j in range(width):
+                u, v = ur + j * c, vr + j * s
+                iu, iv = int(u), int(v)
+                a, b = u - iu, v - iv
+                iu -= int(_OFF)
+                iv -= int(_OFF)
+                if 0 <= iu < cols - 1 and 0 <= iv < rows - 1:
+                    g00, g01 = grey[iv, iu], grey[iv, iu + 1]
+                    g10, g11 = grey[iv + 1, iu], grey[iv + 1, iu + 1]
+                else:
+                    x0, x1 = min(max(iu, 0), cols - 1), min(max(iu + 1, 0), cols - 1)
+                    y0, y1 = min(max(iv, 0), rows - 1), min(max(iv + 1, 0), rows - 1)
+                    g00, g01, g10, g11 = grey[y0, x0], grey[y0, x1], grey[y1, x0], grey[y1, x1]
+                top = g00 + a * (g01 - g00)
+                bottom = g10 + a * (g11 - g10)
+                out[i, r, j] = top + b * (bottom - top)
 
 
 def sample_windows(grey: np.ndarray, windows: list[Window]) -> np.ndarray:
-    """Samples of several windows of one size in a single remap call: (n, height, width)."""
+    """Samples of several windows of one size in one compiled call: (n, height, width) float32."""
     w0 = windows[0]
-    return remap_into(grey, *window_maps(windows)).reshape(len(windows), w0.height, w0.width)
+    out = np.empty((len(windows), w0.height, w0.width), np.float32)
+    sample_into(np.ascontiguousarray(grey, np.float32), window_geometry(windows), out)
+    return out
