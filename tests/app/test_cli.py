@@ -57,6 +57,10 @@ def test_bench_tracking_writes_its_keys_and_meets_the_accuracy_goals(tmp_path, c
     assert data["edge_rms_px"] <= 0.1 and data["edge_angle_rms_deg"] <= 0.1
     assert data["corner_rms_px"] <= 0.15
     assert data["ssd_rms_px"] <= 0.1
+    # the peer is handed a clean frame: on the marker's sub-pixel shifts both are near 0.02 px, and
+    # SSD no worse than KLT by more than a tenth (a KLT fed a wrapped uint8 frame was 2.4 px off)
+    assert data["klt_shift_median_px"] <= 0.05
+    assert data["ssd_shift_median_px"] <= 1.1 * data["klt_shift_median_px"]
     assert "paper 1500 us" in capsys.readouterr().out
 
 
