@@ -9,17 +9,21 @@ is the projection of the square's centre in any perspective view.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
+import numba
 import numpy as np
 
 from tracking.feature import Verdict
 from tracking.network import cross3
+from tracking.window import FAST_MATH
 
 _DICTIONARY = cv2.aruco.DICT_4X4_50
 _CELLS = 6  # marker side in cells: 4 data + 2 border
 _PEAK_HALF_WIDTH_PX = 1.5
+_SAME_SQUARE_PX = 1.5  # a detected square this close to a tracked marker's last corners is that marker
 
 
 @dataclass(frozen=True)
@@ -69,15 +73,27 @@ class TargetDetector:
         in the last frame) orders its candidates by nearness, and the first that fits is taken: a
         tracked marker is measured once, not once per nested candidate square."""
         grey = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
+        g = grey.astype(np.float32)
         candidates = []
-        for detector in self._detectors:
+        for k, detector in enumerate(self._detectors):
             corners, ids, _ = detector.detectMarkers(grey)
             if ids is not None:
                 candidates += [(c, t) for c, t in zip(corners, ids.ravel(), strict=True) if only_id in (None, t)]
+            if prior is not None and k == 0:
+                # A tracked marker found again where it was, by the first pass, needs no second: that
+                # pass adds nested squares, which lie farther from the prior than this one.
+                found = self._measure(g, candidates, prior)
+                if found and found[0][1] < _SAME_SQUARE_PX:
+                    return [found[0][0]]
+        return [d for d, _ in self._measure(g, candidates, prior)]
+
+    def _measure(
+        self, g: np.ndarray, candidates: list[tuple[np.ndarray, int]], prior: np.ndarray | None
+    ) -> list[tuple[TargetDetection, float]]:
+        """The markers the candidate squares give, each with its square's distance from the prior."""
         if prior is not None:
-            candidates.sort(key=lambda c: float(np.abs(c[0].reshape(4, 2) - prior).max()))
-        g = grey.astype(np.float32)
-        best: dict[int, TargetDetection] = {}
+            candidates = sorted(candidates, key=lambda c: float(np.abs(c[0].reshape(4, 2) - prior).max()))
+        best: dict[int, tuple[TargetDetection, float]] = {}
         seen: list[tuple[int, np.ndarray]] = []
         for quad, tid in candidates:
             q0 = quad.reshape(4, 2).astype(float)
@@ -89,7 +105,8 @@ class TargetDetector:
             # tracked marker's last sub-pixel corners, moved as the detected quad moved, centre them
             # well enough already.
             refined = None
-            if prior is not None and np.abs(q0 - prior).max() < 3.0:
+            away = float(np.abs(q0 - prior).max()) if prior is not None else np.inf
+            if away < 3.0:
                 # judged against the moved prior too: OpenCV's own corners of an oblique marker can
                 # be more than 2 px off, which threw away a marker that had moved 1.6 px
                 anchor = prior + (q0 - prior).mean(axis=0)
@@ -103,8 +120,8 @@ class TargetDetector:
             if d.residual_px > self.max_residual:
                 continue
             # One id, one marker: of several candidates keep the one whose sides are straightest.
-            if d.target_id not in best or d.residual_px < best[d.target_id].residual_px:
-                best[d.target_id] = d
+            if d.target_id not in best or d.residual_px < best[d.target_id][0].residual_px:
+                best[d.target_id] = (d, away)
             if prior is not None:
                 break  # the candidate nearest the prior fits: that is the tracked marker
         return list(best.values())
@@ -136,12 +153,7 @@ class TargetDetector:
         # three samples at the peak is biased by the flat top that linear interpolation gives the
         # gradient (median 0.05 px, worst 0.29 px on our renders against 0.007 and 0.08 px); a wider
         # window reaches the next cell's edge on small markers.
-        grad = np.abs(np.diff(prof, axis=1))
-        mid = offsets[:-1] + 0.5 * self._step
-        k = np.argmax(grad, axis=1)
-        near = np.abs(mid[None, :] - mid[k][:, None]) <= _PEAK_HALF_WIDTH_PX + 1e-9
-        w = np.where(near, grad, 0.0)
-        s = ((w @ mid) / np.maximum(w.sum(axis=1), 1e-9)).reshape(4, -1)
+        s = _gradient_centroids(prof, offsets[0] + 0.5 * self._step, self._step, _PEAK_HALF_WIDTH_PX).reshape(4, -1)
         edge = base + s[..., None] * normal[:, None, :]
         fit = _fit_lines(edge)
         if fit is None:
@@ -158,32 +170,93 @@ class TargetDetector:
         return centre, corners, float(np.sqrt(np.mean(np.square(residuals))))
 
 
-def _median_kept(x: np.ndarray, keep: np.ndarray, count: np.ndarray) -> np.ndarray:
-    """Row-wise median of the kept entries of x (S, n); np.nanmedian is ten times slower on rows this short."""
-    srt = np.sort(np.where(keep, x, np.inf), axis=1)
-    lo = np.take_along_axis(srt, ((count - 1) // 2)[:, None], axis=1)[:, 0]
-    hi = np.take_along_axis(srt, (count // 2)[:, None], axis=1)[:, 0]
-    return 0.5 * (lo + hi)
+@numba.njit(cache=True, nogil=True, fastmath=FAST_MATH)
+def _gradient_centroids(prof: np.ndarray, first: float, step: float, half_width: float) -> np.ndarray:
+    """Per profile: the centroid of |gradient| within ``half_width`` of its peak, as an offset
+    (the gradient between samples j and j + 1 sits at ``first + j * step``)."""
+    n, m = prof.shape
+    out = np.empty(n)
+    for i in range(n):
+        k, best = 0, -1.0
+        for j in range(m - 1):
+            g = abs(prof[i, j + 1] - prof[i, j])
+            if g > best:
+                k, best = j, g
+        reach = int((half_width + 1e-9) / step)
+        moment, weight = 0.0, 0.0
+        for j in range(max(k - reach, 0), min(k + reach, m - 2) + 1):
+            g = abs(prof[i, j + 1] - prof[i, j])
+            moment += g * (first + j * step)
+            weight += g
+        out[i] = moment / max(weight, 1e-9)
+    return out
 
 
 def _fit_lines(pts: np.ndarray, iterations: int = 2) -> tuple[np.ndarray, np.ndarray] | None:
     """Total-least-squares lines through S sets of points (S, n, 2), each dropping the points far
     from its median residual; (S, 3) lines and their RMS residuals, or None if a set runs short."""
-    keep = np.ones(pts.shape[:2], dtype=bool)
-    for _ in range(iterations + 1):
-        count = keep.sum(axis=1)
-        if np.any(count < 4):
-            return None
-        c = np.einsum("sn,sni->si", keep, pts) / count[:, None]
-        dev = pts - c[:, None, :]
-        cov = np.einsum("sn,sni,snj->sij", keep, dev, dev)
-        normal = np.linalg.eigh(cov)[1][:, :, 0]  # the direction of least spread
-        r = np.einsum("sni,si->sn", dev, normal)
-        mad = _median_kept(np.abs(r), keep, count) + 1e-6
-        keep = np.abs(r) < 3.0 * 1.4826 * mad[:, None] + 0.05
-    lines = np.concatenate([normal, -np.einsum("si,si->s", normal, c)[:, None]], axis=1)
-    rms = np.sqrt(np.einsum("sn,sn->s", keep, r * r) / np.maximum(keep.sum(axis=1), 1))
+    lines, rms = np.empty((len(pts), 3)), np.empty(len(pts))
+    if not _fit_lines_into(np.ascontiguousarray(pts, np.float64), iterations, lines, rms):
+        return None
     return lines, rms
+
+
+@numba.njit(cache=True, nogil=True)
+def _fit_lines_into(pts: np.ndarray, iterations: int, lines: np.ndarray, rms: np.ndarray) -> bool:
+    S, n, _ = pts.shape
+    keep = np.empty(n, np.bool_)
+    r = np.empty(n)
+    for s in range(S):
+        keep[:] = True
+        nx, ny, cx, cy = 0.0, 0.0, 0.0, 0.0
+        for _ in range(iterations + 1):
+            count = 0
+            cx, cy = 0.0, 0.0
+            for i in range(n):
+                if keep[i]:
+                    count += 1
+                    cx += pts[s, i, 0]
+                    cy += pts[s, i, 1]
+            if count < 4:
+                return False
+            cx /= count
+            cy /= count
+            sxx, sxy, syy = 0.0, 0.0, 0.0
+            for i in range(n):
+                if keep[i]:
+                    dx, dy = pts[s, i, 0] - cx, pts[s, i, 1] - cy
+                    sxx += dx * dx
+                    sxy += dx * dy
+                    syy += dy * dy
+            # the direction of least spread: the eigenvector of the smaller eigenvalue, in closed form
+            lam = 0.5 * (sxx + syy) - math.sqrt(0.25 * (sxx - syy) ** 2 + sxy * sxy)
+            if abs(sxx - lam) >= abs(syy - lam):
+                nx, ny = -sxy, sxx - lam
+            else:
+                nx, ny = syy - lam, -sxy
+            norm = math.hypot(nx, ny)
+            if norm == 0.0:  # no spread across any direction: the points coincide
+                return False
+            nx /= norm
+            ny /= norm
+            kept = np.empty(count)
+            c = 0
+            for i in range(n):
+                r[i] = (pts[s, i, 0] - cx) * nx + (pts[s, i, 1] - cy) * ny
+                if keep[i]:
+                    kept[c] = abs(r[i])
+                    c += 1
+            limit = 3.0 * 1.4826 * (np.median(kept) + 1e-6) + 0.05
+            for i in range(n):
+                keep[i] = abs(r[i]) < limit
+        ss, count = 0.0, 0
+        for i in range(n):
+            if keep[i]:
+                ss += r[i] * r[i]
+                count += 1
+        lines[s, 0], lines[s, 1], lines[s, 2] = nx, ny, -(nx * cx + ny * cy)
+        rms[s] = math.sqrt(ss / max(count, 1))
+    return True
 
 
 @dataclass(frozen=True)
