@@ -27,6 +27,7 @@ from sim.operation import (
     hand_features,
 )
 from sim.site import TWIST_FRAME, Frame, SiteIO
+from tracking import warm_up
 from tracking.network import RigidGroup, Value, finite, intersection, line_through, midpoint
 from tracking.ssd import SSDPattern
 from tracking.targets import Target
@@ -86,6 +87,7 @@ class Executor:
     """Runs operation specs on a site, at ``rate_hz`` control cycles (one stereo capture each)."""
 
     def __init__(self, site: SiteIO, rate_hz: float = 25.0, regulator: PIRegulator | None = None) -> None:
+        warm_up()  # before any cycle: the loop's first one must not stop to compile the trackers
         self.site = site
         self.dt = 1.0 / rate_hz
         self.regulator = regulator or PIRegulator()

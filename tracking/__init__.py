@@ -7,3 +7,25 @@ import cv2
 # rendering and physics. Measured side by side: a tracked marker 0.94 ms median with one thread
 # against 1.02 ms with two; a whole-frame marker detection is no slower (16 ms either way).
 cv2.setNumThreads(1)
+
+_warm = False
+
+
+def warm_up() -> None:
+    """Compile the tracker's kernels now (or load them from the cache beside their modules), once a
+    process: compiling them at first use takes about 5 s, which a control loop must not spend in
+    one of its cycles. Loading them from the cache takes about 0.3 s."""
+    global _warm
+    if _warm:
+        return
+    import numpy as np
+
+    from tracking import edges, targets, window
+
+    grey = np.zeros((40, 40), np.float32)
+    geometry = edges.EdgeGeometry()
+    edges.measure_edges(grey, geometry, [geometry.window(np.array([20.0, 20.0]), 0.0)], np.ones(1))
+    targets._fit_lines(np.random.default_rng(0).normal(size=(4, 8, 2)))
+    targets._gradient_centroids(np.zeros((4, 8), np.float32), -0.7, 0.2, 1.5)
+    window.sample_windows(grey, [window.Window(np.array([20.0, 20.0]), 0.3, 5, 5)])
+    _warm = True
