@@ -95,6 +95,9 @@ def sample_into(grey: np.ndarray, geometry: np.ndarray, out: np.ndarray) -> None
     rows, cols = grey.shape
     for i in range(n):
         u0, v0, angle = geometry[i, 0], geometry[i, 1], geometry[i, 2]
+        if not (math.isfinite(u0) and math.isfinite(v0) and math.isfinite(angle)):
+            out[i] = np.nan  # a window nowhere samples nothing (and never indexes the image with NaN)
+            continue
         c, s = math.cos(angle), math.sin(angle)
         for r in range(height):
             y = r - (height - 1) / 2

@@ -62,3 +62,10 @@ def test_inside_arrays_agree_with_windows() -> None:
     # a window whose corner sample sits exactly on the last pixel centre is inside; 0.01 px more is not
     assert Window(np.array([17.0, 9.5]), 0.0, 35, 20).inside((120, 160))
     assert not Window(np.array([16.99, 9.5]), 0.0, 35, 20).inside((120, 160))
+
+
+def test_a_window_at_nan_samples_nan_and_reads_nothing() -> None:
+    grey = _texture(4)
+    out = sample_windows(grey, [Window(np.array([np.nan, 30.0]), 0.0, 7, 5), Window(np.array([40.0, 30.0]), 0.0, 7, 5)])
+    assert np.isnan(out[0]).all()
+    assert np.isfinite(out[1]).all()
