@@ -160,7 +160,17 @@ def bench_tracking(repeats: int = 200) -> tuple[dict, list[tuple[str, str, str]]
                 c.edges_tracked()
             net.evaluate()
 
+    def network_one_by_one():
+        # the peer: the same features, each edge window measured in a call of its own
+        for (edges, corners, net), cam_name in zip(nets, images, strict=True):
+            for e in edges + [e for c in corners for e in c.segments]:
+                e.track(images[cam_name])
+            for c in corners:
+                c.edges_tracked()
+            net.evaluate()
+
     network_ms = _median_us(network_once, max(20, repeats // 4)) / 1000
+    one_by_one_ms = _median_us(network_one_by_one, max(20, repeats // 4)) / 1000
     basics = [len(e) + len(c) for e, c, _ in nets]
 
     # Accuracy on rendered images against the true projections.
@@ -184,6 +194,7 @@ def bench_tracking(repeats: int = 200) -> tuple[dict, list[tuple[str, str, str]]
         "ssd_shift_median_px": float(np.median(shift_ssd)),
         "klt_shift_median_px": float(np.median(shift_klt)),
         "stereo_network_ms": network_ms,
+        "stereo_network_one_by_one_ms": one_by_one_ms,
         "edge_rms_px": float(np.sqrt(np.mean(edge_pos**2))),
         "edge_angle_rms_deg": float(np.sqrt(np.mean(edge_ang**2))),
         "corner_rms_px": float(np.sqrt(np.mean(corner_errs**2))),
@@ -211,7 +222,8 @@ def bench_tracking(repeats: int = 200) -> tuple[dict, list[tuple[str, str, str]]
         (
             "stereo network, floppy insertion",
             f"{network_ms:.2f} ms",
-            f"{basics[0]} + {basics[1]} basic features, with vanishing point and lines; goal 1 ms",
+            f"{basics[0]} + {basics[1]} basic features, with vanishing point and lines; goal 1 ms; "
+            f"one edge window per call {one_by_one_ms:.2f} ms ({one_by_one_ms / network_ms:.1f}x)",
         ),
         (
             "edge accuracy (40-row windows)",
