@@ -51,7 +51,7 @@ def test_bench_tracking_writes_its_keys_and_meets_the_accuracy_goals(tmp_path, c
     out = tmp_path / "bench.json"
     assert main(["bench", "tracking", "--json", str(out)]) == 0
     data = json.loads(out.read_text())
-    for key in ("edge_window_us", "ssd_20x20_us", "klt_20x20_us", "stereo_network_ms"):
+    for key in ("edge_window_us", "ssd_20x20_us", "klt_20x20_us", "stereo_network_ms", "stereo_network_one_by_one_ms"):
         assert data[key] > 0
     # accuracy is deterministic (rendered images, fixed clicks); only speed depends on the machine
     assert data["edge_rms_px"] <= 0.1 and data["edge_angle_rms_deg"] <= 0.1
