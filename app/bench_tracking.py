@@ -129,16 +129,12 @@ def bench_tracking(repeats: int = 200) -> tuple[dict, list[tuple[str, str, str]]
 
     shifts = np.random.default_rng(0).uniform(-2.0, 2.0, (SHIFTS, 2))
     shifts[0] = (1.3, -0.7)
-    shift_ssd, shift_klt = [], []
-    for shift in shifts:
-        moved = _shifted(grey, shift)
-        moved8 = np.rint(moved).astype(np.uint8)
-        shift_ssd.append(float(np.linalg.norm(ssd_once(moved) - (centre + shift))))
-        shift_klt.append(float(np.linalg.norm(klt_once(moved8) - (centre + shift))))
-    moved = _shifted(grey, shifts[0])
-    moved8 = np.rint(moved).astype(np.uint8)
-    ssd_us = _median_us(lambda: ssd_once(moved), repeats)
-    klt_us = _median_us(lambda: klt_once(moved8), repeats)
+    moved = [_shifted(grey, shift) for shift in shifts]
+    moved8 = [np.rint(m).astype(np.uint8) for m in moved]
+    shift_ssd = [float(np.linalg.norm(ssd_once(m) - (centre + d))) for m, d in zip(moved, shifts, strict=True)]
+    shift_klt = [float(np.linalg.norm(klt_once(m) - (centre + d))) for m, d in zip(moved8, shifts, strict=True)]
+    ssd_us = _median_us(lambda: ssd_once(moved[0]), repeats)
+    klt_us = _median_us(lambda: klt_once(moved8[0]), repeats)
 
     # The stereo network of the floppy insertion.
     nets = []
@@ -147,27 +143,25 @@ def bench_tracking(repeats: int = 200) -> tuple[dict, list[tuple[str, str, str]]
         images[cam_name] = to_grey(renderer.render(world.data, cam_name))
         nets.append(_network(images[cam_name], world, catalogue, cam_name))
 
-    def network_once():
-        # both images' windows in one batch per geometry, then each image's composites
-        track_edges_in(
-            [
-                (images[cam_name], edges + [e for c in corners for e in c.segments])
-                for (edges, corners, _), cam_name in zip(nets, images, strict=True)
-            ]
-        )
+    windows = [edges + [e for c in corners for e in c.segments] for edges, corners, _ in nets]
+
+    def composites():
         for _, corners, net in nets:
             for c in corners:
                 c.edges_tracked()
             net.evaluate()
 
+    def network_once():
+        # both images' windows in one batch per geometry, then each image's composites
+        track_edges_in([(images[cam_name], w) for w, cam_name in zip(windows, images, strict=True)])
+        composites()
+
     def network_one_by_one():
         # the peer: the same features, each edge window measured in a call of its own
-        for (edges, corners, net), cam_name in zip(nets, images, strict=True):
-            for e in edges + [e for c in corners for e in c.segments]:
+        for w, cam_name in zip(windows, images, strict=True):
+            for e in w:
                 e.track(images[cam_name])
-            for c in corners:
-                c.edges_tracked()
-            net.evaluate()
+        composites()
 
     network_ms = _median_us(network_once, max(20, repeats // 4)) / 1000
     one_by_one_ms = _median_us(network_one_by_one, max(20, repeats // 4)) / 1000

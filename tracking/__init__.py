@@ -20,12 +20,12 @@ def warm_up() -> None:
         return
     import numpy as np
 
-    from tracking import edges, targets, window
+    from tracking import edges, targets
 
     grey = np.zeros((40, 40), np.float32)
     geometry = edges.EdgeGeometry()
+    # the window sampler and the edge measurement, both
     edges.measure_edges(grey, geometry, [geometry.window(np.array([20.0, 20.0]), 0.0)], np.ones(1))
     targets._fit_lines(np.random.default_rng(0).normal(size=(4, 8, 2)))
     targets._gradient_centroids(np.zeros((4, 8), np.float32), -0.7, 0.2, 1.5)
-    window.sample_windows(grey, [window.Window(np.array([20.0, 20.0]), 0.3, 5, 5)])
     _warm = True
