@@ -11,8 +11,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from servo.camera import PinholeCamera
 from sim.calibration import CalibrationError, CalibrationErrorMagnitudes, true_calibration
-from sim.camera import PinholeCamera
 from sim.catalogue import Catalogue, load_catalogue
 from sim.meters import feature_world
 from sim.render import CAMERA_NAMES, Renderer, mujoco_camera

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from servo.operation import OperationSpec
 from sim.calibration import believed_calibration
 from sim.experiment import spec as fixture_spec
 from sim.link.channel import DirectionSettings, LinkSettings
@@ -27,7 +28,6 @@ from sim.link.log import SessionLog
 from sim.link.protocol import Endpoint, load_key
 from sim.link.transport import ZmqCarrier, in_process
 from sim.local import Drift, LocalModel, Preview, drift_between
-from sim.operation import OperationSpec
 from sim.remote_process import start_in_thread
 
 # The fixture scene's operations, by the name the page lists them under.

@@ -1,6 +1,6 @@
 """Projective geometry of the stereo rig (paper section 2.1), from the believed calibration only.
 
-Cameras are ``sim.camera.PinholeCamera`` objects (pure numpy: K, the world-from-camera rotation R
+Cameras are ``servo.camera.PinholeCamera`` objects (pure numpy: K, the world-from-camera rotation R
 and the centre c). Image points are pixels; image lines are homogeneous 3-vectors with (a, b) of
 unit norm, so l . (u, v, 1) is a signed distance in pixels.
 """
@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim.camera import PinholeCamera
+from servo.camera import PinholeCamera
 
 
 def skew(v: np.ndarray) -> np.ndarray:

@@ -18,8 +18,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from servo.camera import PinholeCamera
 from servo.geometry import E_matrix, dg_dP, line_conditioning, point_velocity_map, triangulate, triangulate_line
-from sim.camera import PinholeCamera
 
 MIN_POINT_SEPARATION_PX = 5.0
 MIN_PLANE_SINE = np.sin(np.radians(3.0))

@@ -1,24 +1,24 @@
-"""Calibration, true and believed.
+"""Calibration, true and believed: building the truth and drawing the errors the ground believes.
 
 The true calibration is the workcell as MuJoCo renders it. The believed calibration is what was
 measured before launch: the truth plus a :class:`CalibrationError` of stated magnitudes. Every error
 has exactly its stated size, in a direction or with a sign drawn from the seed, so a sweep over
 magnitudes is a sweep over one number.
 
-The servo and the ground station use the believed calibration only; the true one renders and measures.
+The servo and the ground station use the believed calibration only (a :class:`servo.calibration.Calibration`);
+the true one renders and measures.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 import pinocchio as pin
 
-from sim.camera import Intrinsics, PinholeCamera
+from servo.calibration import Calibration
 from sim.draws import random_sign, random_unit
-from sim.kinematics import Kinematics
+from sim.kinematics import kinematics_from_mjcf
 from sim.mj import mujoco
 from sim.render import CAMERA_NAMES, DEFAULT_SIZE, RIGS, mujoco_intrinsics
 from sim.world import ARM_JOINTS
@@ -29,26 +29,9 @@ LINKS: tuple[str, ...] = ("j2", "j3", "j4", "j5", "j6")
 _RIG_MOUNT_JOINTS: dict[str, tuple[str, str]] = {"external": ("head_l_pan", "head_r_pan")}
 
 
-@dataclass(frozen=True)
-class Calibration:
-    """Camera intrinsics and the kinematics that place the cameras and the arm."""
-
-    intrinsics: Mapping[str, Intrinsics]
-    kinematics: Kinematics
-
-    @property
-    def cameras(self) -> tuple[str, ...]:
-        return tuple(self.intrinsics)
-
-    def camera(self, name: str, joints: Mapping[str, float]) -> PinholeCamera:
-        """The pinhole camera ``name`` with the arm and heads at the given joint positions (encoders)."""
-        c, R = self.kinematics.frame_pose(self.kinematics.q(joints), name)
-        return PinholeCamera(self.intrinsics[name], R, c)
-
-
 def true_calibration(model: mujoco.MjModel, size: tuple[int, int] = DEFAULT_SIZE) -> Calibration:
     """The calibration that the renderer embodies. For rendering and error meters only."""
-    return Calibration({c: mujoco_intrinsics(model, c, *size) for c in CAMERA_NAMES}, Kinematics.from_mjcf(model))
+    return Calibration({c: mujoco_intrinsics(model, c, *size) for c in CAMERA_NAMES}, kinematics_from_mjcf(model))
 
 
 @dataclass(frozen=True)

@@ -13,14 +13,15 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from servo.calibration import Calibration
+from servo.executor import Executor, OperationResult
 from servo.geometry import triangulate
-from sim.calibration import Calibration, CalibrationError, CalibrationErrorMagnitudes, true_calibration
+from servo.kinematics import Kinematics
+from servo.operation import LineThrough, Meet, OperationSpec, TargetPoint
+from sim.calibration import CalibrationError, CalibrationErrorMagnitudes, true_calibration
 from sim.catalogue import Catalogue, load_catalogue
 from sim.draws import random_unit
-from sim.executor import Executor, OperationResult
-from sim.kinematics import Kinematics
 from sim.meters import feature_world, point_line_distance, targets_in_view
-from sim.operation import LineThrough, Meet, OperationSpec, TargetPoint
 from sim.render import Renderer
 from sim.site import SiteIO
 from sim.world import ARM_JOINTS, World

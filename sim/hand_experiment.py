@@ -16,14 +16,15 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from sim.approach import EDGE_GEOMETRY
-from sim.calibration import Calibration, CalibrationError, CalibrationErrorMagnitudes, true_calibration
+from servo.approach import EDGE_GEOMETRY
+from servo.calibration import Calibration
+from servo.executor import Executor, OperationResult
+from servo.operation import EdgeLine, FixedPoint, OperationSpec, TargetPoint
+from sim.calibration import CalibrationError, CalibrationErrorMagnitudes, true_calibration
 from sim.catalogue import load_catalogue
 from sim.draws import random_unit
-from sim.executor import Executor, OperationResult
 from sim.experiment import solve_ik
 from sim.meters import feature_world, targets_in_view
-from sim.operation import EdgeLine, FixedPoint, OperationSpec, TargetPoint
 from sim.render import Renderer, mujoco_camera
 from sim.site import SiteIO
 from sim.world import World

@@ -13,7 +13,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from sim.calibration import Calibration
+from servo.calibration import Calibration
 from sim.link.channel import LinkSettings
 from sim.link.clock import SimClock
 from sim.link.ground import GroundLink

@@ -22,11 +22,11 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from sim.calibration import Calibration
-from sim.executor import Executor, OperationResult
+from servo.calibration import Calibration
+from servo.executor import Executor, OperationResult
+from servo.operation import OperationSpec, PatternPoint
 from sim.link.ground import GroundLink
 from sim.mj import mujoco
-from sim.operation import OperationSpec, PatternPoint
 from sim.render import MJ_TO_CV, Renderer
 from sim.site import SiteIO
 from sim.world import ARM_JOINTS, HEADS, World

@@ -22,10 +22,11 @@ import cv2
 import numpy as np
 
 from servo.control import twist_to_joints
-from sim.executor import Executor, OperationResult
+from servo.executor import Executor, OperationResult
+from servo.operation import OperationSpec
+from servo.site import TWIST_FRAME, Frame
 from sim.link.protocol import Endpoint, Message
-from sim.operation import OperationSpec
-from sim.site import TWIST_FRAME, Frame, SiteIO
+from sim.site import SiteIO
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from sim.camera import Intrinsics, PinholeCamera
+from servo.camera import Intrinsics, PinholeCamera
 from sim.mj import mujoco
 
 # MuJoCo cameras look along -z with +y up; OpenCV's look along +z with +y down.

@@ -1,5 +1,5 @@
 """What a controller can reach of a site: camera images, joint encoders, sensors, the commands, and
-the believed calibration. Nothing else.
+the believed calibration. Nothing else: the :class:`servo.site.Site` protocol over a simulated world.
 
 The world behind it (true calibration, true object poses) is held privately; the public surface of
 this class is what tests/sim/test_truth_boundary.py walks to prove that no truth is reachable.
@@ -7,28 +7,17 @@ this class is what tests/sim/test_truth_boundary.py walks to prove that no truth
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
-from sim.calibration import Calibration
+from servo.calibration import Calibration
+from servo.site import CommandReport, Frame, LimitEvent, Sensors
 from sim.render import CAMERA_NAMES, Renderer
-from sim.world import ARM_JOINTS, HEADS, CommandReport, LimitEvent, Sensors, World
-
-TWIST_FRAME = "palm"  # the frame whose twist controllers command: its origin and world-aligned axes
-
-
-@dataclass(frozen=True)
-class Frame:
-    """One camera image with the id and time it was taken at."""
-
-    camera: str
-    index: int
-    time: float
-    image: np.ndarray
+from sim.world import ARM_JOINTS, HEADS, World
 
 
 class SiteIO:
+    """A simulated world as a :class:`servo.site.Site`: the one way a controller reaches it."""
+
     __slots__ = ("_frame_index", "_renderer", "_world", "believed")
 
     def __init__(self, world: World, renderer: Renderer, believed: Calibration) -> None:

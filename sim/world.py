@@ -2,17 +2,19 @@
 
 A World is the truth of the site it runs on. On the remote site it is the true world (with a
 :class:`sim.world_error.WorldError` applied); on the ground station it is the nominal predictive
-model. Controllers never hold a World: they see a :class:`sim.site.SiteIO`.
+model. Controllers never hold a World: they see a :class:`sim.site.SiteIO`, the
+:class:`servo.site.Site` that the executor takes.
 """
 
 from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+from servo.site import CommandReport, LimitEvent, Sensors
 from sim.assets import load_model
 from sim.mj import mujoco
 from sim.scenarios import DiskHolder, scenario
@@ -32,50 +34,6 @@ RANGEFINDERS: tuple[str, ...] = ("rf_l_front", "rf_l_back", "rf_r_front", "rf_r_
 # Approaching a position limit, the allowed speed toward it shrinks in proportion to the distance left,
 # so a joint brakes to rest at the limit instead of hitting the hard stop.
 _LIMIT_BRAKE_S = 0.05
-
-
-@dataclass(frozen=True)
-class LimitEvent:
-    """A joint command that the limits changed."""
-
-    time: float
-    joint: str
-    kind: Literal["position", "speed"]
-    requested: float
-    applied: float
-    limit: float
-
-    @property
-    def message(self) -> str:
-        if self.kind == "speed":
-            return (
-                f"{self.joint}: commanded {self.requested:+.3f} rad/s exceeds its speed limit "
-                f"{self.limit:.2f} rad/s; applied {self.applied:+.3f} rad/s"
-            )
-        side = "upper" if self.requested > 0 else "lower"
-        return f"{self.joint} at its {side} position limit {np.degrees(self.limit):+.1f} deg: motion toward it stopped"
-
-
-@dataclass(frozen=True)
-class CommandReport:
-    """What a joint-velocity command became once speed limits were applied."""
-
-    requested: np.ndarray
-    applied: np.ndarray
-    events: tuple[LimitEvent, ...]
-
-    @property
-    def limited(self) -> bool:
-        return bool(self.events)
-
-
-@dataclass(frozen=True)
-class Sensors:
-    """Wrist force-torque (in the sensor site frame) and the four fingertip rangefinders (m, -1: no hit)."""
-
-    wrist_force: np.ndarray
-    wrist_torque: np.ndarray
-    ranges: dict[str, float]
 
 
 @dataclass

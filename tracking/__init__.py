@@ -1,4 +1,7 @@
-"""XVision-style tracking on images only: windows, basic features, feature networks, correspondence."""
+"""XVision-style tracking on images only: windows, basic features, feature networks, correspondence.
+
+It sees images and numbers only: it imports nothing of ``sim``, ``servo`` or ``app``.
+"""
 
 import cv2
 

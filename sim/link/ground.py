@@ -14,9 +14,9 @@ from typing import Any
 import cv2
 import numpy as np
 
+from servo.operation import OperationSpec
 from sim.link.log import Record, SessionLog
 from sim.link.protocol import Endpoint, Message
-from sim.operation import OperationSpec
 
 
 @dataclass

@@ -7,11 +7,11 @@ from dataclasses import replace
 
 from app.cli import main
 from app.replay import timeline
+from servo.operation import TargetPoint
 from sim.calibration import CalibrationError, true_calibration
 from sim.experiment import spec
 from sim.link.channel import LinkSettings
 from sim.linked import LinkedSites
-from sim.operation import TargetPoint
 from sim.world import World
 
 

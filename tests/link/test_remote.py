@@ -11,10 +11,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from servo.operation import LineThrough, Meet, PatternPoint, TargetPoint
 from sim.experiment import _centre, goal_lines, spec, true_errors
 from sim.link.channel import DirectionSettings, LinkSettings
 from sim.linked import LinkedSites
-from sim.operation import LineThrough, Meet, PatternPoint, TargetPoint
 from sim.remote import RemoteConfig
 from tracking.targets import TargetDetector
 

@@ -6,8 +6,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from servo.camera import Intrinsics, PinholeCamera, look_at
 from servo.geometry import E_matrix, dg_dP, g, h, point_velocity_map, triangulate, triangulate_line
-from sim.camera import Intrinsics, PinholeCamera, look_at
 
 
 def make_rig():

@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
+from servo.camera import Intrinsics, PinholeCamera, look_at
 from servo.control import Monitor, PIRegulator, null_space_projector, pinv_rows, twist_to_joints
 from servo.geometry import E_matrix, h, skew
 from servo.tasks import Measurement, PointOnLine, PointToPoint, Rig, alignment_4dof, regulator_6dof
-from sim.camera import Intrinsics, PinholeCamera, look_at
 
 K = Intrinsics.from_fovy(50.0, 640, 480)
 C1, C2 = np.array([-0.2, -0.42, 0.5]), np.array([0.2, -0.42, 0.5])

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from sim.kinematics import Kinematics
+from sim.kinematics import kinematics_from_mjcf
 from sim.mj import mujoco
 from sim.render import CAMERA_NAMES, mujoco_camera
 from sim.world import ARM_JOINTS, HEAD_JOINTS
@@ -13,7 +13,7 @@ SITES = ("tool", "ft", "rf_l_front", "rf_l_back", "rf_r_front", "rf_r_back")
 
 @pytest.fixture(scope="module")
 def kin(world):
-    return Kinematics.from_mjcf(world.model)
+    return kinematics_from_mjcf(world.model)
 
 
 def set_random(world, kin, rng):
@@ -96,7 +96,7 @@ def test_root_body_pose_dropped_by_the_parser_is_put_back(tmp_path):
     path.write_text(ROOTED)
     m = mujoco.MjModel.from_xml_path(str(path))
     d = mujoco.MjData(m)
-    kin = Kinematics.from_mjcf(m, str(path))
+    kin = kinematics_from_mjcf(m, str(path))
     for a in (-0.7, 0.0, 1.1):
         d.qpos[0] = a
         mujoco.mj_forward(m, d)

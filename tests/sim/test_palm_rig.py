@@ -7,9 +7,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from servo.operation import FixedPoint, LineThrough, OperationSpec, TargetPoint
 from sim.calibration import CalibrationError
 from sim.hand_experiment import HandExperiment
-from sim.operation import FixedPoint, LineThrough, OperationSpec, TargetPoint
 
 
 @pytest.fixture(scope="module")

@@ -1,6 +1,7 @@
 """Truth stays in the simulator: what a controller can reach is images, encoders, sensors, commands and
-the believed calibration. Two guards: which modules may import the truth, and what the controller's
-handle on a site exposes."""
+the believed calibration. Three guards: servo/ and tracking/ import nothing of sim/ or app/ (the folders
+show the boundary); only the listed wiring and meters in sim/ and app/ import the truth; and the
+controller's handle on a site exposes none of it."""
 
 import ast
 import warnings
@@ -8,7 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.calibration import Calibration, CalibrationError, true_calibration
+from servo.calibration import Calibration
+from sim.calibration import CalibrationError, true_calibration
 from sim.mj import mujoco
 from sim.render import Renderer
 from sim.site import SiteIO
@@ -39,10 +41,10 @@ MAY_TOUCH_TRUTH = {
     "app/serve.py",
     "app/scene.py",
     "app/camera_check.py",
-    "app/bench.py",
-    "app/bench_tracking.py",
-    "app/bench_servo.py",
-    "app/bench_link.py",
+    "app/bench/rendering.py",
+    "app/bench/tracking.py",
+    "app/bench/servo.py",
+    "app/bench/link.py",
 }
 
 
@@ -65,8 +67,8 @@ def python_files(*packages):
 
 
 def test_tracking_and_servo_see_no_simulator():
-    # servo may use the pinhole geometry of sim.camera (pure numpy); tracking sees images only
-    allowed = {"tracking": set(), "servo": {"sim.camera"}}
+    # servo may use the pinhole geometry of servo.camera (pure numpy); tracking sees images only
+    allowed = {"tracking": set(), "servo": {"servo.camera"}}
     for package, ok in allowed.items():
         for f in python_files(package):
             bad = {

@@ -6,8 +6,8 @@ import pinocchio as pin
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from servo.camera import Intrinsics, PinholeCamera
 from sim.calibration import true_calibration
-from sim.camera import Intrinsics, PinholeCamera
 from sim.render import CAMERA_NAMES, mujoco_camera
 
 

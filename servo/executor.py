@@ -1,7 +1,7 @@
 """The site's executor: the closed loop that runs one operation on images alone.
 
 render -> track -> constructions -> error and Jacobian (believed calibration) -> PI law -> joints.
-It holds a SiteIO and nothing else, so what it knows of the world is images, encoders and the
+It holds a Site and nothing else, so what it knows of the world is images, encoders and the
 believed calibration; the remote site and the local predictive model run it unchanged.
 """
 
@@ -12,10 +12,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from servo.approach import Approach
 from servo.control import Monitor, PIRegulator, twist_to_joints
-from servo.tasks import Measurement, PointToPoint, Rig, Task, alignment_4dof, regulator_6dof
-from sim.approach import Approach
-from sim.operation import (
+from servo.operation import (
     ROLES,
     FixedPoint,
     LineThrough,
@@ -26,7 +25,8 @@ from sim.operation import (
     TargetPoint,
     hand_features,
 )
-from sim.site import TWIST_FRAME, Frame, SiteIO
+from servo.site import TWIST_FRAME, Frame, Site
+from servo.tasks import Measurement, PointToPoint, Rig, Task, alignment_4dof, regulator_6dof
 from tracking import warm_up
 from tracking.network import RigidGroup, Value, finite, intersection, line_through, midpoint
 from tracking.ssd import SSDPattern
@@ -86,7 +86,7 @@ def build_task(spec: OperationSpec) -> Task:
 class Executor:
     """Runs operation specs on a site, at ``rate_hz`` control cycles (one stereo capture each)."""
 
-    def __init__(self, site: SiteIO, rate_hz: float = 25.0, regulator: PIRegulator | None = None) -> None:
+    def __init__(self, site: Site, rate_hz: float = 25.0, regulator: PIRegulator | None = None) -> None:
         warm_up()  # before any cycle: the loop's first one must not stop to compile the trackers
         self.site = site
         self.dt = 1.0 / rate_hz

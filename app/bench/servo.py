@@ -18,9 +18,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from servo.camera import Intrinsics, PinholeCamera, look_at
 from servo.control import PIRegulator
 from servo.tasks import Measurement, Rig, regulator_6dof
-from sim.camera import Intrinsics, PinholeCamera, look_at
 from sim.experiment import Experiment, Trial
 from sim.hand_experiment import HAND_KINDS, HandExperiment, HandTrial
 

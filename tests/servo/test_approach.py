@@ -8,9 +8,9 @@ import dataclasses
 import numpy as np
 import pytest
 
+from servo.operation import EdgeLine, OperationSpec
 from sim.calibration import CalibrationError
 from sim.hand_experiment import HandExperiment
-from sim.operation import EdgeLine, OperationSpec
 
 
 @pytest.fixture(scope="module")

@@ -13,8 +13,8 @@ from collections.abc import Mapping
 import numpy as np
 
 from servo.eye_in_hand import ImageLine, ImagePoint, camera_to_frame_twist, depth_from_rangefinders
-from sim.operation import EdgeLine, OperationSpec, TargetPoint
-from sim.site import TWIST_FRAME, Frame, SiteIO
+from servo.operation import EdgeLine, OperationSpec, TargetPoint
+from servo.site import TWIST_FRAME, Frame, Site
 from tracking.edges import EdgeGeometry, EdgeSegment, track_edges
 from tracking.network import RigidGroup
 from tracking.targets import Target, TargetDetector
@@ -27,7 +27,7 @@ EDGE_GEOMETRY = EdgeGeometry(length=EDGE_ROWS, search=3, mask=5)
 
 
 class Approach:
-    def __init__(self, site: SiteIO, spec: OperationSpec) -> None:
+    def __init__(self, site: Site, spec: OperationSpec) -> None:
         self.site = site
         self.spec = spec
         self.camera = spec.rig[0]

@@ -2,11 +2,12 @@
 
 import numpy as np
 
+from servo.executor import Executor
+from servo.operation import OperationSpec, TargetPoint
+from servo.site import Frame
 from sim.calibration import CalibrationError
-from sim.executor import Executor
 from sim.experiment import spec, true_errors
-from sim.operation import OperationSpec, TargetPoint
-from sim.site import Frame, SiteIO
+from sim.site import SiteIO
 
 
 def test_positioning_is_accurate_where_look_then_move_is_not(ex, start, believed):
@@ -82,7 +83,7 @@ def test_a_lost_track_stops_the_arm_with_the_reason(ex, start, believed):
 
 
 def test_a_task_on_a_midpoint_warns_that_it_is_not_projectively_invariant(ex, start, believed):
-    from sim.operation import Midpoint
+    from servo.operation import Midpoint
 
     s = spec("positioning")
     mid = OperationSpec(

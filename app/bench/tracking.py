@@ -9,7 +9,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from app.bench import _median_ms
+from app.bench.timing import median_ms
 from sim.accuracy import rendered_corner_errors, rendered_edge_errors, rendered_ssd_errors
 from sim.catalogue import load_catalogue
 from sim.meters import feature_world
@@ -27,7 +27,7 @@ SHIFTS = 30  # sub-pixel shifts on which SSD and KLT are compared
 
 
 def _median_us(fn, repeats: int, warmup: int = 5) -> float:
-    return 1000 * _median_ms(fn, repeats, warmup)
+    return 1000 * median_ms(fn, repeats, warmup)
 
 
 def _shifted(grey: np.ndarray, shift: np.ndarray) -> np.ndarray:

@@ -1,0 +1,58 @@
+"""`teleservo bench`: medians of repeated runs, printed beside their references and written as JSON.
+
+One module a section (rendering, tracking, servo, link); each is imported when its section runs.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from pathlib import Path
+
+
+def _sim() -> tuple[dict, list[tuple[str, str, str]]]:
+    from app.bench.rendering import bench_sim
+
+    return bench_sim()
+
+
+def _tracking() -> tuple[dict, list[tuple[str, str, str]]]:
+    from app.bench.tracking import bench_tracking
+
+    return bench_tracking()
+
+
+def _servo(seeds: int = 10) -> tuple[dict, list[tuple[str, str, str]]]:
+    from app.bench.servo import bench_servo
+
+    return bench_servo(seeds=seeds, plot_path=Path(SERVO_PLOT), log=lambda _line: None)
+
+
+def _link() -> tuple[dict, list[tuple[str, str, str]]]:
+    from app.bench.link import bench_link
+
+    return bench_link()
+
+
+SERVO_PLOT = "bench_servo.png"
+SECTIONS: dict[str, Callable[..., tuple[dict, list[tuple[str, str, str]]]]] = {
+    "sim": _sim,
+    "tracking": _tracking,
+    "servo": _servo,
+    "link": _link,
+}
+
+
+def run_bench(sections: list[str], json_path: Path | None, seeds: int = 10) -> dict:
+    results: dict = {}
+    for name in sections or list(SECTIONS):
+        values, rows = SECTIONS[name](seeds) if name == "servo" else SECTIONS[name]()
+        results.update(values)
+        print(f"[{name}]")
+        for what, ours, ref in rows:
+            print(f"  {what:<36} {ours:>18}   {ref}")
+    if json_path is not None:
+        existing = json.loads(json_path.read_text()) if json_path.exists() else {}
+        existing.update(results)
+        json_path.write_text(json.dumps(existing, indent=2) + "\n")
+    return results
