@@ -41,6 +41,11 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--uplink-loss", type=float, default=0.0)
     r.add_argument("--rate", type=float, default=25.0, help="control cycles and stereo frames per second")
 
+    ru = sub.add_parser("run", help="a scripted headless session (TOML): exit 0 when every operation ends as expected")
+    ru.add_argument("script", type=Path)
+    ru.add_argument("--report", type=Path, default=None, help="write the JSON report here")
+    ru.add_argument("--plot", type=Path, default=None, help="write PNG plots of image error against time here")
+
     rp = sub.add_parser("replay", help="print what the operator saw during a logged session, and when")
     rp.add_argument("log", type=Path)
     rp.add_argument("--images", type=Path, default=None, help="also write each image as it arrived")
@@ -97,6 +102,10 @@ def main(argv: list[str] | None = None) -> int:
             serve_remote(setup)
         except ValueError as e:
             p.error(str(e))
+    elif args.command == "run":
+        from app.session.run import run
+
+        return run(args.script, args.report, args.plot)
     elif args.command == "replay":
         from app.replay import replay
 

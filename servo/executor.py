@@ -15,7 +15,11 @@ import numpy as np
 from servo.approach import Approach
 from servo.control import Monitor, PIRegulator, twist_to_joints
 from servo.operation import (
+    CONSTRUCTIONS,
     ROLES,
+    TRACKED_FROM_FRAME,
+    CornerPoint,
+    EdgeLine,
     FixedPoint,
     LineThrough,
     Meet,
@@ -23,12 +27,25 @@ from servo.operation import (
     OperationSpec,
     PatternPoint,
     TargetPoint,
+    Towards,
+    Vanishing,
     hand_features,
 )
 from servo.site import TWIST_FRAME, Frame, Site
 from servo.tasks import Measurement, PointToPoint, Rig, Task, alignment_4dof, regulator_6dof
 from tracking import warm_up
-from tracking.network import RigidGroup, Value, finite, intersection, line_through, midpoint
+from tracking.corners import Corner
+from tracking.edges import EdgeSegment
+from tracking.network import (
+    RigidGroup,
+    Value,
+    finite,
+    intersection,
+    line_through,
+    line_towards,
+    midpoint,
+    vanishing_point,
+)
 from tracking.ssd import SSDPattern
 from tracking.targets import Target
 
@@ -65,7 +82,7 @@ def needed_features(spec: OperationSpec) -> tuple:
             continue
         need.add(n)
         f = by_name[n]
-        if isinstance(f, LineThrough | Meet | Midpoint):
+        if isinstance(f, CONSTRUCTIONS):
             todo += [f.a, f.b]
     return tuple(f for f in spec.features if f.name in need)
 
@@ -96,7 +113,7 @@ class Executor:
         lo = kin.model.lowerPositionLimit[kin.columns(self.joints)]
         hi = kin.model.upperPositionLimit[kin.columns(self.joints)]
         self._limits = (np.asarray(lo), np.asarray(hi))
-        self._trackers: dict[tuple[str, str], Target | SSDPattern] = {}
+        self._trackers: dict[tuple[str, str], Target | SSDPattern | Corner | EdgeSegment] = {}
         self._last: dict[tuple[str, str], np.ndarray] = {}
         self._hidden: dict[tuple[str, str], float] = {}
         self._group_ref: dict[tuple[str, str], dict[str, np.ndarray]] = {}
@@ -126,7 +143,10 @@ class Executor:
         m = Measurement()
         values: dict[tuple[str, str], Value] = {}
         features = needed_features(spec)
-        basics = [f for f in features if isinstance(f, TargetPoint | PatternPoint | FixedPoint)]
+        basics = [
+            f for f in features if isinstance(f, TargetPoint | PatternPoint | CornerPoint | FixedPoint | EdgeLine)
+        ]
+        role_names = set(spec.roles.values())
         before = dict(self._last)  # where each target was seen last, before this cycle's images
         for cam in spec.rig:
             hidden: list[tuple[TargetPoint, str]] = []
@@ -145,6 +165,16 @@ class Executor:
                         values[key] = Value("point", np.array([*s.centre, 1.0]))
                 elif isinstance(f, FixedPoint):
                     values[key] = Value("point", np.array([*f.click(cam), 1.0]))
+                elif isinstance(f, EdgeLine):
+                    s = self._trackers[key].track(images[cam])
+                    if s.lost:
+                        return f"{f.name} in {cam}: {s.reason}"
+                    values[key] = Value("line", s.line)
+                elif isinstance(f, CornerPoint):
+                    s = self._trackers[key].track(images[cam])
+                    if s.lost:
+                        return f"{f.name} in {cam}: {s.reason}"
+                    values[key] = Value("point", np.array([*s.point, 1.0]))
                 else:
                     s = self._trackers[key].track(images[cam])
                     if s.lost:
@@ -168,12 +198,18 @@ class Executor:
                     values[key] = intersection(values[(f.a, cam)], values[(f.b, cam)])
                 elif isinstance(f, Midpoint):
                     values[key] = midpoint(values[(f.a, cam)], values[(f.b, cam)])
+                elif isinstance(f, Vanishing):
+                    values[key] = vanishing_point([values[(f.a, cam)], values[(f.b, cam)]])
+                elif isinstance(f, Towards):
+                    values[key] = line_towards(values[(f.a, cam)], values[(f.b, cam)])
                 if not values[key].ok:
                     return f"{f.name} in {cam}: {values[key].reason}"
         for f in features:
             a, b = values[(f.name, spec.rig[0])], values[(f.name, spec.rig[1])]
             if a.kind == "point":
                 pa, pb = finite(a.h), finite(b.h)
+                if (pa is None or pb is None) and f.name not in role_names:
+                    continue  # a vanishing point at infinity serves its lines, not the task
                 if pa is None or pb is None:
                     return f"{f.name} lies at infinity in one image: it cannot be servoed onto"
                 m.points[f.name] = (pa, pb)
@@ -185,7 +221,7 @@ class Executor:
         for f in features:
             seen = all((f.name, c) not in self._hidden for c in spec.rig)
             if (
-                isinstance(f, TargetPoint | PatternPoint)
+                isinstance(f, TargetPoint | PatternPoint | CornerPoint)
                 and f.name in self._robot_names(spec)
                 and f.name in m.points
                 and seen
@@ -368,28 +404,43 @@ class Executor:
         return ""
 
     def _catch_up(self, spec: OperationSpec, history: Sequence[Mapping[str, Frame]]) -> str:
-        patterns = [f for f in needed_features(spec) if isinstance(f, PatternPoint)]
-        if not patterns:
+        """Features picked on an image (patterns, corners, edges) are found on the frame they were
+        picked on and followed forward through the frames since, to the present."""
+        picked = [f for f in needed_features(spec) if isinstance(f, TRACKED_FROM_FRAME)]
+        if not picked:
             return ""
         if not history or history[0][spec.rig[0]].index != spec.frame_id:
             oldest = history[0][spec.rig[0]].index if history else None
             held = f"the oldest held is {oldest}" if oldest is not None else "none are held"
             return f"frame {spec.frame_id} the features were picked on is no longer held ({held}): pick them again"
-        for f in patterns:
+        for f in picked:
             for cam in spec.rig:
-                # two levels reach the few pixels a frame moves, and let a click sit 22 px from the border
-                p = SSDPattern(levels=2, name=f"{f.name} in {cam}")
-                ok = p.initialise(history[0][cam].image, np.asarray(f.click(cam), float))
+                tracker, ok = self._initialise_picked(f, cam, history[0][cam].image)
                 if not ok:
                     return f"on frame {spec.frame_id}: {ok.reason}"
-                self._trackers[(f.name, cam)] = p
+                self._trackers[(f.name, cam)] = tracker
         for frames in history[1:]:
-            for f in patterns:
+            for f in picked:
                 for cam in spec.rig:
                     s = self._trackers[(f.name, cam)].track(frames[cam].image)
                     if s.lost:
                         return f"while catching up to the present (frame {frames[cam].index}): {s.reason}"
         return ""
+
+    @staticmethod
+    def _initialise_picked(f, cam: str, image: np.ndarray):
+        """The tracker of a feature picked at a click, initialised there, and its verdict."""
+        click = f.click(cam)
+        name = f"{f.name} in {cam}"
+        if isinstance(f, CornerPoint):
+            t = Corner(name=name)
+            return t, t.initialise(image, np.asarray(click[:2], float))
+        if isinstance(f, EdgeLine):
+            t = EdgeSegment(name=name)
+            return t, t.initialise(image, np.asarray(click[:2], float), np.radians(click[2]))
+        # two levels reach the few pixels a frame moves, and let a click sit 22 px from the border
+        t = SSDPattern(levels=2, name=name)
+        return t, t.initialise(image, np.asarray(click, float))
 
     def abort(self, reason: str) -> OperationResult | None:
         """Stop the running operation now (the arm is commanded to rest in this call)."""

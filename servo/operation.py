@@ -2,8 +2,11 @@
 
 Data only. Features are named; a feature is a target's centre (found by its identity in both
 images), a pattern point (a textured spot the operator clicked in each image, on the frame the spec
-names), a fixed point (given coordinates in each image, never tracked), or an image construction on
-named features: the line through two points, the point where two lines meet, a midpoint.
+names), a corner (two contrast edges meeting, clicked in each image), an edge (a contrast edge picked
+in each image, whose state is its image line), a fixed point (given coordinates in each image, never
+tracked), or an image construction on named features: the line through two points, the point where two
+lines meet, the vanishing point of lines parallel in the world, the line through a point towards a
+vanishing point (the parallel-line construction when the vanishing point is of two edges), a midpoint.
 The spec names which features are the manipulator's and which are the goal's; the roles decide the
 task encoding (paper section 2.1.1).
 """
@@ -82,6 +85,16 @@ class EdgeLine(_Picked):
 
 
 @dataclass(frozen=True)
+class CornerPoint(_Picked):
+    """Where two contrast edges meet, clicked at (u, v) in each camera of the rig on the spec's frame:
+    tracked as a corner (its two edges and their intersection), found on that frame and followed to
+    the present like a pattern point."""
+
+    name: str
+    at: tuple[tuple[str, float, float], ...]  # (camera, u, v)
+
+
+@dataclass(frozen=True)
 class LineThrough:
     name: str
     a: str
@@ -90,6 +103,25 @@ class LineThrough:
 
 @dataclass(frozen=True)
 class Meet:
+    name: str
+    a: str
+    b: str
+
+
+@dataclass(frozen=True)
+class Vanishing:
+    """The vanishing point of two image lines of parallel world lines (possibly at infinity)."""
+
+    name: str
+    a: str
+    b: str
+
+
+@dataclass(frozen=True)
+class Towards:
+    """The line through the point ``a`` and the (vanishing) point ``b``: with b the vanishing point of
+    two parallel world lines, the line through a parallel to them in the world (the floppy's L)."""
+
     name: str
     a: str
     b: str
@@ -106,19 +138,61 @@ class Midpoint:
     b: str
 
 
-Feature = TargetPoint | PatternPoint | FixedPoint | EdgeLine | LineThrough | Meet | Midpoint
+Feature = (
+    TargetPoint
+    | PatternPoint
+    | CornerPoint
+    | FixedPoint
+    | EdgeLine
+    | LineThrough
+    | Meet
+    | Vanishing
+    | Towards
+    | Midpoint
+)
+BASIC = (TargetPoint, PatternPoint, CornerPoint, FixedPoint, EdgeLine)
+CONSTRUCTIONS = (LineThrough, Meet, Vanishing, Towards, Midpoint)
+# what each construction takes and gives: (kind of a, kind of b) -> kind
+CONSTRUCTION_KINDS: dict[type, tuple[tuple[str, str], str]] = {
+    LineThrough: (("point", "point"), "line"),
+    Meet: (("line", "line"), "point"),
+    Vanishing: (("line", "line"), "point"),
+    Towards: (("point", "point"), "line"),
+    Midpoint: (("point", "point"), "point"),
+}
 # what a projective change of view preserves
-PROJECTIVE = (TargetPoint, PatternPoint, FixedPoint, EdgeLine, LineThrough, Meet)
-_FEATURE_TYPES = {c.__name__: c for c in (TargetPoint, PatternPoint, FixedPoint, EdgeLine, LineThrough, Meet, Midpoint)}
+PROJECTIVE = (TargetPoint, PatternPoint, CornerPoint, FixedPoint, EdgeLine, LineThrough, Meet, Vanishing, Towards)
+_FEATURE_TYPES = {c.__name__: c for c in (*BASIC, *CONSTRUCTIONS)}
+# picked on an image: found on the spec's frame and followed to the present before the servo starts
+TRACKED_FROM_FRAME = (PatternPoint, CornerPoint, EdgeLine)
+
+
+def feature_kind(f: Feature, by_name: dict[str, Feature]) -> str:
+    """Whether a feature's image state is a point or a line."""
+    if isinstance(f, EdgeLine):
+        return "line"
+    if isinstance(f, CONSTRUCTIONS):
+        return CONSTRUCTION_KINDS[type(f)][1]
+    return "point"
+
+
+def basics_under(name: str, by_name: dict[str, Feature]) -> set[str]:
+    """The basic features a feature is built on (itself, when it is one)."""
+    f = by_name.get(name)
+    if f is None:
+        return set()
+    if isinstance(f, CONSTRUCTIONS):
+        return basics_under(f.a, by_name) | basics_under(f.b, by_name)
+    return {name}
 
 
 def hand_features(spec: OperationSpec) -> set[str]:
     """Names of the features that move with the manipulator: its points, or the points its lines run through."""
     robot, goal = ROLES[spec.kind]
+    by_name = {f.name: f for f in spec.features}
     if spec.hand == "lines":
-        by_name = {f.name: f for f in spec.features}
         return {x for r in goal if r in ("L", "M") for x in (by_name[spec.roles[r]].a, by_name[spec.roles[r]].b)}
-    return {spec.roles[r] for r in robot}
+    return {x for r in robot for x in basics_under(spec.roles[r], by_name)}
 
 
 @dataclass(frozen=True)
@@ -155,18 +229,18 @@ class OperationSpec:
             elif self.roles[role] not in names:
                 out.append(f"{role} names {self.roles[role]!r}, which is not among the features")
         for f in self.features:
-            if isinstance(f, PatternPoint | FixedPoint):
+            if isinstance(f, PatternPoint | FixedPoint | CornerPoint) or (
+                isinstance(f, EdgeLine) and self.kind != "approach"
+            ):
                 missing = [c for c in self.rig if f.click(c) is None]
                 if missing:
                     out.append(f"{f.name} has no click in {', '.join(missing)}")
-            if isinstance(f, PatternPoint) and self.frame_id is None:
+            if isinstance(f, TRACKED_FROM_FRAME) and self.frame_id is None and self.kind != "approach":
                 out.append(f"{f.name} was clicked on an image, but the spec names no frame it was picked on")
         if self.kind == "approach":
             out += self._approach_problems()
-        elif any(isinstance(f, EdgeLine) for f in self.features):
-            out.append(
-                "edge lines are servoed by the approach (one camera); a stereo task takes the line through two points"
-            )
+        elif not out:
+            out += self._kind_problems() + self._goal_on_hand_problems()
         if self.hand not in ("points", "lines"):
             out.append(f"hand must be 'points' or 'lines', not {self.hand!r}")
         elif self.hand == "lines" and not out:
@@ -175,7 +249,7 @@ class OperationSpec:
             out.append(f"operator_toward names {self.operator_toward!r}, which is not among the features")
         defined: set[str] = set()
         for f in self.features:
-            if isinstance(f, LineThrough | Meet | Midpoint):
+            if isinstance(f, CONSTRUCTIONS):
                 for x in (f.a, f.b):
                     if x not in defined:
                         out.append(f"{f.name} is built on {x!r}, which is not defined before it")
@@ -191,6 +265,54 @@ class OperationSpec:
             if not isinstance(f, PROJECTIVE)
         ]
 
+    def _kind_problems(self) -> list[str]:
+        """Each role gets the kind it needs (a point for P, R, S, Q; a line for L, M), each
+        construction the kinds it is built on."""
+        by_name = {f.name: f for f in self.features}
+        out = []
+        for f in self.features:
+            if isinstance(f, CONSTRUCTIONS):
+                want, _ = CONSTRUCTION_KINDS[type(f)]
+                for x, k in zip((f.a, f.b), want, strict=True):
+                    if x in by_name and feature_kind(by_name[x], by_name) != k:
+                        out.append(f"{f.name} ({type(f).__name__}) is built on {x}, which is not a {k}")
+        if out:
+            return out
+        for role, name in self.roles.items():
+            if name not in by_name:
+                continue
+            want = "line" if role in ("L", "M") else "point"
+            if feature_kind(by_name[name], by_name) != want:
+                out.append(f"{role} must be a {want}, and {name} is not")
+        return out
+
+    def _goal_on_hand_problems(self) -> list[str]:
+        """A goal built on the hand's own features moves with the hand: the error would never change
+        (positioning P onto P 'converges' at once; onto a point of the hand it never does)."""
+        if self.hand != "points":
+            return []
+        by_name = {f.name: f for f in self.features}
+        goal = ROLES[self.kind][1]
+        hand = hand_features(self)
+        hand_ids = {by_name[n].target_id for n in hand if isinstance(by_name.get(n), TargetPoint)}
+        out = []
+        for role in goal:
+            name = self.roles.get(role)
+            if name is None:
+                continue
+            under = basics_under(name, by_name)
+            shared = sorted(under & hand)
+            if not shared:
+                shared = sorted(
+                    n for n in under if isinstance(by_name[n], TargetPoint) and by_name[n].target_id in hand_ids
+                )
+            if shared:
+                out.append(
+                    f"the goal {role} ({name}) is built on {', '.join(shared)}, which moves with the hand: "
+                    "the hand can never move relative to it - pick the goal on the scene"
+                )
+        return out
+
     def _hand_line_problems(self) -> list[str]:
         if self.kind not in ("alignment", "insertion"):
             return [f"a {self.kind} has no line for the hand to hold: hand='lines' is for alignment and insertion"]
@@ -200,7 +322,7 @@ class OperationSpec:
         for role in lines:
             f = by_name[self.roles[role]]
             if not isinstance(f, LineThrough) or not all(
-                isinstance(by_name.get(x), TargetPoint | PatternPoint | FixedPoint) for x in (f.a, f.b)
+                isinstance(by_name.get(x), TargetPoint | PatternPoint | CornerPoint | FixedPoint) for x in (f.a, f.b)
             ):
                 out.append(
                     f"{role} ({f.name}) must be the line through two of the hand's points when the hand holds the lines"
@@ -260,7 +382,7 @@ class OperationSpec:
                 kind = _FEATURE_TYPES.get(e.pop("type", None))
                 if kind is None:
                     raise ValueError(f"unknown feature type in {e}; known: {', '.join(_FEATURE_TYPES)}")
-                if kind in (PatternPoint, FixedPoint):
+                if kind in (PatternPoint, FixedPoint, CornerPoint):
                     e["at"] = tuple((str(c), float(u), float(v)) for c, u, v in e.get("at", ()))
                 if kind is EdgeLine:
                     e["at"] = tuple((str(c), float(u), float(v), float(a)) for c, u, v, a in e.get("at", ()))

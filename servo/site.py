@@ -16,6 +16,7 @@ import numpy as np
 from servo.calibration import Calibration
 
 TWIST_FRAME = "palm"  # the frame whose twist controllers command: its origin and world-aligned axes
+ARM_JOINTS: tuple[str, ...] = ("j1", "j2", "j3", "j4", "j5", "j6")  # the arm, in joint-velocity command order
 
 
 @dataclass(frozen=True)

@@ -23,6 +23,28 @@ from servo.geometry import E_matrix, dg_dP, line_conditioning, point_velocity_ma
 
 MIN_POINT_SEPARATION_PX = 5.0
 MIN_PLANE_SINE = np.sin(np.radians(3.0))
+# Satisfiability is judged on geometry triangulated with the believed calibration, whose relative
+# distances are off by about the focal error (10 %) and a few millimetres: a margin past both.
+SATISFY_SLACK_FRACTION = 0.25
+SATISFY_SLACK_M = 0.01
+PARALLEL_SINE = np.sin(np.radians(3.0))
+
+
+def _line_distance(p1: np.ndarray, d1: np.ndarray, p2: np.ndarray, d2: np.ndarray) -> tuple[float, float]:
+    """Distance between two 3-D lines and the sine of the angle between them."""
+    d1, d2 = d1 / np.linalg.norm(d1), d2 / np.linalg.norm(d2)
+    n = np.cross(d1, d2)
+    sine = float(np.linalg.norm(n))
+    w = p2 - p1
+    if sine < 1e-9:
+        return float(np.linalg.norm(w - (w @ d1) * d1)), sine
+    return float(abs(w @ n) / sine), sine
+
+
+def _point_line_distance(X: np.ndarray, p: np.ndarray, d: np.ndarray) -> float:
+    d = d / np.linalg.norm(d)
+    w = X - p
+    return float(np.linalg.norm(w - (w @ d) * d))
 
 
 @dataclass
@@ -243,6 +265,46 @@ class Stack(Task):
                                 f"{pts[a]} and {pts[b]} coincide in the {cam} image ({d:.1f} px apart): "
                                 f"the line through them is undefined, so their alignment with {line} is too"
                             )
+        return self._unsatisfiable(m, rig, on_line)
+
+    def _unsatisfiable(self, m: Measurement, rig: Rig, on_line: dict[str, list[str]]) -> str | None:
+        """Eq. (4) asks P and R onto L and S onto M. With P, R on L the hand may still turn about L
+        and slide along it, so S sweeps the cylinder about L of radius r = d(S, PR): M must reach it
+        (d(L, M) <= r when they are skew, = r when parallel), or no pose satisfies the task and the
+        servo would only push the hand away (M the same line as L is the plain case). Judged on the
+        triangulated geometry, with a margin for the believed calibration. The same holds with the
+        roles swapped: then L and M are the hand's lines and P, R, S the scene's points."""
+        two = [l for l, p in on_line.items() if len(p) == 2]
+        one = [l for l, p in on_line.items() if len(p) == 1]
+        if len(two) != 1 or len(one) != 1:
+            return None
+        L, M = two[0], one[0]
+        (P, R), (S,) = on_line[L], on_line[M]
+        through = {t.line: t.through for t in self.tasks if isinstance(t, PointOnLine)}
+
+        def world_line(name: str) -> tuple[np.ndarray, np.ndarray]:
+            if through.get(name) is not None:
+                A, B = (rig.point(m, n) for n in through[name])
+            else:
+                A, B = rig.line_points(m, name)
+            return A, B - A
+
+        XP, XR, XS = (rig.point(m, n) for n in (P, R, S))
+        r = _point_line_distance(XS, XP, XR - XP)
+        d, sine = _line_distance(*world_line(L), *world_line(M))
+        slack = SATISFY_SLACK_FRACTION * r + SATISFY_SLACK_M
+        if sine < PARALLEL_SINE and abs(d - r) > slack:
+            same = " (the same line)" if d < SATISFY_SLACK_M else ""
+            return (
+                f"no pose satisfies this task: {M} runs parallel to {L}{same} {1000 * d:.0f} mm from it, "
+                f"while {S} stands {1000 * r:.0f} mm from the line through {P} and {R}; "
+                f"with {P} and {R} on {L}, {S} can only reach lines {1000 * r:.0f} mm from {L} - pick another {M}"
+            )
+        if sine >= PARALLEL_SINE and d > r + slack:
+            return (
+                f"no pose satisfies this task: {M} passes {1000 * d:.0f} mm from {L}, farther than {S} can reach "
+                f"({1000 * r:.0f} mm from the line through {P} and {R}) - pick another {M}"
+            )
         return None
 
     def describe(self) -> str:

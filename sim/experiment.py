@@ -21,7 +21,7 @@ from servo.operation import LineThrough, Meet, OperationSpec, TargetPoint
 from sim.calibration import CalibrationError, CalibrationErrorMagnitudes, true_calibration
 from sim.catalogue import Catalogue, load_catalogue
 from sim.draws import random_unit
-from sim.meters import feature_world, point_line_distance, targets_in_view
+from sim.meters import feature_world, point_line_distance, pose_onto_lines, targets_in_view
 from sim.render import Renderer
 from sim.site import SiteIO
 from sim.world import ARM_JOINTS, World
@@ -140,22 +140,7 @@ def goal_palm_pose(world: World, catalogue: Catalogue) -> tuple[np.ndarray, np.n
     """The palm pose that puts P, R on L and S on M exactly (true world)."""
     (Lp, Lv), (Mp, Mv), _ = goal_lines(world, catalogue)
     local = plate_points_in_palm(world, catalogue)
-    pos, R = world.body_pose("palm")
-    for _ in range(50):
-        pts = local @ R.T + pos
-        res, jac = [], []
-        for k, (X, (lp, lv)) in enumerate(zip(pts, [(Lp, Lv), (Lp, Lv), (Mp, Mv)], strict=True)):
-            perp = np.eye(3) - np.outer(lv, lv)
-            res.append(perp @ (X - lp))
-            r = R @ local[k]
-            jac.append(perp @ np.hstack([np.eye(3), -pin.skew(r)]))
-        res, jac = np.concatenate(res), np.vstack(jac)
-        dx = -np.linalg.lstsq(jac, res, rcond=None)[0]
-        pos = pos + dx[:3]
-        R = pin.exp3(dx[3:]) @ R
-        if np.linalg.norm(dx) < 1e-12:
-            break
-    return pos, R
+    return pose_onto_lines(world.body_pose("palm"), local, [(Lp, Lv), (Lp, Lv), (Mp, Mv)])
 
 
 @dataclass

@@ -24,7 +24,8 @@ import pinocchio as pin
 
 from servo.calibration import Calibration
 from servo.executor import Executor, OperationResult
-from servo.operation import OperationSpec, PatternPoint
+from servo.operation import TRACKED_FROM_FRAME, OperationSpec
+from servo.site import Frame
 from sim.link.ground import GroundLink
 from sim.mj import mujoco
 from sim.render import MJ_TO_CV, Renderer
@@ -56,6 +57,7 @@ class Preview:
     result: OperationResult
     joints: dict[str, float]  # where the arm ends
     path: list[list[float]] = field(default_factory=list)  # the palm's positions along the way (m)
+    measured: object = None  # what the preview's ``measure`` read of the model's world at the end
 
 
 def drift_between(believed: Calibration, a: dict[str, float], b: dict[str, float], t: float = 0.0) -> Drift:
@@ -128,27 +130,56 @@ class LocalModel:
     def joints(self) -> dict[str, float]:
         return self.site.encoders()
 
+    # -- the graphics model, as the operator picks from it ------------------------------------------
+    def moves_with_hand(self, body: str) -> bool:
+        return self.world.moves_with_hand(body)
+
+    def body_pose_at(self, body: str, joints: dict[str, float]) -> tuple[np.ndarray, np.ndarray]:
+        """Where the model has ``body`` with the robot at ``joints`` (an image's encoders): a body the
+        hand carries goes with the believed kinematics, the rest stands where the model registers it."""
+        p, R = self.world.body_pose(body)
+        if not self.world.moves_with_hand(body):
+            return p, R
+        pm, Rm = self.world.body_pose("palm")
+        kin = self.believed.kinematics
+        pj, Rj = kin.frame_pose(kin.q(joints), "palm", body=True)
+        Rrel, prel = Rm.T @ R, Rm.T @ (p - pm)
+        return pj + Rj @ prel, Rj @ Rrel
+
+    def capture(self, cameras: tuple[str, ...]) -> dict[str, Frame]:
+        """The model's own images now, as the preview's executor will see them."""
+        return self.site.capture(cameras)
+
     # -- preview --------------------------------------------------------------------------------------
     def preview(
-        self, spec: OperationSpec, between: Callable[[], None] | None = None, rate_hz: float | None = None
+        self,
+        spec: OperationSpec,
+        between: Callable[[], None] | None = None,
+        rate_hz: float | None = None,
+        history: list[dict[str, Frame]] | None = None,
+        measure: Callable[[World], object] | None = None,
     ) -> Preview:
         """Run ``spec`` to its end on the model now, as fast as it goes, and put the state back.
 
         ``between`` runs after every cycle: the ground station keeps its link alive with it. A lower
         ``rate_hz`` than the remote's runs fewer, longer cycles: faster than real time on a CPU that
-        needs most of a remote cycle to render and track, at the price of a coarser path."""
-        if any(isinstance(f, PatternPoint) for f in spec.features):
+        needs most of a remote cycle to render and track, at the price of a coarser path. Features
+        picked on an image must be picked on the model's own (``history``: the frame from
+        :meth:`capture` they were picked on); ``measure`` reads the model's world at the end, before
+        its state is put back (the preview's own task error)."""
+        if history is None and any(isinstance(f, TRACKED_FROM_FRAME) for f in spec.features):
             r = OperationResult(
                 spec.kind,
                 "rejected",
-                "pattern points are clicked on the remote's images; the preview renders its own and cannot follow them",
+                "features clicked on the remote's images have no counterpart in the model's own; "
+                "the preview cannot follow them",
             )
             return Preview(r, self.joints())
         saved = self.world.get_state()
         ex = self.executor if rate_hz is None else Executor(self.site, rate_hz)
         try:
             path = []
-            done = ex.begin(spec)
+            done = ex.begin(spec, history or ())
             while done is None:
                 done = ex.cycle()
                 path.append(self.world.body_pose("palm")[0].tolist())
@@ -156,16 +187,20 @@ class LocalModel:
                     between()
                 if done is None:
                     self.site.advance(ex.dt)
-            return Preview(done, self.joints(), path)
+            out = Preview(done, self.joints(), path)
+            if measure is not None:
+                out.measured = measure(self.world)
+            return out
         finally:
             self.world.set_state(saved)
 
     # -- prediction -----------------------------------------------------------------------------------
-    def dispatch(self, spec: OperationSpec) -> OperationResult | None:
-        """Start predicting ``spec`` (the remote will begin it an uplink delay from now)."""
-        if any(isinstance(f, PatternPoint) for f in spec.features):
+    def dispatch(self, spec: OperationSpec, history: list[dict[str, Frame]] | None = None) -> OperationResult | None:
+        """Start predicting ``spec`` (the remote will begin it an uplink delay from now); features
+        picked on images need the model's own frame they were translated to (``history``)."""
+        if history is None and any(isinstance(f, TRACKED_FROM_FRAME) for f in spec.features):
             return None  # nothing to predict it with; the model holds still
-        return self.executor.begin(spec)
+        return self.executor.begin(spec, history or ())
 
     def abort(self, reason: str = "aborted by the operator") -> None:
         r = self.executor.abort(reason)

@@ -313,6 +313,9 @@ class RemoteSite:
         if images_due:
             self._next_image = now + 1.0 / c.image_hz
             self._pair_bytes = 0
+            # where the cameras stood for this set (heads, and the arm for the palm pair): the ground
+            # places each image's believed camera with them
+            joints = self.site.encoders()
             for cam, f in frames.items():
                 data = _jpeg(f.image, c.jpeg_quality)
                 self._pair_bytes += len(data)
@@ -320,7 +323,9 @@ class RemoteSite:
                 self.images_sent += 1
                 self.image_bytes_sent += len(data)
                 self.link.send(
-                    "image", {"camera": cam, "frame": f.index, "sim_time_s": f.time, "jpeg": data}, reliable=False
+                    "image",
+                    {"camera": cam, "frame": f.index, "sim_time_s": f.time, "jpeg": data, "joints": joints},
+                    reliable=False,
                 )
 
     def state(self) -> dict[str, Any]:

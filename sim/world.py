@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from servo.site import CommandReport, LimitEvent, Sensors
+from servo.site import ARM_JOINTS, CommandReport, LimitEvent, Sensors
 from sim.assets import load_model
 from sim.mj import mujoco
 from sim.scenarios import DiskHolder, scenario
@@ -22,7 +22,6 @@ from sim.scenarios import DiskHolder, scenario
 if TYPE_CHECKING:
     from sim.world_error import WorldError
 
-ARM_JOINTS: tuple[str, ...] = ("j1", "j2", "j3", "j4", "j5", "j6")
 HEADS: dict[str, tuple[str, str]] = {
     "left": ("head_l_pan", "head_l_tilt"),
     "right": ("head_r_pan", "head_r_tilt"),
@@ -291,6 +290,19 @@ class World:
             if on_arm(m.geom_bodyid[c.geom1]) != on_arm(m.geom_bodyid[c.geom2]):
                 out.append((m.geom(c.geom1).name, m.geom(c.geom2).name))
         return out
+
+    def moves_with_hand(self, name: str) -> bool:
+        """Whether a body moves with the hand: the palm, what it carries, and the disk while held."""
+        m = self.model
+        b = m.body(name).id
+        if self.disk_holder == "gripper" and b == m.body("disk").id:
+            return True
+        palm = m.body("palm").id
+        while b > 0:
+            if b == palm:
+                return True
+            b = m.body_parentid[b]
+        return False
 
     def body_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         """World position and rotation matrix of a body frame."""

@@ -26,6 +26,7 @@ class RemoteImage:
     sim_time_s: float
     arrived: float
     jpeg: bytes
+    joints: dict[str, float] | None = None  # the remote's encoders when it was taken (its cameras' poses)
 
     def decode(self) -> np.ndarray:
         img = cv2.imdecode(np.frombuffer(self.jpeg, np.uint8), cv2.IMREAD_COLOR)
@@ -139,7 +140,9 @@ class GroundLink:
         if m.kind == "telemetry":
             self.telemetry, self.telemetry_sent = b, m.time
         elif m.kind == "image":
-            self.images[b["camera"]] = RemoteImage(b["camera"], b["frame"], b["sim_time_s"], m.received, b["jpeg"])
+            self.images[b["camera"]] = RemoteImage(
+                b["camera"], b["frame"], b["sim_time_s"], m.received, b["jpeg"], b.get("joints")
+            )
         elif m.kind == "heartbeat":
             self.uplink_delay_s = b.get("uplink_delay_s")
         elif m.kind == "started" and b["op"] in self.operations:

@@ -1,0 +1,147 @@
+"""The checks before dispatch, as sentences (paper section 4: a feature specification that leads to a
+singular system "should be detected and the feature specification rejected with an appropriate
+explanation of the problem").
+
+They are the executor's own checks run on the held images with the believed calibration (the remote
+repeats them on its first cycle), and the ones only the ground can make: which body each picked feature
+is on, from the model, so a goal that moves with the hand is refused before anything moves.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from servo.executor import MIN_CONDITIONING, build_task
+from servo.operation import basics_under
+from servo.site import ARM_JOINTS, TWIST_FRAME
+from servo.tasks import Measurement, Rig
+from tracking.network import finite
+
+if TYPE_CHECKING:
+    from app.session.session import Check, Session
+
+
+def check_operation(s: Session) -> list[Check]:
+    from app.session.session import Check
+
+    spec = s.spec()
+    if isinstance(spec, str):
+        return [Check("refuse", spec)]
+    out = [Check("refuse", p) for p in spec.problems()]
+    if out:
+        return out
+    out += [Check("warn", w) for w in spec.invariance_warnings()]
+    out += [Check("warn", f"{f.name}: {f.note}") for f in s.features.values() if f.note.startswith("a midpoint")]
+    if spec.kind == "approach":
+        return out + [Check("ok", f"ready: {len(spec.features)} taught targets seen by {spec.rig[0]}")]
+    out += _sides(s)
+    if any(c.level == "refuse" for c in out):
+        return out
+    out += _geometry(s, spec)
+    if not any(c.level == "refuse" for c in out):
+        out.append(
+            Check(
+                "ok",
+                f"ready: {s.operation.kind} on {len(spec.features)} features, each tracked in both "
+                "images and the task well posed",
+            )
+        )
+    return out
+
+
+def _sides(s: Session) -> list[Check]:
+    """Each role on the right side: the hand's on bodies that move with it, the goal's on bodies that
+    do not (as the model knows them)."""
+    from app.session.session import Check
+
+    out = []
+    by_name = s.features
+    for slot in s.operation.slots:
+        name = s.roles[slot.role]
+        bodies = {}
+        for b in _basic_names(s, name):
+            f = by_name[b]
+            bodies[b] = f.body
+        for b, body in bodies.items():
+            if body is None:
+                if by_name[b].type != "fixed":
+                    out.append(
+                        Check(
+                            "warn",
+                            f"{slot.role} ({b}, a {by_name[b].type}) has no counterpart in the model: "
+                            "whether it moves with the hand is the operator's word",
+                        )
+                    )
+                continue
+            moves = s.model.moves_with_hand(body)
+            if slot.side == "hand" and not moves:
+                out.append(
+                    Check(
+                        "refuse",
+                        f"{slot.role} ({b}) is on the {body}, which does not move with the hand: "
+                        "the hand's features must be on the hand or what it holds",
+                    )
+                )
+            if slot.side == "scene" and moves:
+                out.append(
+                    Check(
+                        "refuse",
+                        f"the goal {slot.role} ({b}) is on the {body}, which moves with the hand: "
+                        "the hand can never move relative to it - pick the goal on the scene",
+                    )
+                )
+    return out
+
+
+def _basic_names(s: Session, name: str) -> set[str]:
+    f = s.features[name]
+    if f.picks:
+        return {name}
+    return set().union(*(_basic_names(s, x) for x in f.of)) if f.of else set()
+
+
+def _geometry(s: Session, spec) -> list[Check]:
+    """The task's own checks on the held images (triangulation, satisfiability) and its conditioning."""
+    from app.session.session import Check
+
+    a, b = s.rig
+    m = Measurement()
+    for f in s.features.values():
+        va, vb = f.values[a], f.values[b]
+        if f.kind == "point":
+            pa, pb = finite(va.h), finite(vb.h)
+            if pa is not None and pb is not None:
+                m.points[f.name] = (pa, pb)
+        else:
+            m.lines[f.name] = (va.h, vb.h)
+    joints = dict(s.frames.joints)
+    cams = (s.believed.camera(a, joints), s.believed.camera(b, joints))
+    kin = s.believed.kinematics
+    rig = Rig(cams, (a, b), kin.carried_by(a, ARM_JOINTS))
+    task = build_task(spec)
+    why = task.check(m, rig)
+    if why:
+        return [Check("refuse", why)]
+    origin = kin.point(kin.q(joints), TWIST_FRAME)
+    J = task.jacobian(m, rig, origin)
+    sigma = np.linalg.svd(J, compute_uv=False)
+    if sigma[-1] < 1e-6 * sigma[0]:
+        return [Check("refuse", "the features constrain fewer directions than the task needs (J is singular)")]
+    if sigma[-1] < MIN_CONDITIONING * sigma[0]:
+        return [
+            Check(
+                "refuse",
+                f"the features hold one direction of the hand only weakly (1:{sigma[0] / sigma[-1]:.0f} "
+                "against the strongest): pick features farther apart, or cameras farther apart",
+            )
+        ]
+    used = set().union(*(basics_under(n, {f.name: f for f in spec.features}) for n in spec.roles.values()))
+    return [
+        Check(
+            "ok",
+            f"well conditioned: weakest direction 1:{sigma[0] / sigma[-1]:.0f} of the strongest, "
+            f"on {len(used)} tracked features",
+        )
+    ]

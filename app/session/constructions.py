@@ -1,0 +1,117 @@
+"""Constructions on picked features (paper section 2.2), evaluated and checked in both images.
+
+Each construction is computed in each image from its inputs' image values, as the remote's feature
+network will compute it every frame, and is checked there (coincident points, parallel lines) and in
+space, on the inputs triangulated with the believed calibration (lines that do not meet in space have
+no common point, edges that are not parallel in the world have no vanishing point that means anything).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from servo.camera import PinholeCamera
+from servo.geometry import triangulate_line
+from servo.operation import LineThrough, Meet, Midpoint, Towards, Vanishing
+from tracking.network import Value, intersection, line_through, line_towards, midpoint, vanishing_point
+
+# Triangulated with the believed calibration, directions are off by a few degrees and lines by some
+# millimetres: the checks leave room for that and refuse only what no calibration error explains.
+MAX_PARALLEL_DEG = 8.0
+MAX_MISS_MM = 15.0
+
+SPEC_TYPES = {
+    "line-through": LineThrough,
+    "intersection": Meet,
+    "vanishing-point": Vanishing,
+    "towards": Towards,
+    "midpoint": Midpoint,
+}
+INPUT_KINDS = {
+    "line-through": ("point", "point"),
+    "intersection": ("line", "line"),
+    "vanishing-point": ("line", "line"),
+    "towards": ("point", "point"),
+    "midpoint": ("point", "point"),
+    "parallel-line": ("line", "line", "point"),
+}
+OUTPUT_KIND = {
+    "line-through": "line",
+    "intersection": "point",
+    "vanishing-point": "point",
+    "towards": "line",
+    "midpoint": "point",
+    "parallel-line": "line",
+}
+
+
+@dataclass(frozen=True)
+class Built:
+    """One construction's result: its image value per camera, and any warning that goes with it."""
+
+    values: dict[str, Value]
+    warning: str = ""
+
+
+def evaluate(kind: str, inputs: list[dict[str, Value]], cams: dict[str, PinholeCamera]) -> Built | str:
+    """The construction ``kind`` on inputs (their values per camera); or the reason it is refused."""
+    out: dict[str, Value] = {}
+    for cam in cams:
+        v = [x[cam] for x in inputs]
+        if kind == "line-through":
+            r = line_through(v[0], v[1])
+        elif kind == "intersection":
+            r = intersection(v[0], v[1])
+        elif kind == "vanishing-point":
+            r = vanishing_point([v[0], v[1]])
+        elif kind == "towards":
+            r = line_towards(v[0], v[1])
+        elif kind == "midpoint":
+            r = midpoint(v[0], v[1])
+        elif kind == "parallel-line":
+            r = line_towards(v[2], vanishing_point([v[0], v[1]]))
+        else:
+            return f"unknown construction {kind!r}"
+        if not r.ok:
+            return f"{kind} in the {cam.replace('_', ' ')} image: {r.reason}"
+        out[cam] = r
+    names = list(cams)
+    warning = ""
+    if kind in ("intersection", "vanishing-point", "parallel-line"):
+        lines = [_world_line(cams, names, x) for x in inputs[:2]]
+        if any(L is None for L in lines):
+            return f"{kind}: a line is parallel to the camera baseline, so where it runs in space is unknown"
+        (p1, d1), (p2, d2) = lines
+        angle = float(np.degrees(np.arccos(min(1.0, abs(d1 @ d2)))))
+        if kind == "intersection":
+            n = np.cross(d1, d2)
+            miss = abs((p2 - p1) @ n) / max(np.linalg.norm(n), 1e-12)
+            if 1000 * miss > MAX_MISS_MM:
+                return (
+                    f"intersection: the two lines pass {1000 * miss:.0f} mm apart in space, so their crossings in the "
+                    "two images are not the image of one point - pick lines that meet"
+                )
+        elif angle > MAX_PARALLEL_DEG:
+            return (
+                f"{kind}: the two edges are {angle:.0f} degrees from parallel in space (more than the calibration "
+                f"error explains): their vanishing point is the direction of neither - pick edges parallel in the world"
+            )
+    if kind == "midpoint":
+        warning = (
+            "a midpoint is not projectively invariant: the image midpoint is not the image of the midpoint in "
+            "space, so the rig cannot verify this task precisely (use intersections and lines through points)"
+        )
+    return Built(out, warning)
+
+
+def _world_line(cams: dict[str, PinholeCamera], names: list[str], x: dict[str, Value]):
+    l1, l2 = x[names[0]].h, x[names[1]].h
+    try:
+        X, d = triangulate_line(cams[names[0]], cams[names[1]], l1, l2)
+    except (ValueError, np.linalg.LinAlgError):
+        return None
+    if not np.all(np.isfinite(X)) or not np.all(np.isfinite(d)):
+        return None
+    return X, d / np.linalg.norm(d)

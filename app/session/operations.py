@@ -1,0 +1,101 @@
+"""The operations an operator can build (paper section 3), and what each asks him to pick.
+
+An operation is a kind of servo task and its slots: for each role, whether it is the hand's or the
+scene's, a point or a line, the pick types that can fill it, and a prompt a person can read. The
+session walks the slots in order; a script fills them by name.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from app.session.picking import LINE_TYPES, POINT_TYPES
+
+RIGS: dict[str, tuple[str, str]] = {"external": ("ext_left", "ext_right"), "palm": ("palm_left", "palm_right")}
+CONSTRUCTION_NAMES: tuple[str, ...] = (
+    "line-through",
+    "intersection",
+    "vanishing-point",
+    "towards",
+    "parallel-line",
+    "midpoint",
+)
+
+
+@dataclass(frozen=True)
+class Slot:
+    role: str  # P, R, S (the hand's points), Q (a goal point), L, M (goal lines), or T for approach targets
+    kind: str  # "point" or "line"
+    side: str  # "hand" or "scene"
+    what: str  # what it is, in words
+
+    @property
+    def types(self) -> tuple[str, ...]:
+        return LINE_TYPES if self.kind == "line" else POINT_TYPES
+
+    def prompt(self, camera: str) -> str:
+        how = (
+            "click an edge, or build it (line-through, towards, parallel-line)"
+            if self.kind == "line"
+            else "click a target, a corner or a textured spot, or build it (intersection, vanishing-point)"
+        )
+        return f"pick {self.what} ({self.role}) in the {camera.replace('_', ' ')} image: {how}"
+
+
+@dataclass(frozen=True)
+class Operation:
+    kind: str
+    rig: str  # "external" or "palm"
+    slots: tuple[Slot, ...]
+    summary: str
+    spec_kind: str  # the OperationSpec kind it becomes
+
+    @property
+    def cameras(self) -> tuple[str, str]:
+        return RIGS[self.rig]
+
+
+_P = Slot("P", "point", "hand", "the hand's point")
+_R = Slot("R", "point", "hand", "the hand's second point")
+_S = Slot("S", "point", "hand", "the hand's third point, off the line through P and R")
+
+OPERATIONS: dict[str, Operation] = {
+    "positioning": Operation(
+        "positioning",
+        "external",
+        (_P, Slot("Q", "point", "scene", "the goal point")),
+        "bring the hand's point P onto the goal point Q (3 DOF)",
+        "positioning",
+    ),
+    "alignment": Operation(
+        "alignment",
+        "external",
+        (_P, _R, Slot("L", "line", "scene", "the goal line")),
+        "put the hand's points P and R on the goal line L (4 DOF); rotation about L and travel along it "
+        "are the operator's",
+        "alignment",
+    ),
+    "insertion": Operation(
+        "insertion",
+        "external",
+        (_P, _R, _S, Slot("L", "line", "scene", "the insertion axis"), Slot("M", "line", "scene", "the slot's line")),
+        "eq. 4: P and R on L, S on M (6 DOF)",
+        "insertion",
+    ),
+    "approach": Operation(
+        "approach",
+        "palm",
+        (),
+        "the palm camera brings the targets it sees onto where they were in the taught goal image",
+        "approach",
+    ),
+    "manipulator-aligned approach": Operation(
+        "manipulator-aligned approach",
+        "palm",
+        (Slot("Q", "point", "scene", "the point to approach"),),
+        "the hand's tool point (from the model) onto the goal point, seen by the palm pair",
+        "positioning",
+    ),
+}
+# the hand's setpoint of the manipulator-aligned approach: from the catalogue, not picked
+TOOL_LABEL = "gripper.tool"

@@ -1,0 +1,156 @@
+"""A pick on an image, snapped to the feature the operator asked for (paper section 3.1).
+
+The operator clicks near a feature; the trackers look for one of the asked type within a radius of
+the click and either lock onto it, reporting its quality, or say why not in a sentence (no edge there,
+a second edge close by, too near the border, too weak). Nothing here is tracking math: it asks the
+trackers' own initialisation, which is what the remote will do with the same click.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from tracking.corners import Corner
+from tracking.edges import EdgeSegment
+from tracking.ssd import SSDPattern
+from tracking.targets import Target, TargetDetection, TargetDetector
+
+PICK_TYPES: tuple[str, ...] = ("target", "corner", "edge", "pattern", "fixed")
+POINT_TYPES: tuple[str, ...] = ("target", "corner", "pattern", "fixed")
+LINE_TYPES: tuple[str, ...] = ("edge",)
+SNAP_RADIUS_PX = 12.0
+
+
+@dataclass(frozen=True)
+class Snapped:
+    """A feature found at a pick in one image."""
+
+    type: str  # one of PICK_TYPES
+    camera: str
+    uv: np.ndarray  # (2,): the point, or the edge's point nearest the click
+    click: np.ndarray  # (2,): where the operator clicked
+    angle_deg: float | None = None  # an edge's direction in the image
+    line: np.ndarray | None = None  # an edge's image line (a, b, c), unit (a, b)
+    target_id: int | None = None
+    quality: dict[str, float] = field(default_factory=dict)  # contrast, residual, texture ...
+
+    @property
+    def moved_px(self) -> float:
+        """How far the snap moved from the click (for an edge: the click's distance from the line)."""
+        if self.line is not None:
+            return float(abs(self.line[:2] @ self.click + self.line[2]))
+        return float(np.linalg.norm(self.uv - self.click))
+
+    @property
+    def kind(self) -> str:
+        return "line" if self.type in LINE_TYPES else "point"
+
+    def describe(self) -> str:
+        what = f"target {self.target_id}" if self.target_id is not None else self.type
+        q = ", ".join(f"{k} {v:.2f}" for k, v in self.quality.items())
+        return f"{what} at ({self.uv[0]:.1f}, {self.uv[1]:.1f}) in {self.camera}" + (f" ({q})" if q else "")
+
+
+def snap(
+    kind: str,
+    camera: str,
+    image: np.ndarray,
+    click: np.ndarray,
+    radius_px: float = SNAP_RADIUS_PX,
+    detections: list[TargetDetection] | None = None,
+) -> Snapped | str:
+    """The feature of type ``kind`` nearest ``click`` in ``image``, or a sentence saying why there is none."""
+    click = np.asarray(click, float)
+    h, w = image.shape[:2]
+    if not (0 <= click[0] <= w - 1 and 0 <= click[1] <= h - 1):
+        return f"the click ({click[0]:.0f}, {click[1]:.0f}) is outside the {camera} image ({w} x {h})"
+    if kind == "target":
+        found = detections if detections is not None else TargetDetector().detect(image)
+        near = [d for d in found if np.linalg.norm(d.centre - click) <= radius_px]
+        if not near:
+            return f"no target within {radius_px:.0f} px of the click in {camera}"
+        d = min(near, key=lambda d: np.linalg.norm(d.centre - click))
+        return Snapped(
+            "target",
+            camera,
+            d.centre.copy(),
+            click,
+            target_id=d.target_id,
+            quality={"residual_px": float(d.residual_px)},
+        )
+    if kind == "corner":
+        c = Corner(click_radius_px=radius_px, name=f"corner in {camera}")
+        v = c.initialise(image, click)
+        if not v:
+            return v.reason
+        s = c.state
+        return Snapped(
+            "corner",
+            camera,
+            s.point.copy(),
+            click,
+            quality={"opening_deg": s.opening_deg, "row_agreement": float(s.quality)},
+        )
+    if kind == "edge":
+        e = EdgeSegment(name=f"edge in {camera}")
+        v = e.at_click(image, click, radius_px)
+        if not v:
+            return v.reason
+        s = e.state
+        # the point of the edge nearest the click: where the operator meant it
+        foot = click - (s.line[:2] @ click + s.line[2]) * s.line[:2]
+        return Snapped(
+            "edge",
+            camera,
+            foot,
+            click,
+            angle_deg=float(np.degrees(s.angle)),
+            line=s.line.copy(),
+            quality={
+                "contrast": abs(float(s.contrast)),
+                "residual_px": float(s.residual_px),
+                "row_agreement": float(s.quality),
+            },
+        )
+    if kind == "pattern":
+        p = SSDPattern(levels=2, name=f"pattern in {camera}")
+        v = p.initialise(image, click)
+        if not v:
+            return v.reason
+        return Snapped("pattern", camera, click.copy(), click)
+    if kind == "fixed":
+        return Snapped("fixed", camera, click.copy(), click)
+    return f"unknown feature type {kind!r}; known: {', '.join(PICK_TYPES)}"
+
+
+def target_by_id(
+    image: np.ndarray, camera: str, target_id: int, detections: list[TargetDetection] | None = None
+) -> Snapped | str:
+    """A target found by its identity anywhere in the image."""
+    found = detections if detections is not None else TargetDetector().detect(image)
+    for d in found:
+        if d.target_id == target_id:
+            return Snapped(
+                "target",
+                camera,
+                d.centre.copy(),
+                d.centre.copy(),
+                target_id=target_id,
+                quality={"residual_px": float(d.residual_px)},
+            )
+    return f"target {target_id} is not seen in {camera}"
+
+
+def tracks_forward(s: Snapped, image: np.ndarray) -> bool:
+    """Whether the remote's tracker would accept this pick as given (the same initialisation)."""
+    if s.type == "target":
+        return bool(Target().initialise(image, s.uv, 2.0))
+    if s.type == "corner":
+        return bool(Corner(click_radius_px=4.0).initialise(image, s.uv))
+    if s.type == "edge":
+        return bool(EdgeSegment().initialise(image, s.uv, np.radians(s.angle_deg)))
+    if s.type == "pattern":
+        return bool(SSDPattern(levels=2).initialise(image, s.uv))
+    return True

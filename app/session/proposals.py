@@ -1,0 +1,174 @@
+"""The match of a pick in the other camera of the rig, proposed along the epipolar line (paper 3.1).
+
+The epipolar geometry comes from the believed calibration, or, when the operator asks for it, from the
+fundamental matrix of the targets both cameras see (independent of the calibration). Candidates of the
+picked type near the line are re-measured by the same trackers and ranked, best first; the operator
+accepts one or picks another. The band around the line is what the calibration error allows: with the
+default errors the believed line can be 30 px off, with F from targets a pixel or two.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from app.session.picking import Snapped, snap
+from tracking.stereo import EpipolarMatcher, epipolar_line, fundamental_from_targets
+from tracking.targets import TargetDetection
+from tracking.window import to_grey
+
+BELIEVED_BAND_PX = 40.0  # the believed line's error at the default calibration errors, and a margin
+TARGETS_BAND_PX = 6.0  # F from eight or more targets: a few pixels
+PATCH_PX = 25
+
+
+@dataclass(frozen=True)
+class Proposal:
+    """The candidates for a pick's match in the other image, best first."""
+
+    camera: str  # the other camera
+    line: np.ndarray  # the epipolar line there (a, b, c)
+    candidates: list[Snapped]
+    distances_px: list[float]  # each candidate's distance from the line
+    band_px: float
+    source: str  # "believed calibration" or "targets"
+    note: str = ""  # a sentence when there is nothing to propose, or the best fails the check
+
+    @property
+    def best(self) -> Snapped | None:
+        return self.candidates[0] if self.candidates else None
+
+
+def fundamental(P_first: np.ndarray, P_second: np.ndarray) -> np.ndarray:
+    """F with x2' F x1 = 0 from two projection matrices (the believed calibration)."""
+    from tracking.stereo import fundamental_from_projections
+
+    return fundamental_from_projections(P_first, P_second)
+
+
+def fundamental_targets(first: list[TargetDetection], second: list[TargetDetection]) -> np.ndarray | str:
+    """F from the targets both images see; a sentence when there are too few."""
+    common = {d.target_id for d in first} & {d.target_id for d in second}
+    if len(common) < 2:
+        return (
+            f"only {len(common)} targets are seen in both images: the fundamental matrix from targets needs "
+            "8 or more corresponding points (2 targets give 10) - use the believed calibration"
+        )
+    try:
+        return fundamental_from_targets(first, second)
+    except ValueError as e:
+        return str(e)
+
+
+def propose(
+    s: Snapped,
+    image_first: np.ndarray,
+    image_second: np.ndarray,
+    second: str,
+    F: np.ndarray,
+    band_px: float,
+    source: str,
+    det_first: list[TargetDetection] | None = None,
+    det_second: list[TargetDetection] | None = None,
+    limit: int = 5,
+) -> Proposal:
+    """Candidates in the second image for the feature ``s`` snapped in the first."""
+    matcher = EpipolarMatcher(F, band_px=band_px, patch=PATCH_PX)
+    line = epipolar_line(F, s.uv)
+    found: list[Snapped] = []
+    if s.type == "target":
+        corr = matcher.targets(s.uv, det_first or [], det_second or [], radius_px=2.0)
+        by_pos = {tuple(np.round(d.centre, 3)): d for d in det_second or []}
+        for c in corr.candidates:
+            d = by_pos.get(tuple(np.round(c.point, 3)))
+            if d is not None:
+                found.append(
+                    Snapped(
+                        "target",
+                        second,
+                        d.centre.copy(),
+                        d.centre.copy(),
+                        target_id=d.target_id,
+                        quality={"residual_px": float(d.residual_px)},
+                    )
+                )
+    elif s.type == "corner":
+        corr = matcher.corners(image_first, image_second, s.uv)
+        for c in corr.candidates:
+            got = snap("corner", second, image_second, c.point, radius_px=3.0)
+            if isinstance(got, Snapped):
+                found.append(got)
+    elif s.type == "edge":
+        # the epipolar line of the edge's point crosses the matching edge at the matching point
+        crossings = matcher.contour_crossings(image_second, s.uv)
+        corr = matcher.points(image_first, image_second, s.uv, crossings)
+        for c in corr.candidates:
+            got = snap("edge", second, image_second, c.point, radius_px=3.0)
+            if isinstance(got, Snapped) and _turned_deg(got.angle_deg, s.angle_deg) < 30.0:
+                found.append(got)
+    elif s.type == "pattern":
+        for q in _pattern_peaks(image_first, image_second, s.uv, line, band_px):
+            got = snap("pattern", second, image_second, q)
+            if isinstance(got, Snapped):
+                found.append(got)
+    # fixed points have no appearance to match: the operator picks on the line
+    found = _unique(found)[:limit]
+    dist = [float(abs(line[:2] @ c.uv + line[2])) for c in found]
+    note = ""
+    if s.type == "fixed":
+        note = f"a fixed point has nothing to match: pick it in {second} on the epipolar line shown"
+    elif not found:
+        note = (
+            f"nothing of the kind picked lies within {band_px:.0f} px of the epipolar line in {second}: "
+            "pick the match yourself"
+        )
+    return Proposal(second, line, found, dist, band_px, source, note)
+
+
+def epipolar_check(F: np.ndarray, first_uv: np.ndarray, second_uv: np.ndarray, band_px: float) -> str:
+    """A sentence when a match lies farther from the epipolar line than the calibration error allows."""
+    line = epipolar_line(F, first_uv)
+    d = float(abs(line[:2] @ second_uv + line[2]))
+    if d > band_px:
+        return (
+            f"the match is {d:.0f} px from the epipolar line, more than the {band_px:.0f} px the calibration "
+            "error allows: it is probably not the same physical feature"
+        )
+    return ""
+
+
+def _turned_deg(a: float | None, b: float | None) -> float:
+    if a is None or b is None:
+        return 0.0
+    d = abs((a - b + 90.0) % 180.0 - 90.0)
+    return float(d)
+
+
+def _unique(found: list[Snapped], tol_px: float = 1.5) -> list[Snapped]:
+    out: list[Snapped] = []
+    for f in found:
+        if all(np.linalg.norm(f.uv - g.uv) > tol_px for g in out):
+            out.append(f)
+    return out
+
+
+def _pattern_peaks(
+    image1: np.ndarray, image2: np.ndarray, p: np.ndarray, line: np.ndarray, band: float, count: int = 5
+) -> list[np.ndarray]:
+    """Where the pattern around p looks most alike in the second image, within the band of the line:
+    normalised cross-correlation over the band's bounding box, its local maxima best first."""
+    g1, g2 = to_grey(image1), to_grey(image2)
+    half = PATCH_PX // 2
+    if not (half <= p[0] < g1.shape[1] - half and half <= p[1] < g1.shape[0] - half):
+        return []
+    tpl = cv2.getRectSubPix(g1, (PATCH_PX, PATCH_PX), (float(p[0]), float(p[1])))
+    score = cv2.matchTemplate(g2, tpl, cv2.TM_CCOEFF_NORMED)  # score[y, x] for the patch centred (x+half, y+half)
+    vv, uu = np.mgrid[0 : score.shape[0], 0 : score.shape[1]]
+    dist = np.abs((uu + half) * line[0] + (vv + half) * line[1] + line[2])
+    score = np.where(dist <= band, score, -1.0)
+    peaks = (score == cv2.dilate(score, np.ones((7, 7), np.uint8))) & (score > 0.5)
+    ys, xs = np.nonzero(peaks)
+    order = np.argsort(-score[ys, xs])[:count]
+    return [np.array([xs[i] + half, ys[i] + half], float) for i in order]

@@ -1,0 +1,446 @@
+"""Session scripts (TOML): everything an operator does in the page, said in a file.
+
+```toml
+[world]                       # the true world: scene, seed, calibration errors, world errors
+scene = "fixture"             # fixture | home | floppy | oru
+seed = 0
+calibration_scale = 1.0       # times the default calibration errors
+object_mm = 0.0               # the drive and the ORU off their modelled poses
+object_deg = 0.0
+grasp_mm = 0.0                # the disk off its modelled grasp
+grasp_deg = 0.0
+
+[link]
+delay_s = 1.0                 # each way (or uplink_delay_s / downlink_delay_s)
+jitter_s = 0.0
+loss = 0.0
+
+[[operation]]
+kind = "positioning"          # positioning | alignment | insertion | approach | manipulator-aligned approach | teach
+[[operation.pick]]            # in order: picks, then constructions
+name = "P"
+label = "target.10"           # from the model, or ...
+[[operation.pick]]
+name = "A"
+type = "target"               # target | corner | edge | pattern | fixed
+at = { ext_left = [350, 36] } # ... by pixels in one camera (the match is proposed in the other: `accept`
+accept = 0                    #     takes candidate N, best first), or in both cameras
+[[operation.construct]]
+name = "Q"
+kind = "intersection"         # line-through | intersection | vanishing-point | towards | parallel-line | midpoint
+of = ["L", "M"]
+[operation.roles]             # role = feature (by default a feature named after a role fills it)
+[operation.register]          # label = feature, kept for later operations (`[[operation.use]]`)
+[[operation.operator]]        # operator inputs for the free DOF: a twist (m/s, rad/s) held for a while
+at_s = 0.0
+for_s = 2.0
+twist = [0.0, 0.0, 0.01, 0.0, 0.0, 0.0]
+```
+
+Errors name the file, the line, the key and the reason; nothing is dispatched from a script with one.
+"""
+
+from __future__ import annotations
+
+import re
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from app.session.constructions import INPUT_KINDS, OUTPUT_KIND
+from app.session.operations import OPERATIONS
+from app.session.picking import LINE_TYPES, PICK_TYPES
+from sim.catalogue import Catalogue
+
+SCENES = ("fixture", "home", "floppy", "oru")
+KINDS = (*OPERATIONS, "teach")
+STATUSES = ("converged", "rejected", "failed", "aborted")
+LABEL_KIND = {"target": "point", "corner": "point", "point": "point", "edge": "line", "line": "line"}
+ROLE_KIND = {"P": "point", "R": "point", "S": "point", "Q": "point", "L": "line", "M": "line"}
+
+
+class ScriptError(ValueError):
+    def __init__(self, path: Path, line: int, key: str, reason: str) -> None:
+        super().__init__(f"{path}:{line}: {key}: {reason}")
+        self.path, self.line, self.key, self.reason = path, line, key, reason
+
+
+@dataclass
+class Pick:
+    name: str
+    line: int
+    type: str | None = None
+    label: str | None = None
+    at: dict[str, tuple[float, float]] = field(default_factory=dict)
+    accept: int = 0
+
+
+@dataclass
+class Construct:
+    name: str
+    kind: str
+    of: list[str]
+    line: int
+
+
+@dataclass
+class OperatorInput:
+    at_s: float
+    for_s: float
+    twist: tuple[float, ...]
+
+
+@dataclass
+class ScriptOperation:
+    kind: str
+    line: int
+    picks: list[Pick] = field(default_factory=list)
+    constructs: list[Construct] = field(default_factory=list)
+    uses: list[tuple[str, str]] = field(default_factory=list)  # (label, name)
+    roles: dict[str, str] = field(default_factory=dict)
+    register: dict[str, str] = field(default_factory=dict)
+    operator: list[OperatorInput] = field(default_factory=list)
+    operator_toward: str | None = None
+    epipolar: str = "believed"
+    preview: bool = True
+    dispatch: bool = True
+    expect: str = "converged"
+    reason_contains: str = ""
+    options: dict[str, Any] = field(default_factory=dict)  # tolerance_px, timeout_s, settle_cycles
+
+
+@dataclass
+class Script:
+    path: Path
+    world: dict[str, Any]
+    link: dict[str, float]
+    operations: list[ScriptOperation]
+
+
+_WORLD = {
+    "scene": str,
+    "seed": int,
+    "calibration_scale": float,
+    "object_mm": float,
+    "object_deg": float,
+    "grasp_mm": float,
+    "grasp_deg": float,
+    "calibration": dict,
+}
+_CALIBRATION = (
+    "focal_pct",
+    "principal_px",
+    "camera_rot_deg",
+    "camera_trans_mm",
+    "rig_rot_deg",
+    "rig_trans_mm",
+    "joint_zero_deg",
+    "link_length_mm",
+)
+_LINK = {"delay_s": float, "uplink_delay_s": float, "downlink_delay_s": float, "jitter_s": float, "loss": float}
+_OPERATION = {
+    "kind": str,
+    "pick": list,
+    "construct": list,
+    "use": list,
+    "roles": dict,
+    "register": dict,
+    "operator": list,
+    "operator_toward": str,
+    "epipolar": str,
+    "preview": bool,
+    "dispatch": bool,
+    "expect": str,
+    "reason_contains": str,
+    "tolerance_px": float,
+    "timeout_s": float,
+    "settle_cycles": int,
+}
+_PICK = {"name": str, "type": str, "label": str, "at": dict, "accept": int}
+_CONSTRUCT = {"name": str, "kind": str, "of": list}
+_USE = {"label": str, "name": str}
+_OPERATOR = {"at_s": float, "for_s": float, "twist": list}
+
+
+class _Lines:
+    """Where keys are in the file, for error messages (tomllib gives values, not positions)."""
+
+    def __init__(self, text: str) -> None:
+        self.lines = text.splitlines()
+
+    def header(self, name: str, n: int, after: int = 0, before: int | None = None) -> int:
+        """Line (1-based) of the n-th (0-based) ``[[name]]`` header after line ``after``."""
+        pat = re.compile(rf"^\s*\[\[\s*{re.escape(name)}\s*\]\]")
+        seen = 0
+        for i in range(after, before or len(self.lines)):
+            if pat.match(self.lines[i]):
+                if seen == n:
+                    return i + 1
+                seen += 1
+        return after + 1 if after else 1
+
+    def table(self, name: str) -> int:
+        pat = re.compile(rf"^\s*\[\s*{re.escape(name)}\s*\]")
+        return next((i + 1 for i, s in enumerate(self.lines) if pat.match(s)), 1)
+
+    def key(self, key: str, start: int) -> int:
+        """The line of ``key = ...`` at or after line ``start`` (before the next table header)."""
+        pat = re.compile(rf"^\s*{re.escape(key)}\s*=")
+        for i in range(start - 1, len(self.lines)):
+            if i >= start and self.lines[i].lstrip().startswith("["):
+                break
+            if pat.match(self.lines[i]):
+                return i + 1
+        return start
+
+
+def _typed(path: Path, line: int, key: str, value: Any, want: type) -> Any:
+    if want is float and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if want is bool and not isinstance(value, bool):
+        raise ScriptError(path, line, key, f"must be true or false, not {value!r}")
+    if not isinstance(value, want) or (want is int and isinstance(value, bool)):
+        raise ScriptError(path, line, key, f"must be a {want.__name__}, not {type(value).__name__} {value!r}")
+    return value
+
+
+def _table(path: Path, lines: _Lines, t: dict, schema: dict, start: int, where: str) -> dict:
+    out = {}
+    for k, v in t.items():
+        line = lines.key(k, start)
+        if k not in schema:
+            raise ScriptError(path, line, f"{where}.{k}" if where else k, f"unknown key; known: {', '.join(schema)}")
+        out[k] = _typed(path, line, f"{where}.{k}", v, schema[k])
+    return out
+
+
+def load_script(path: Path | str, catalogue: Catalogue) -> Script:
+    """Read and check a script; a ScriptError names the file, line, key and reason."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as e:
+        raise ScriptError(path, 0, "-", f"cannot read the script: {e.strerror}") from None
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        m = re.search(r"line (\d+)", str(e))
+        raise ScriptError(path, int(m.group(1)) if m else 0, "-", f"not valid TOML: {e}") from None
+    lines = _Lines(text)
+    for k in raw:
+        if k not in ("world", "link", "operation"):
+            raise ScriptError(
+                path,
+                lines.table(k) if not isinstance(raw[k], list) else lines.header(k, 0),
+                k,
+                "unknown table; known: world, link, operation",
+            )
+    world = _table(path, lines, raw.get("world", {}), _WORLD, lines.table("world"), "world")
+    if world.get("scene", "fixture") not in SCENES:
+        raise ScriptError(
+            path,
+            lines.key("scene", lines.table("world")),
+            "world.scene",
+            f"unknown scene {world['scene']!r}; known: {', '.join(SCENES)}",
+        )
+    for k, v in world.get("calibration", {}).items():
+        line = lines.key(k, lines.table("world.calibration"))
+        if k not in _CALIBRATION:
+            raise ScriptError(path, line, f"world.calibration.{k}", f"unknown error; known: {', '.join(_CALIBRATION)}")
+        world["calibration"][k] = _typed(path, line, f"world.calibration.{k}", v, float)
+    link = _table(path, lines, raw.get("link", {}), _LINK, lines.table("link"), "link")
+    if not 0 <= link.get("loss", 0.0) < 1:
+        raise ScriptError(path, lines.key("loss", lines.table("link")), "link.loss", "must be a probability in [0, 1)")
+    for k in ("delay_s", "uplink_delay_s", "downlink_delay_s", "jitter_s"):
+        if link.get(k, 0.0) < 0:
+            raise ScriptError(path, lines.key(k, lines.table("link")), f"link.{k}", "must be >= 0 s")
+    ops = raw.get("operation", [])
+    if not isinstance(ops, list):
+        raise ScriptError(path, lines.table("operation"), "operation", "must be an array of tables: [[operation]]")
+    out = []
+    registered: dict[str, str] = {}  # label -> kind, across operations
+    for n, op in enumerate(ops):
+        start = lines.header("operation", n)
+        end = lines.header("operation", n + 1) - 1 if n + 1 < len(ops) else None
+        out.append(_operation(path, lines, op, start, end, n, catalogue, registered))
+    if not out:
+        raise ScriptError(path, 1, "operation", "the script has no [[operation]]: nothing to do")
+    return Script(path, world, link, out)
+
+
+def _operation(path, lines, op, start, end, n, catalogue, registered) -> ScriptOperation:
+    where = f"operation[{n + 1}]"
+    t = _table(
+        path,
+        lines,
+        {k: v for k, v in op.items() if k not in ("pick", "construct", "use", "operator")},
+        _OPERATION,
+        start,
+        where,
+    )
+    if "kind" not in op:
+        raise ScriptError(path, start, f"{where}.kind", f"missing; one of {', '.join(KINDS)}")
+    kind = t["kind"]
+    if kind not in KINDS:
+        raise ScriptError(
+            path, lines.key("kind", start), f"{where}.kind", f"unknown operation {kind!r}; known: {', '.join(KINDS)}"
+        )
+    o = ScriptOperation(kind, start)
+    for k in ("epipolar", "preview", "dispatch", "expect", "reason_contains", "operator_toward"):
+        if k in t:
+            setattr(o, k, t[k])
+    if o.epipolar not in ("believed", "targets"):
+        raise ScriptError(path, lines.key("epipolar", start), f"{where}.epipolar", "is 'believed' or 'targets'")
+    if o.expect not in STATUSES:
+        raise ScriptError(path, lines.key("expect", start), f"{where}.expect", f"one of {', '.join(STATUSES)}")
+    o.options = {k: t[k] for k in ("tolerance_px", "timeout_s", "settle_cycles") if k in t}
+    kinds: dict[str, str] = {}  # feature name -> point / line, as the script builds them
+    cams = OPERATIONS[kind].cameras if kind in OPERATIONS else ()
+    for m, p in enumerate(_list(path, lines, op, "pick", start, where)):
+        pl = lines.header("operation.pick", m, start - 1, end)
+        d = _table(path, lines, p, _PICK, pl, f"{where}.pick[{m + 1}]")
+        pick = _pick(path, lines, d, pl, f"{where}.pick[{m + 1}]", catalogue, cams)
+        if pick.name in kinds:
+            raise ScriptError(
+                path, lines.key("name", pl), f"{where}.pick[{m + 1}].name", f"{pick.name} is picked twice"
+            )
+        kinds[pick.name] = _pick_kind(pick, catalogue)
+        o.picks.append(pick)
+    for m, u in enumerate(_list(path, lines, op, "use", start, where)):
+        ul = lines.header("operation.use", m, start - 1, end)
+        d = _table(path, lines, u, _USE, ul, f"{where}.use[{m + 1}]")
+        if d.get("label") not in registered:
+            raise ScriptError(
+                path,
+                lines.key("label", ul),
+                f"{where}.use[{m + 1}].label",
+                f"no earlier operation registers {d.get('label')!r}",
+            )
+        name = d.get("name", d["label"])
+        kinds[name] = registered[d["label"]]
+        o.uses.append((d["label"], name))
+    for m, c in enumerate(_list(path, lines, op, "construct", start, where)):
+        cl = lines.header("operation.construct", m, start - 1, end)
+        key = f"{where}.construct[{m + 1}]"
+        d = _table(path, lines, c, _CONSTRUCT, cl, key)
+        for k in ("name", "kind", "of"):
+            if k not in d:
+                raise ScriptError(path, cl, f"{key}.{k}", "missing")
+        if d["kind"] not in INPUT_KINDS:
+            raise ScriptError(
+                path,
+                lines.key("kind", cl),
+                f"{key}.kind",
+                f"unknown construction {d['kind']!r}; known: {', '.join(INPUT_KINDS)}",
+            )
+        want = INPUT_KINDS[d["kind"]]
+        of = d["of"]
+        if len(of) != len(want) or not all(isinstance(x, str) for x in of):
+            raise ScriptError(
+                path,
+                lines.key("of", cl),
+                f"{key}.of",
+                f"{d['kind']} is built on {len(want)} features ({', '.join(want)}): give their names",
+            )
+        for x, k in zip(of, want, strict=True):
+            if x not in kinds:
+                raise ScriptError(path, lines.key("of", cl), f"{key}.of", f"{x!r} is not picked or built before it")
+            if kinds[x] != k:
+                raise ScriptError(
+                    path,
+                    lines.key("of", cl),
+                    f"{key}.of",
+                    f"{d['kind']} is built on {', '.join(want)}, and {x} is a {kinds[x]}",
+                )
+        kinds[d["name"]] = OUTPUT_KIND[d["kind"]]
+        o.constructs.append(Construct(d["name"], d["kind"], list(of), cl))
+    roles_line = lines.key("roles", start)
+    for role, name in t.get("roles", {}).items():
+        if not isinstance(name, str) or name not in kinds:
+            raise ScriptError(path, roles_line, f"{where}.roles.{role}", f"{name!r} is not picked or built here")
+        if role in ROLE_KIND and kinds[name] != ROLE_KIND[role]:
+            raise ScriptError(
+                path, roles_line, f"{where}.roles.{role}", f"{role} is a {ROLE_KIND[role]}: {name} is a {kinds[name]}"
+            )
+        o.roles[role] = name
+    for label, name in t.get("register", {}).items():
+        if name not in kinds:
+            raise ScriptError(
+                path, lines.key("register", start), f"{where}.register.{label}", f"{name!r} is not picked here"
+            )
+        o.register[label] = name
+        registered[label] = kinds[name]
+    for m, u in enumerate(_list(path, lines, op, "operator", start, where)):
+        ol = lines.header("operation.operator", m, start - 1, end)
+        key = f"{where}.operator[{m + 1}]"
+        d = _table(path, lines, u, _OPERATOR, ol, key)
+        tw = d.get("twist", [])
+        if len(tw) != 6 or not all(isinstance(x, int | float) and not isinstance(x, bool) for x in tw):
+            raise ScriptError(
+                path, lines.key("twist", ol), f"{key}.twist", "six numbers: (vx, vy, vz) m/s, (wx, wy, wz) rad/s"
+            )
+        o.operator.append(OperatorInput(d.get("at_s", 0.0), d.get("for_s", 0.5), tuple(float(x) for x in tw)))
+    if o.operator_toward is not None and o.operator_toward not in kinds:
+        raise ScriptError(
+            path,
+            lines.key("operator_toward", start),
+            f"{where}.operator_toward",
+            f"{o.operator_toward!r} is not picked or built here",
+        )
+    return o
+
+
+def _list(path, lines, op, key, start, where) -> list[dict]:
+    v = op.get(key, [])
+    if not isinstance(v, list) or not all(isinstance(x, dict) for x in v):
+        raise ScriptError(
+            path, lines.key(key, start), f"{where}.{key}", f"must be an array of tables: [[operation.{key}]]"
+        )
+    return v
+
+
+def _pick(path, lines, d, pl, key, catalogue: Catalogue, cams) -> Pick:
+    if "name" not in d:
+        raise ScriptError(path, pl, f"{key}.name", "missing: every pick is named (a role, or a name constructions use)")
+    if ("label" in d) == ("at" in d):
+        raise ScriptError(path, pl, key, "give either label (from the model) or at (pixels in a named camera)")
+    p = Pick(d["name"], pl, d.get("type"), d.get("label"), accept=d.get("accept", 0))
+    if p.type is not None and p.type not in PICK_TYPES:
+        raise ScriptError(
+            path, lines.key("type", pl), f"{key}.type", f"unknown type {p.type!r}; known: {', '.join(PICK_TYPES)}"
+        )
+    if p.label is not None:
+        try:
+            f = catalogue[p.label]
+        except KeyError:
+            raise ScriptError(
+                path, lines.key("label", pl), f"{key}.label", f"no feature {p.label!r} in the catalogue"
+            ) from None
+        if f.kind == "line":
+            raise ScriptError(
+                path,
+                lines.key("label", pl),
+                f"{key}.label",
+                f"{p.label} is a line of the model, not an image feature: pick its edge",
+            )
+    for cam, uv in d.get("at", {}).items():
+        line = lines.key("at", pl)
+        if cams and cam not in cams:
+            raise ScriptError(
+                path, line, f"{key}.at.{cam}", f"not a camera of this operation's rig ({', '.join(cams)})"
+            )
+        if not (isinstance(uv, list) and len(uv) == 2 and all(isinstance(x, int | float) for x in uv)):
+            raise ScriptError(path, line, f"{key}.at.{cam}", "a pixel position [u, v]")
+        p.at[cam] = (float(uv[0]), float(uv[1]))
+    if "at" in d and not p.at:
+        raise ScriptError(path, lines.key("at", pl), f"{key}.at", "names no camera")
+    return p
+
+
+def _pick_kind(p: Pick, catalogue: Catalogue) -> str:
+    if p.label is not None:
+        return LABEL_KIND[catalogue[p.label].kind]
+    if p.type is not None:
+        return "line" if p.type in LINE_TYPES else "point"
+    return ROLE_KIND.get(p.name, "point")

@@ -1,0 +1,147 @@
+"""The true world of a scripted session, and the meters its report reads (truth: reports only).
+
+A session's features are what the operator picked; the meter resolves each to the model feature the
+pick was identified as (a target by its identity, a corner or an edge by its label) and evaluates the
+operation's constraint on where those really are in the true world: the distance from the true point to
+the true line, never an estimate. A feature with no model counterpart (a textured spot) cannot be
+measured so, and the report says so.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from app.session.session import Feature, Session
+from sim.calibration import CalibrationError, CalibrationErrorMagnitudes, true_calibration
+from sim.catalogue import Catalogue
+from sim.meters import feature_world, point_line_distance, pose_onto_lines
+from sim.render import Renderer
+from sim.world import World
+from sim.world_error import WorldError, WorldErrorMagnitudes
+
+Point = np.ndarray  # (3,)
+Direction = tuple[str, np.ndarray]  # ("dir", unit vector): a vanishing point, at infinity
+Line = tuple[np.ndarray, np.ndarray]  # (point, unit direction)
+
+
+@dataclass
+class TrueWorld:
+    world: World
+    renderer: Renderer
+    error: WorldError
+    calibration_error: CalibrationError
+
+    def close(self) -> None:
+        self.renderer.close()
+
+
+def build_true_world(world: dict) -> TrueWorld:
+    """The scene of a script's [world] table, with its world errors and the believed calibration's."""
+    seed = int(world.get("seed", 0))
+    scene = world.get("scene", "fixture")
+    mags = WorldErrorMagnitudes(
+        world.get("object_mm", 0.0),
+        world.get("object_deg", 0.0),
+        world.get("grasp_mm", 0.0),
+        world.get("grasp_deg", 0.0),
+    )
+    err = WorldError.sample(seed, mags)
+    cal = CalibrationErrorMagnitudes().scaled(world.get("calibration_scale", 1.0))
+    if world.get("calibration"):
+        cal = CalibrationErrorMagnitudes(**{**cal.__dict__, **world["calibration"]})
+    if scene == "fixture":
+        from sim.experiment import Experiment
+
+        ex = Experiment()  # the fixture has no displaceable object: its world error is the grasp's only
+        q, *_ = ex.start_pose(np.random.default_rng(seed))
+        ex.reset(q)
+        w, r = ex.world, ex.renderer
+    else:
+        w = World(error=err)
+        w.reset(scene)
+        r = Renderer(w.model)
+    return TrueWorld(w, r, err, CalibrationError.sample(seed, cal))
+
+
+def believed_for(tw: TrueWorld):
+    return tw.calibration_error.believed(true_calibration(tw.world.model))
+
+
+class TruthMeter:
+    def __init__(self, world: World, catalogue: Catalogue) -> None:
+        self.world = world
+        self.catalogue = catalogue
+
+    def _resolve(self, s: Session, name: str):
+        f: Feature = s.features[name]
+        if f.picks:
+            if f.label is None:
+                return None
+            cf = self.catalogue[f.label]
+            pts, d = feature_world(self.world, cf)
+            if cf.kind == "edge":
+                return (pts[0], d / np.linalg.norm(d))
+            return pts[0]
+        ins = [self._resolve(s, x) for x in f.of]
+        if any(x is None for x in ins):
+            return None
+        if f.type == "line-through":
+            a, b = ins
+            return (a, (b - a) / np.linalg.norm(b - a))
+        if f.type == "intersection":
+            return _closest_point(*ins)
+        if f.type == "vanishing-point":
+            return ("dir", ins[0][1])
+        if f.type in ("towards", "parallel-line"):
+            p = ins[-1] if f.type == "parallel-line" else ins[0]
+            v = ("dir", ins[0][1]) if f.type == "parallel-line" else ins[1]
+            if isinstance(v, tuple) and v[0] == "dir":
+                return (p, v[1])
+            return (p, (v - p) / np.linalg.norm(v - p))
+        if f.type == "midpoint":
+            return (ins[0] + ins[1]) / 2
+        return None
+
+    def task_error(self, s: Session) -> tuple[float, float, str]:
+        """The operation's error in the true world: (mm, degrees, a note when it cannot be measured)."""
+        kind = s.operation.spec_kind
+        if kind == "approach":
+            return float("nan"), float("nan"), "an approach's goal is an image: measured in pixels only"
+        geo = {}
+        for role, name in s.roles.items():
+            g = self._resolve(s, name)
+            if g is None:
+                return (
+                    float("nan"),
+                    float("nan"),
+                    f"{role} ({name}) has no model counterpart: not measured in the world",
+                )
+            geo[role] = g
+        if kind == "positioning":
+            return 1000 * float(np.linalg.norm(geo["P"] - geo["Q"])), 0.0, ""
+        (lp, lv) = geo["L"]
+        dP, dR = point_line_distance(geo["P"], lp, lv), point_line_distance(geo["R"], lp, lv)
+        u = (geo["R"] - geo["P"]) / np.linalg.norm(geo["R"] - geo["P"])
+        tilt = float(np.degrees(np.arccos(min(1.0, abs(u @ lv)))))
+        if kind == "alignment":
+            return 1000 * max(dP, dR), tilt, ""
+        mp, mv = geo["M"]
+        dS = point_line_distance(geo["S"], mp, mv)
+        # orientation: the palm's rotation away from the one pose that satisfies all three constraints
+        pos, R = self.world.body_pose("palm")
+        local = np.array([R.T @ (geo[k] - pos) for k in "PRS"])
+        _, R_goal = pose_onto_lines((pos, R), local, [(lp, lv), (lp, lv), (mp, mv)])
+        return 1000 * max(dP, dR, dS), float(np.degrees(np.linalg.norm(pin.log3(R @ R_goal.T)))), ""
+
+
+def _closest_point(a: Line, b: Line) -> np.ndarray:
+    (p, u), (q, v) = a, b
+    w = p - q
+    bb, d, e = u @ v, u @ w, v @ w
+    den = 1 - bb * bb
+    s = (bb * e - d) / den
+    t = (e - bb * d) / den
+    return (p + s * u + q + t * v) / 2
