@@ -55,15 +55,32 @@ class PIRegulator:
     def reset(self) -> None:
         self.integral = np.zeros(0)
 
-    def __call__(self, e: np.ndarray, J: np.ndarray, dt: float, operator: np.ndarray | None = None) -> np.ndarray:
+    def __call__(
+        self,
+        e: np.ndarray,
+        J: np.ndarray,
+        dt: float,
+        operator: np.ndarray | None = None,
+        max_step_px: float | None = None,
+    ) -> np.ndarray:
+        """The twist for error ``e`` with Jacobian ``J``. ``max_step_px`` bounds the image motion one
+        cycle of it predicts (J u dt, per component) to what the trackers can follow: a slow rate, a
+        large error or a badly calibrated Jacobian then slows the approach instead of losing a feature."""
         if self.integral.shape != e.shape:
             self.integral = np.zeros_like(e)
         w = np.array([1.0, 1.0, 1.0, *([self.rotation_length_m**-2] * 3)])
         Jp = pinv_rows(J, weights=w)
         u = -Jp @ (self.k1 * e + self.k2 * self.integral)
+        bounded = False
+        if max_step_px is not None:
+            step = float(np.max(np.abs(J @ u))) * dt
+            if step > max_step_px:
+                u *= max_step_px / step
+                bounded = True
         if operator is not None:
             u = u + (np.eye(J.shape[1]) - Jp @ J) @ operator
         u, saturated = saturate(u, self.max_linear, self.max_angular)
+        saturated = saturated or bounded
         # anti-windup: integrate only near the goal, while the output is not saturated, and never past
         # the limit (an integral wound up on the way in overshoots the goal and unwinds slowly)
         if not saturated and np.max(np.abs(e)) < self.integral_zone_px:

@@ -67,6 +67,10 @@ MIN_CONDITIONING = 1e-3  # weakest over strongest singular value of J at the sta
 # A hidden scene target carried by the others' affine motion counts as measured while they agree
 # with one affine map to this (their tracking noise is a few hundredths of a pixel).
 MAX_GROUP_RESIDUAL_PX = 0.3
+# Each cycle's predicted image motion stays within this fraction of the tightest tracker's search.
+STEP_FRACTION = 0.4
+SSD_REACH_PX = 10.0  # how far a two-level 20 px pattern converges from
+WRIST_SENSOR = "ft"  # the force-torque sensor's frame
 
 
 def needed_features(spec: OperationSpec) -> tuple:
@@ -125,10 +129,12 @@ class Executor:
         self._on_hand: dict[str, tuple[np.ndarray, dict[str, float], tuple[np.ndarray, np.ndarray]]] = {}
         self.predicted = False
         self.operator_gain = 1.0  # 1/s
-        # The wrist reads the hand's weight (a few N) when free and up to about 15 N more while the
-        # hand accelerates; this much more, held for contact_cycles, is contact.
-        self.contact_limit_n = 20.0
-        self.contact_cycles = 5
+        # Contact: the wrist force in world axes (the sensor's frame turned by the believed kinematics,
+        # so the hand's own weight stays one constant vector as the wrist turns) rising this far above
+        # its value at the start, in one cycle. Free motion moves it by under 0.1 N (measured over the
+        # fixture tasks); a finger brushing the ORU's handle on one bench path reads 9 N and passes;
+        # the arm pressing on, as a task no pose satisfies does, passes 12 N and stops the cycle it does.
+        self.contact_limit_n = 12.0
         self._spec: OperationSpec | None = None
         self.operator_twist: np.ndarray | None = None  # shared control: set between cycles
         self.record_joints = False
@@ -383,8 +389,7 @@ class Executor:
         self._result = OperationResult(spec.kind, "failed", warnings=spec.invariance_warnings())
         self.operator_twist = None if spec.operator_twist is None else np.asarray(spec.operator_twist, float)
         self._sigma0 = None
-        self._force0 = np.asarray(self.site.sensors().wrist_force, float)
-        self._pushing = 0
+        self._force0 = self._wrist_force(self.site.encoders())
         return None
 
     def _fixed_point_problem(self, spec: OperationSpec) -> str:
@@ -526,13 +531,13 @@ class Executor:
                 "failed",
                 "stopped near a visual singularity: the task's weakest direction lost 90% of its image gain on the way",
             )
-        push = float(np.linalg.norm(np.asarray(self.site.sensors().wrist_force, float) - self._force0))
-        self._pushing = self._pushing + 1 if push > self.contact_limit_n else 0
-        if self._pushing >= self.contact_cycles:
+        push = float(np.linalg.norm(self._wrist_force(enc) - self._force0))
+        if push > self.contact_limit_n:
             return self._stop(
                 "failed",
-                f"stopped: the hand met an obstacle (the wrist force rose by {push:.0f} N); "
-                "the straight path to the goal is blocked - start from elsewhere",
+                f"stopped: the hand met an obstacle (the wrist force rose by {push:.0f} N, over the "
+                f"{self.contact_limit_n:.0f} N contact limit); the straight path to the goal is blocked - "
+                "start from elsewhere",
             )
         result.cycles += 1
         result.final_image_error_px = float(np.max(np.abs(e)))
@@ -541,7 +546,7 @@ class Executor:
         status = self._monitor.update(e, self.site.time - self._t0, measured=not self.predicted)
         if status is not None:
             return self._stop("converged", "") if status == "converged" else self._stop("failed", status)
-        twist = self.regulator(e, J, self.dt, operator)
+        twist = self.regulator(e, J, self.dt, operator, max_step_px=self._step_bound())
         q = kin.q(enc)
         q_arm = np.array([enc[j] for j in self.joints])
         J_arm = kin.jacobian(q, TWIST_FRAME, self.joints)
@@ -550,6 +555,28 @@ class Executor:
         if self.record_joints:
             result.joint_history.append(q_arm.tolist())
         return None
+
+    def _wrist_force(self, enc: dict[str, float]) -> np.ndarray:
+        """The wrist force in world axes: the sensor reads it in its own frame, which turns with the hand."""
+        kin = self.site.believed.kinematics
+        _, R = kin.frame_pose(kin.q(enc), WRIST_SENSOR)
+        return R @ np.asarray(self.site.sensors().wrist_force, float)
+
+    def _step_bound(self) -> float | None:
+        """The image motion per cycle the running operation's trackers can follow: a fraction of the
+        tightest search among them (targets 30 px, edges 10, corners 6, patterns about 10). The
+        approach's edge windows are moved by its targets' motion before they search, so its targets
+        alone bound it."""
+        trackers = self._approach.trackers if self._approach is not None else list(self._trackers.values())
+        reach = []
+        for t in trackers:
+            if isinstance(t, Target):
+                reach.append(t.search)
+            elif isinstance(t, Corner | EdgeSegment):
+                reach.append(float(t.geometry.search))
+            elif isinstance(t, SSDPattern):
+                reach.append(SSD_REACH_PX)
+        return STEP_FRACTION * min(reach) if reach else None
 
     def run(self, spec: OperationSpec, record_joints: bool = False) -> OperationResult:
         """Run ``spec`` to its end on this site, letting the site's time pass between cycles."""

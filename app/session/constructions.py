@@ -15,12 +15,13 @@ import numpy as np
 from servo.camera import PinholeCamera
 from servo.geometry import triangulate_line
 from servo.operation import LineThrough, Meet, Midpoint, Towards, Vanishing
-from tracking.network import Value, intersection, line_through, line_towards, midpoint, vanishing_point
+from tracking.network import Value, finite, intersection, line_through, line_towards, midpoint, vanishing_point
 
 # Triangulated with the believed calibration, directions are off by a few degrees and lines by some
 # millimetres: the checks leave room for that and refuse only what no calibration error explains.
-MAX_PARALLEL_DEG = 8.0
-MAX_MISS_MM = 15.0
+MAX_PARALLEL_DEG = 10.0
+MAX_MISS_MM = 80.0  # believed triangulation alone: the fixture's crossing lines come out 40 mm apart
+MAX_EPIPOLAR_PX = 3.0  # with F from the targets (no calibration in it): lines that meet agree to a pixel
 
 SPEC_TYPES = {
     "line-through": LineThrough,
@@ -55,8 +56,15 @@ class Built:
     warning: str = ""
 
 
-def evaluate(kind: str, inputs: list[dict[str, Value]], cams: dict[str, PinholeCamera]) -> Built | str:
-    """The construction ``kind`` on inputs (their values per camera); or the reason it is refused."""
+def evaluate(
+    kind: str, inputs: list[dict[str, Value]], cams: dict[str, PinholeCamera], F_targets: np.ndarray | None = None
+) -> Built | str:
+    """The construction ``kind`` on inputs (their values per camera); or the reason it is refused.
+
+    Whether two lines meet in space is judged best without the calibration: the images of one point
+    lie on each other's epipolar lines, and F from the targets both cameras see (``F_targets``, first
+    camera to second) knows the epipolar geometry to a pixel. Without it the believed triangulation
+    judges, with room for its error."""
     out: dict[str, Value] = {}
     for cam in cams:
         v = [x[cam] for x in inputs]
@@ -85,7 +93,17 @@ def evaluate(kind: str, inputs: list[dict[str, Value]], cams: dict[str, PinholeC
             return f"{kind}: a line is parallel to the camera baseline, so where it runs in space is unknown"
         (p1, d1), (p2, d2) = lines
         angle = float(np.degrees(np.arccos(min(1.0, abs(d1 @ d2)))))
-        if kind == "intersection":
+        if kind == "intersection" and F_targets is not None:
+            x1, x2 = (finite(out[c].h) for c in names)
+            if x1 is not None and x2 is not None:
+                l2 = F_targets @ np.array([*x1, 1.0])
+                d = float(abs(l2 @ np.array([*x2, 1.0])) / np.hypot(l2[0], l2[1]))
+                if d > MAX_EPIPOLAR_PX:
+                    return (
+                        f"intersection: the crossings in the two images are {d:.1f} px off each other's epipolar "
+                        "lines (from the targets): the lines do not meet in space - pick lines that meet"
+                    )
+        elif kind == "intersection":
             n = np.cross(d1, d2)
             miss = abs((p2 - p1) @ n) / max(np.linalg.norm(n), 1e-12)
             if 1000 * miss > MAX_MISS_MM:

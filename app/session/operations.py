@@ -91,11 +91,14 @@ OPERATIONS: dict[str, Operation] = {
     ),
     "manipulator-aligned approach": Operation(
         "manipulator-aligned approach",
-        "palm",
-        (Slot("Q", "point", "scene", "the point to approach"),),
-        "the hand's tool point (from the model) onto the goal point, seen by the palm pair",
-        "positioning",
+        "external",
+        (_P, _R, Slot("L", "line", "scene", "the line to approach along")),
+        "the hand's axis (its P and R, from the model) onto the goal line L; the operator drives the approach "
+        "along it (paper 3.2: the operator picks only the goal)",
+        "alignment",
     ),
 }
-# the hand's setpoint of the manipulator-aligned approach: from the catalogue, not picked
-TOOL_LABEL = "gripper.tool"
+# The manipulator-aligned approach's hand features, from the model: the tool plate's targets P and R,
+# 70 mm apart along the hand's axis. Tracked in the images like any pick, so the task stays
+# independent of the calibration.
+HAND_AXIS_LABELS = {"P": "target.10", "R": "target.12"}

@@ -15,7 +15,7 @@ from servo.operation import OperationSpec
 def model_spec(s: Session, frames: FrameSet, **options) -> OperationSpec | str:
     """The session's operation as the local model's executor would see it on ``frames``; or why not."""
     m = Session(s.believed, s.catalogue, s.model, s.scene)
-    m.goal_image = s.goal_image
+    m.goal_image = s.model_goal_image or s.goal_image
     got = m.begin(s.operation.kind, frames, s.epipolar)
     if not got.ok:
         return got.text

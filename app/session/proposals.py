@@ -4,7 +4,7 @@ The epipolar geometry comes from the believed calibration, or, when the operator
 fundamental matrix of the targets both cameras see (independent of the calibration). Candidates of the
 picked type near the line are re-measured by the same trackers and ranked, best first; the operator
 accepts one or picks another. The band around the line is what the calibration error allows: with the
-default errors the believed line can be 30 px off, with F from targets a pixel or two.
+default errors the believed line can be 50 px off, with F from targets a pixel or two.
 """
 
 from __future__ import annotations
@@ -19,7 +19,9 @@ from tracking.stereo import EpipolarMatcher, epipolar_line, fundamental_from_tar
 from tracking.targets import TargetDetection
 from tracking.window import to_grey
 
-BELIEVED_BAND_PX = 40.0  # the believed line's error at the default calibration errors, and a margin
+BELIEVED_BAND_PX = (
+    60.0  # the believed line is up to ~50 px off at the default calibration errors (3 deg, 30 mm a camera)
+)
 TARGETS_BAND_PX = 6.0  # F from eight or more targets: a few pixels
 PATCH_PX = 25
 
@@ -79,21 +81,16 @@ def propose(
     line = epipolar_line(F, s.uv)
     found: list[Snapped] = []
     if s.type == "target":
+        # a target's identity is its match, wherever it lies; the others along the line follow
+        same = [d for d in det_second or [] if d.target_id == s.target_id]
         corr = matcher.targets(s.uv, det_first or [], det_second or [], radius_px=2.0)
         by_pos = {tuple(np.round(d.centre, 3)): d for d in det_second or []}
-        for c in corr.candidates:
-            d = by_pos.get(tuple(np.round(c.point, 3)))
-            if d is not None:
-                found.append(
-                    Snapped(
-                        "target",
-                        second,
-                        d.centre.copy(),
-                        d.centre.copy(),
-                        target_id=d.target_id,
-                        quality={"residual_px": float(d.residual_px)},
-                    )
-                )
+        others = [by_pos.get(tuple(np.round(c.point, 3))) for c in corr.candidates]
+        for d in same + [d for d in others if d is not None and d.target_id != s.target_id]:
+            quality = {"residual_px": float(d.residual_px)}
+            found.append(
+                Snapped("target", second, d.centre.copy(), d.centre.copy(), target_id=d.target_id, quality=quality)
+            )
     elif s.type == "corner":
         corr = matcher.corners(image_first, image_second, s.uv)
         for c in corr.candidates:
@@ -117,6 +114,11 @@ def propose(
     found = _unique(found)[:limit]
     dist = [float(abs(line[:2] @ c.uv + line[2])) for c in found]
     note = ""
+    if found and dist[0] > band_px:
+        note = (
+            f"the best candidate lies {dist[0]:.0f} px from the epipolar line, more than the {band_px:.0f} px the "
+            "calibration error allows: check the calibration (or use the epipolar geometry from targets)"
+        )
     if s.type == "fixed":
         note = f"a fixed point has nothing to match: pick it in {second} on the epipolar line shown"
     elif not found:

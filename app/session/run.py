@@ -134,10 +134,15 @@ class ScriptedSession:
         if op.kind == "teach":
             fs = self.frames(("palm_left", "palm_right"))
             r = s.teach(fs)
+            if r.ok:
+                self.meter.teach()
+                s.model_goal_image = self._model_goal()
             status = "converged" if r.ok else "rejected"
             return OperationReport(
                 "teach", status, "" if r.ok else r.text, op.expect, status == op.expect, wall_s=time.perf_counter() - t0
             )
+        if op.kind == "jog":
+            return self._jog(op, t0)
         from app.session.operations import OPERATIONS
 
         frames = self.frames(OPERATIONS[op.kind].cameras)
@@ -217,10 +222,31 @@ class ScriptedSession:
             rep.remote["predicted_error_history_px"] = lr.error_history
         return self._end(rep, op, t0)
 
+    def _model_goal(self) -> dict[str, tuple[float, float]] | None:
+        """The same goal taught on the model: where its own palm camera sees the targets (its images are
+        not the remote's, so the remote's goal image would be out of its reach)."""
+        fs, _ = self._model_frames_of(("palm_left", "palm_right"))
+        model = Session(self.believed, self.catalogue, self.local)
+        return model.goal_image if model.teach(fs).ok else None
+
+    def _jog(self, op: ScriptOperation, t0: float) -> OperationReport:
+        """The operator's twists with nothing running (a jog), then time for them to reach the ground."""
+        start = self.sites.clock.now()
+        for u in sorted(op.operator, key=lambda u: u.at_s):
+            self.sites.run_until(lambda u=u: self.sites.clock.now() - start >= u.at_s, u.at_s + 1.0)
+            self.sites.ground.velocity(np.array(u.twist), u.for_s)
+        end = max((u.at_s + u.for_s for u in op.operator), default=0.0)
+        self.sites.run_for(end - (self.sites.clock.now() - start) + self.link.round_trip_s + 1.0)
+        return OperationReport(
+            "jog", "converged", "", op.expect, op.expect == "converged", wall_s=time.perf_counter() - t0
+        )
+
     def _model_frames(self, op: ScriptOperation) -> tuple[FrameSet, dict]:
         from app.session.operations import OPERATIONS
 
-        cams = OPERATIONS[op.kind].cameras
+        return self._model_frames_of(OPERATIONS[op.kind].cameras)
+
+    def _model_frames_of(self, cams: tuple[str, str]) -> tuple[FrameSet, dict]:
         f = self.local.capture(cams)
         first = f[cams[0]]
         return FrameSet(first.index, first.time, {c: f[c].image for c in cams}, self.local.joints()), f

@@ -16,7 +16,8 @@ jitter_s = 0.0
 loss = 0.0
 
 [[operation]]
-kind = "positioning"          # positioning | alignment | insertion | approach | manipulator-aligned approach | teach
+kind = "positioning"          # positioning | alignment | insertion | approach | manipulator-aligned approach,
+                              # or teach (keep the palm image as the approach's goal) | jog (operator twists)
 [[operation.pick]]            # in order: picks, then constructions
 name = "P"
 label = "target.10"           # from the model, or ...
@@ -54,7 +55,7 @@ from app.session.picking import LINE_TYPES, PICK_TYPES
 from sim.catalogue import Catalogue
 
 SCENES = ("fixture", "home", "floppy", "oru")
-KINDS = (*OPERATIONS, "teach")
+KINDS = (*OPERATIONS, "teach", "jog")
 STATUSES = ("converged", "rejected", "failed", "aborted")
 LABEL_KIND = {"target": "point", "corner": "point", "point": "point", "edge": "line", "line": "line"}
 ROLE_KIND = {"P": "point", "R": "point", "S": "point", "Q": "point", "L": "line", "M": "line"}

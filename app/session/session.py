@@ -23,7 +23,7 @@ import numpy as np
 
 from app.session import constructions
 from app.session.model import ModelImages, SceneModel
-from app.session.operations import OPERATIONS, RIGS, TOOL_LABEL, Operation, Slot
+from app.session.operations import HAND_AXIS_LABELS, OPERATIONS, RIGS, Operation, Slot
 from app.session.picking import LINE_TYPES, PICK_TYPES, Snapped, snap, target_by_id
 from app.session.proposals import (
     BELIEVED_BAND_PX,
@@ -135,6 +135,8 @@ class Session:
         self.detector = TargetDetector()
         self.registered: dict[str, Feature] = {}
         self.goal_image: dict[str, tuple[float, float]] | None = None  # the approach's taught targets
+        # the same goal as the local model's own palm camera saw it (its images are not the remote's)
+        self.model_goal_image: dict[str, tuple[float, float]] | None = None
         self.operation: Operation | None = None
         self.frames: FrameSet | None = None
         self.epipolar = "believed"
@@ -180,11 +182,11 @@ class Session:
         self._reset_operation()
         self.operation, self.frames, self.epipolar = op, frames, epipolar
         if kind == "manipulator-aligned approach":
-            got = self.pick_label(TOOL_LABEL, name="P", _record=False)
-            if not got.ok:
-                self.operation = None
-                return Reply(False, f"{kind}: the hand's tool point cannot be placed in the palm images: {got.text}")
-            self.roles["P"] = "P"
+            for role, label in HAND_AXIS_LABELS.items():
+                got = self.pick_label(label, name=role, _record=False)
+                if not got.ok:
+                    self.operation = None
+                    return Reply(False, f"{kind}: the hand's axis is not seen: {got.text}")
         return Reply(True, f"{kind}: {op.summary}. {self.prompt().text}")
 
     @property
@@ -244,6 +246,15 @@ class Session:
                 F = fundamental(cams[first].projection_matrix, cams[second].projection_matrix)
                 self._F[key] = (F, BELIEVED_BAND_PX, "believed calibration")
         return self._F[key]
+
+    def _targets_F(self) -> np.ndarray | None:
+        """F from the targets both cameras see (first camera to second), when there are three or more."""
+        a, b = self.rig
+        common = {d.target_id for d in self.detections(a)} & {d.target_id for d in self.detections(b)}
+        if len(common) < 3:
+            return None
+        F = fundamental_targets(self.detections(a), self.detections(b))
+        return None if isinstance(F, str) else F
 
     def _frame_ok(self, camera: str, frame: int | None) -> str:
         if self.operation is None:
@@ -343,14 +354,15 @@ class Session:
     def _match(self, second: Snapped, chosen: bool) -> Reply:
         p = self._pending
         F, band, _ = self._fundamental(p.first.camera, second.camera)
-        why = epipolar_check(F, p.first.uv, second.uv, band)
-        if why:
-            return Reply(False, f"{p.name}: {why}")
         if p.first.type == "target" and second.target_id != p.first.target_id:
             return Reply(False, f"{p.name}: that is target {second.target_id}, not target {p.first.target_id}")
+        why = epipolar_check(F, p.first.uv, second.uv, band)
+        if why and p.first.type != "target":
+            return Reply(False, f"{p.name}: {why}")
+        note = why  # a target's identity settles its match; its distance from the line only warns
         self._pending = None
         picks = {p.first.camera: p.first, second.camera: second}
-        return self._add_basic(p.name, p.first.type, picks, named=p.named)
+        return self._add_basic(p.name, p.first.type, picks, named=p.named, note=note)
 
     def _add_basic(
         self,
@@ -499,7 +511,7 @@ class Session:
             if f.kind != k:
                 return Reply(False, f"{kind} is built on {', '.join(want)}: {x} is a {f.kind}")
             inputs.append(f.values)
-        built = constructions.evaluate(kind, inputs, self._cameras())
+        built = constructions.evaluate(kind, inputs, self._cameras(), self._targets_F())
         if isinstance(built, str):
             return Reply(False, built)
         named = name is not None

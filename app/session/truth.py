@@ -74,6 +74,10 @@ class TruthMeter:
     def __init__(self, world: World, catalogue: Catalogue) -> None:
         self.world = world
         self.catalogue = catalogue
+        self.taught_palm: tuple[np.ndarray, np.ndarray] | None = None  # where the hand was when taught
+
+    def teach(self) -> None:
+        self.taught_palm = self.world.body_pose("palm")
 
     def _resolve(self, s: Session, name: str):
         f: Feature = s.features[name]
@@ -109,7 +113,11 @@ class TruthMeter:
         """The operation's error in the true world: (mm, degrees, a note when it cannot be measured)."""
         kind = s.operation.spec_kind
         if kind == "approach":
-            return float("nan"), float("nan"), "an approach's goal is an image: measured in pixels only"
+            if self.taught_palm is None:
+                return float("nan"), float("nan"), "no goal was taught in this session: measured in pixels only"
+            (gp, gR), (p, R) = self.taught_palm, self.world.body_pose("palm")
+            deg = float(np.degrees(np.linalg.norm(pin.log3(R @ gR.T))))
+            return 1000 * float(np.linalg.norm(p - gp)), deg, "the palm from where it was when the goal was taught"
         geo = {}
         for role, name in s.roles.items():
             g = self._resolve(s, name)

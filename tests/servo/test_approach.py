@@ -76,14 +76,15 @@ def test_the_approach_on_the_orus_markings_too_reaches_the_taught_pose(hx, offse
     assert mm < 0.5 and deg_off < 0.1  # measured 0.24-0.31 mm, 0.03-0.04 deg
 
 
-def test_edge_lines_without_a_goal_off_any_edge_or_in_a_stereo_task_are_refused(hx):
+def test_edge_lines_without_a_goal_off_any_edge_or_in_one_camera_of_a_stereo_task_are_refused(hx):
     hx.place(0.0, 0.0, 0.03, 0.0)
     spec = hx.marking_spec()
     assert OperationSpec.from_message(spec.to_message()) == spec  # it crosses the link whole
     no_goal = dataclasses.replace(spec, extra={"goal": {k: v for k, v in spec.extra["goal"].items() if k != "m1"}})
     assert any("the goal of m1 must be one image line" in p for p in no_goal.problems())
-    stereo = OperationSpec("positioning", spec.features, {"P": "T0", "Q": "T1"}, rig=spec.rig)
-    assert any("edge lines are servoed by the approach" in p for p in stereo.problems())
+    # a stereo task tracks an edge in both cameras of its rig: one clicked in one camera is refused
+    stereo = OperationSpec("positioning", spec.features, {"P": "T0", "Q": "T1"}, rig=spec.rig, frame_id=1)
+    assert any("m1 has no click in palm_right" in p for p in stereo.problems())
     off = tuple(
         EdgeLine(f.name, ((f.at[0][0], 600.0, 30.0, f.at[0][3]),)) if isinstance(f, EdgeLine) else f
         for f in spec.features
