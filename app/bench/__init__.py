@@ -34,12 +34,19 @@ def _link() -> tuple[dict, list[tuple[str, str, str]]]:
     return bench_link()
 
 
+def _session() -> tuple[dict, list[tuple[str, str, str]]]:
+    from app.bench.session import bench_session
+
+    return bench_session()
+
+
 SERVO_PLOT = "bench_servo.png"
 SECTIONS: dict[str, Callable[..., tuple[dict, list[tuple[str, str, str]]]]] = {
     "sim": _sim,
     "tracking": _tracking,
     "servo": _servo,
     "link": _link,
+    "session": _session,
 }
 
 

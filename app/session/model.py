@@ -25,7 +25,8 @@ from tracking.targets import TargetDetection
 
 MODEL_SEARCH_PX = 15.0  # after the targets' correction: the objects' own displacement in the images
 UNCORRECTED_SEARCH_PX = 45.0  # with fewer than three targets in view: the calibration's whole error
-ASSOCIATE_PX = 6.0  # a pick this close to a corrected projection is that model feature
+ASSOCIATE_DEG = 15.0  # and an edge this close to its projected direction
+ASSOCIATE_PX = 10.0  # a pick this close to a corrected projection is that model feature (the affine fit leaves ~7 px)
 
 
 class SceneModel(Protocol):
@@ -62,7 +63,7 @@ class ModelImages:
         self.model = model
         self.believed = believed
         self.joints = dict(joints)
-        self._maps: dict[str, tuple[dict[str, np.ndarray], dict[str, np.ndarray]] | None] = {}
+        self._maps: dict[tuple[str, bool], tuple[dict[str, np.ndarray], dict[str, np.ndarray]] | None] = {}
         self._detections = detections
 
     def world(self, f: Feature) -> np.ndarray:
@@ -72,10 +73,13 @@ class ModelImages:
     def raw(self, f: Feature, camera: str) -> np.ndarray:
         return self.believed.camera(camera, self.joints).project(self.world(f))
 
-    def _correction(self, camera: str) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]] | None:
-        """The scene's targets in ``camera``: where the model projects them, and where they are found.
-        Only targets that stand still: the hand's carry the kinematics' error as well."""
-        if camera not in self._maps:
+    def _correction(self, camera: str, hand: bool) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]] | None:
+        """Targets in ``camera`` on the same side as the feature: where the model projects them, and
+        where they are found. The scene's correct the cameras' error; the hand's (the tool plate's)
+        correct the kinematics' error as well, for what the hand carries. The scene's stand in for
+        the hand's when fewer than three of those are seen."""
+        key = (camera, hand)
+        if key not in self._maps:
             found = {d.target_id: d.centre for d in self._detections.get(camera, [])}
             ref, seen = {}, {}
             for tid, centre in found.items():
@@ -83,16 +87,18 @@ class ModelImages:
                     f = self.catalogue.target(tid)
                 except KeyError:
                     continue
-                if self.model.moves_with_hand(f.body):
+                if self.model.moves_with_hand(f.body) != hand:
                     continue
                 ref[f"t{tid}"], seen[f"t{tid}"] = self.raw(f, camera)[0], centre
-            self._maps[camera] = (ref, seen) if len(ref) >= 3 else None
-        return self._maps[camera]
+            self._maps[key] = (ref, seen) if len(ref) >= 3 else None
+            if self._maps[key] is None and hand:
+                self._maps[key] = self._correction(camera, False)
+        return self._maps[key]
 
     def project(self, label: str, camera: str) -> Projection:
         f = self.catalogue[label]
         uv = self.raw(f, camera)
-        targets = self._correction(camera)
+        targets = self._correction(camera, self.model.moves_with_hand(f.body))
         if targets is None:
             return Projection(label, camera, uv, UNCORRECTED_SEARCH_PX, False)
         ref, seen = targets
@@ -101,9 +107,12 @@ class ModelImages:
             return Projection(label, camera, uv, UNCORRECTED_SEARCH_PX, False)
         return Projection(label, camera, np.array([moved[f"_{i}"] for i in range(len(uv))]), MODEL_SEARCH_PX, True)
 
-    def associate(self, camera: str, uv: np.ndarray, kinds: tuple[str, ...]) -> tuple[str, float] | None:
+    def associate(
+        self, camera: str, uv: np.ndarray, kinds: tuple[str, ...], angle_deg: float | None = None
+    ) -> tuple[str, float] | None:
         """The catalogue feature of one of ``kinds`` whose corrected projection lies nearest a pick (its
-        label and distance in px), or None when none is within ASSOCIATE_PX (an edge: its segment)."""
+        label and distance in px), or None when none is within ASSOCIATE_PX (an edge: its segment,
+        running within ASSOCIATE_DEG of the picked edge's direction when that is given)."""
         best: tuple[str, float] | None = None
         for f in self.catalogue.of_kind(*kinds):
             try:
@@ -111,6 +120,10 @@ class ModelImages:
             except (KeyError, ValueError):
                 continue
             edge = f.kind == "edge"
+            if edge and angle_deg is not None:
+                run = np.degrees(np.arctan2(*(pr.uv[1] - pr.uv[0])[::-1]))
+                if abs((run - angle_deg + 90.0) % 180.0 - 90.0) > ASSOCIATE_DEG:
+                    continue
             d = _segment_distance(uv, pr.uv[0], pr.uv[1]) if edge else float(np.linalg.norm(pr.uv[0] - uv))
             if d <= ASSOCIATE_PX and (best is None or d < best[1]):
                 best = (f.label, d)

@@ -75,8 +75,10 @@ def propose(
     det_first: list[TargetDetection] | None = None,
     det_second: list[TargetDetection] | None = None,
     limit: int = 5,
+    segment: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> Proposal:
-    """Candidates in the second image for the feature ``s`` snapped in the first."""
+    """Candidates in the second image for the feature ``s`` snapped in the first; with ``segment``
+    (where the pick's ray runs between the cell's nearest and farthest depths) only those beside it."""
     matcher = EpipolarMatcher(F, band_px=band_px, patch=PATCH_PX)
     line = epipolar_line(F, s.uv)
     found: list[Snapped] = []
@@ -111,6 +113,8 @@ def propose(
             if isinstance(got, Snapped):
                 found.append(got)
     # fixed points have no appearance to match: the operator picks on the line
+    if segment is not None and s.type != "target":
+        found = [c for c in found if _segment_distance(c.uv, *segment) <= band_px]
     found = _unique(found)[:limit]
     dist = [float(abs(line[:2] @ c.uv + line[2])) for c in found]
     note = ""
@@ -139,6 +143,12 @@ def epipolar_check(F: np.ndarray, first_uv: np.ndarray, second_uv: np.ndarray, b
             "error allows: it is probably not the same physical feature"
         )
     return ""
+
+
+def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    ab = b - a
+    t = float(np.clip((p - a) @ ab / max(float(ab @ ab), 1e-12), 0.0, 1.0))
+    return float(np.linalg.norm(p - (a + t * ab)))
 
 
 def _turned_deg(a: float | None, b: float | None) -> float:

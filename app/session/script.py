@@ -406,7 +406,14 @@ def _pick(path, lines, d, pl, key, catalogue: Catalogue, cams) -> Pick:
         raise ScriptError(path, pl, f"{key}.name", "missing: every pick is named (a role, or a name constructions use)")
     if ("label" in d) == ("at" in d):
         raise ScriptError(path, pl, key, "give either label (from the model) or at (pixels in a named camera)")
-    p = Pick(d["name"], pl, d.get("type"), d.get("label"), accept=d.get("accept", 0))
+    # errors in the images point at the line of what was asked: its label or its pixels
+    p = Pick(
+        d["name"],
+        lines.key("label" if "label" in d else "at", pl),
+        d.get("type"),
+        d.get("label"),
+        accept=d.get("accept", 0),
+    )
     if p.type is not None and p.type not in PICK_TYPES:
         raise ScriptError(
             path, lines.key("type", pl), f"{key}.type", f"unknown type {p.type!r}; known: {', '.join(PICK_TYPES)}"

@@ -17,7 +17,7 @@ can find them there and follow them to the present.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -50,6 +50,7 @@ from sim.catalogue import Catalogue
 from tracking.network import Value
 from tracking.targets import TargetDetection, TargetDetector
 
+CELL_DEPTH_M = (0.25, 2.5)  # the nearest and farthest a feature of the cell lies from a camera
 AUTO_TYPES = {"point": ("target", "corner"), "line": ("edge",)}
 # what a catalogue feature of each kind is picked as
 LABEL_TYPES = {"target": "target", "corner": "corner", "edge": "edge", "point": "fixed"}
@@ -322,7 +323,9 @@ class Session:
             *F,
             det_first=self._det_for(camera),
             det_second=self._det_for(other),
+            segment=self._depth_segment(camera, other, got.uv),
         )
+        prop = self._model_first(got, prop)
         self._pending = _Pending(name, got, prop, named)
         if prop.best is None:
             return Reply(True, f"{name}: {got.describe()}; {prop.note}", snapped=got, proposal=prop)
@@ -333,6 +336,48 @@ class Session:
             snapped=got,
             proposal=prop,
         )
+
+    def _depth_segment(self, first: str, second: str, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Where the pick's ray runs in the other image between the nearest and farthest depth the cell
+        has: its match lies on that stretch of the epipolar line, not anywhere along it."""
+        cams = self._cameras()
+        c1, c2 = cams[first], cams[second]
+        ray = c1.backproject(np.asarray(uv, float)[None])[0]
+        ends = np.array([c1.c + z / (ray @ c1.R[:, 2]) * ray for z in CELL_DEPTH_M])
+        return c2.project(ends[:1])[0], c2.project(ends[1:])[0]
+
+    def _model_first(self, s: Snapped, prop: Proposal) -> Proposal:
+        """When the model knows what was picked (a corner or an edge of a registered object), its
+        corrected projection in the other image tells which candidate is that feature: it goes first,
+        found there by its tracker if the epipolar search missed it."""
+        kinds = {"corner": ("corner",), "edge": ("edge",)}.get(s.type)
+        if kinds is None:
+            return prop
+        found = self._model().associate(s.camera, s.uv, kinds, s.angle_deg)
+        if found is None:
+            return prop
+        pr = self._model().project(found[0], prop.camera)
+        at = pr.uv[0] if s.type == "corner" else pr.uv.mean(axis=0)
+
+        def off(c: Snapped) -> float:
+            if c.line is not None:
+                return float(abs(c.line[:2] @ at + c.line[2])) + 0.1 * float(np.linalg.norm(c.uv - at))
+            return float(np.linalg.norm(c.uv - at))
+
+        cands = list(prop.candidates)
+        near = [c for c in cands if off(c) <= pr.search_px]
+        if not near:
+            got = snap(s.type, prop.camera, self.frames.images[prop.camera], at, radius_px=pr.search_px)
+            if isinstance(got, Snapped):
+                cands.insert(0, got)
+                near = [got]
+        if not near:
+            return prop
+        best = min(near, key=off)
+        cands = [best] + [c for c in cands if c is not best]
+        dist = [float(abs(prop.line[:2] @ c.uv + prop.line[2])) for c in cands]
+        note = f"ranked by the model: {found[0]} is expected {off(best):.1f} px from the first candidate"
+        return replace(prop, candidates=cands, distances_px=dist, note=prop.note or note)
 
     def _det_for(self, camera: str) -> list[TargetDetection]:
         return self.detections(camera)
@@ -415,7 +460,7 @@ class Session:
         kinds = {"corner": ("corner",), "edge": ("edge",)}.get(f.type)
         if kinds is None:
             return
-        found = [self._model().associate(c, s.uv, kinds) for c, s in f.picks.items()]
+        found = [self._model().associate(c, s.uv, kinds, s.angle_deg) for c, s in f.picks.items()]
         if all(x is not None for x in found) and len({x[0] for x in found}) == 1:
             f.label = found[0][0]
             f.body = self.catalogue[f.label].body

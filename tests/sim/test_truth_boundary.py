@@ -45,6 +45,7 @@ MAY_TOUCH_TRUTH = {
     "app/bench/tracking.py",
     "app/bench/servo.py",
     "app/bench/link.py",
+    "app/bench/session.py",
     "app/session/truth.py",  # a scripted session's true world and the meters of its report
 }
 

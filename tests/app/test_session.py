@@ -1,0 +1,256 @@
+"""The operator session on rendered images: its prompts, picks, proposals, constructions and refusals.
+
+Clicks are placed from the true cameras (a test knows where things are); the session sees only the
+rendered images, the believed calibration and the nominal model.
+"""
+
+import cv2
+import numpy as np
+import pytest
+
+from app.bench.session import epipolar_trials
+from app.session import FrameSet, Session
+from sim.calibration import CalibrationError, true_calibration
+from sim.catalogue import load_catalogue
+from sim.local import LocalModel
+from sim.meters import feature_world
+from sim.render import Renderer, mujoco_camera
+from sim.site import SiteIO
+from sim.world import World
+
+RIG = ("ext_left", "ext_right")
+
+
+class Scene:
+    """One scene's held frame set, its true cameras, and a session on it."""
+
+    def __init__(self, name: str, seed: int = 0) -> None:
+        self.world = World()
+        if name == "fixture":
+            from sim.experiment import HEAD_TILT_DEG, SCENARIO, Experiment
+
+            ex = Experiment()
+            q, *_ = ex.start_pose(np.random.default_rng(seed))
+            self.world, self.renderer = ex.world, ex.renderer
+            ex.reset(q)
+            local_scene, tilt = SCENARIO, HEAD_TILT_DEG
+        else:
+            self.world.reset(name)
+            self.renderer = Renderer(self.world.model)
+            local_scene, tilt = name, 0.0
+        self.catalogue = load_catalogue()
+        self.believed = CalibrationError.sample(seed).believed(true_calibration(self.world.model))
+        site = SiteIO(self.world, self.renderer, self.believed)
+        frames = site.capture(RIG)
+        self.frames = FrameSet(frames[RIG[0]].index, 0.0, {c: frames[c].image for c in RIG}, site.encoders())
+        self.local = LocalModel(self.believed, local_scene)
+        for head in ("left", "right"):
+            self.local.world.place_head(head, 0.0, np.radians(tilt))
+        self.cams = {c: mujoco_camera(self.world.model, self.world.data, c) for c in RIG}
+
+    def session(self, kind: str = "positioning") -> Session:
+        s = Session(self.believed, self.catalogue, self.local)
+        assert s.begin(kind, self.frames).ok
+        return s
+
+    def uv(self, label: str, cam: str = RIG[0]) -> np.ndarray:
+        """The true projection of a catalogue feature (an edge: its two ends)."""
+        P, _ = feature_world(self.world, self.catalogue[label])
+        return self.cams[cam].project(P)
+
+    def close(self) -> None:
+        self.local.close()
+        self.renderer.close()
+
+
+@pytest.fixture(scope="module")
+def fixture_scene():
+    s = Scene("fixture")
+    yield s
+    s.close()
+
+
+@pytest.fixture(scope="module")
+def home():
+    s = Scene("home")
+    yield s
+    s.close()
+
+
+@pytest.fixture(scope="module")
+def floppy():
+    s = Scene("floppy")
+    yield s
+    s.close()
+
+
+def off(uv: np.ndarray, k: int) -> np.ndarray:
+    """A click 3 px from ``uv``, in one of eight directions."""
+    a = k * np.pi / 4
+    return uv + 3.0 * np.array([np.cos(a), np.sin(a)])
+
+
+def test_the_approach_is_offered_only_once_a_goal_image_is_taught(fixture_scene):
+    s = Session(fixture_scene.believed, fixture_scene.catalogue, fixture_scene.local)
+    offers = {o.kind: o for o in s.offers()}
+    assert offers["positioning"].available and offers["insertion"].available
+    assert not offers["approach"].available and "teach" in offers["approach"].why
+    refused = s.begin("approach", fixture_scene.frames)
+    assert not refused.ok and "no taught goal image" in refused.text
+    assert not s.begin("welding", fixture_scene.frames).ok
+
+
+def test_the_prompts_walk_an_operation_pick_by_pick_and_undo_steps_back(fixture_scene):
+    s = fixture_scene.session("positioning")
+    p = s.prompt()
+    assert (p.role, p.kind, p.camera, p.awaiting) == ("P", "point", "ext_left", "pick")
+    assert "the hand's point (P)" in p.text
+    r = s.pick("ext_left", *off(fixture_scene.uv("target.10")[0], 1), frame=fixture_scene.frames.index)
+    assert r.ok and r.snapped.target_id == 10
+    p = s.prompt()
+    assert (p.awaiting, p.camera) == ("match", "ext_right")
+    assert s.accept().ok and s.roles == {"P": "P"}
+    assert s.prompt().role == "Q"
+    # a helper named for a construction fills no slot; the construction named Q does
+    for name, label in (("A", "target.13"), ("B", "target.14"), ("C", "target.15"), ("D", "target.16")):
+        assert s.pick_label(label, name).ok
+    assert "Q" not in s.roles
+    assert s.construct("line-through", ["A", "B"], "L").ok
+    assert s.construct("line-through", ["C", "D"], "M").ok
+    assert s.construct("intersection", ["L", "M"], "Q").ok and s.roles["Q"] == "Q"
+    assert s.prompt().awaiting == "checks"
+    refused = s.undo()  # Q is a construction used by nothing: it goes, and its role with it
+    assert refused.ok and "Q" not in s.roles
+    assert not s.undo().ok or "M" not in s.features  # M goes next (L would be refused while M uses it)
+    assert s.clear().ok and not s.features and s.spec() == "still to pick: P, Q"
+
+
+def test_picks_a_few_pixels_off_land_on_the_rendered_feature(fixture_scene, home):
+    s = fixture_scene.session()
+    for k, tid in enumerate(range(10, 17)):
+        true = fixture_scene.uv(f"target.{tid}")[0]
+        r = s.pick("ext_left", *off(true, k), type="target")
+        assert r.ok and r.snapped.target_id == tid
+        assert np.linalg.norm(r.snapped.uv - true) < 0.05  # targets: a few hundredths of a pixel
+        s.undo()
+    s = home.session()
+    for k, (label, cam) in enumerate(
+        [
+            ("drive.corner.top_front_left", "ext_left"),
+            ("oru.corner.top_back_left", "ext_left"),
+            ("drive.corner.top_back_left", "ext_right"),
+            ("oru.corner.top_back_right", "ext_right"),
+        ]
+    ):
+        true = home.uv(label, cam)[0]
+        r = s.pick(cam, *off(true, 2 * k + 1), type="corner")
+        assert r.ok, r.text
+        assert np.linalg.norm(r.snapped.uv - true) < 0.15  # the corner tracker's accuracy goal
+        s.undo()
+    for k, label in enumerate(["drive.edge.side_front_left", "drive.edge.side_front_right"]):
+        a, b = home.uv(label)
+        r = s.pick("ext_left", *off(a + 0.5 * (b - a), 2 * k), type="edge")
+        assert r.ok, r.text
+        true_line = np.cross([*a, 1.0], [*b, 1.0])
+        true_line /= np.hypot(*true_line[:2])
+        assert abs(true_line @ [*r.snapped.uv, 1.0]) < 0.15
+        run = np.degrees(np.arctan2(*(b - a)[::-1]))
+        assert abs((r.snapped.angle_deg - run + 90) % 180 - 90) < 0.5
+        s.undo()
+
+
+def test_a_click_between_two_similar_edges_is_refused_as_ambiguous(floppy):
+    s = floppy.session("alignment")
+    a, b = floppy.uv("drive.slot.edge")
+    r = s.pick("ext_left", *(a + 0.5 * (b - a) + [0.0, 1.0]), type="edge")
+    assert not r.ok and "ambiguous" in r.text and "second parallel edge" in r.text
+    assert not s.features and s.prompt().awaiting == "pick"
+
+
+def test_a_click_off_any_feature_is_refused_with_the_reasons_and_loses_nothing(fixture_scene):
+    s = fixture_scene.session()
+    assert s.pick_label("target.10", "P").ok
+    grey = fixture_scene.frames.images["ext_left"].mean(axis=2)
+    gy, gx = np.gradient(grey)
+    flat = np.hypot(gx, gy) < 0.5
+    # the centre of a 41 px square of flat wall, away from the border
+    ok = cv2.erode(flat.astype(np.uint8), np.ones((41, 41), np.uint8)) > 0
+    ok[:40], ok[-40:], ok[:, :40], ok[:, -40:] = False, False, False, False
+    v, u = np.argwhere(ok)[0]
+    r = s.pick("ext_left", float(u), float(v))
+    assert not r.ok and "no target within 12 px" in r.text and "no corner within 12 px" in r.text
+    assert list(s.features) == ["P"] and s.roles == {"P": "P"}
+    r = s.pick("ext_left", 700.0, 20.0)
+    assert not r.ok and "outside the ext_left image" in r.text
+    r = s.pick("ext_left", float(u), float(v), frame=fixture_scene.frames.index + 1)
+    assert not r.ok and "held at frame" in r.text
+
+
+def test_constructions_are_checked_in_both_images_and_in_space(fixture_scene):
+    s = fixture_scene.session("positioning")
+    for name, label in (("A", "target.13"), ("B", "target.14"), ("C", "target.15"), ("D", "target.16")):
+        assert s.pick_label(label, name).ok
+    for name, label in (("E", "target.6"), ("F", "target.8")):
+        assert s.pick_label(label, name).ok
+    r = s.construct("line-through", ["A", "A"], "X")
+    assert not r.ok and "px apart: the line through them is undefined" in r.text
+    r = s.construct("intersection", ["A", "B"], "X")
+    assert not r.ok and "built on line, line: A is a point" in r.text
+    assert s.construct("line-through", ["A", "B"], "L").ok
+    assert s.construct("line-through", ["C", "D"], "M").ok
+    assert s.construct("line-through", ["E", "F"], "K").ok
+    # the fixture's L and M cross in space (by design); L and a line between two targets on the floor do not
+    assert s.construct("intersection", ["L", "M"], "Q").ok
+    r = s.construct("intersection", ["L", "K"], "X")
+    assert not r.ok and "do not meet in space" in r.text and "px off each other's epipolar lines" in r.text
+    r = s.construct("midpoint", ["A", "B"], "Mid")
+    assert r.ok and "not projectively invariant" in r.text
+
+
+def test_a_goal_that_moves_with_the_hand_and_an_unsatisfiable_insertion_are_refused(fixture_scene):
+    s = fixture_scene.session("positioning")
+    assert s.pick_label("target.10", "P").ok and s.pick_label("target.11", "Q").ok
+    refusals = [c.text for c in s.checks() if c.level == "refuse"]
+    assert any("moves with the hand" in t for t in refusals)
+    # the spec itself refuses P onto P, whatever the page or the script made of it
+    same = s.spec()
+    same = type(same)(same.kind, same.features, {"P": "P", "Q": "P"}, rig=same.rig)
+    assert any("built on P, which moves with the hand" in p for p in same.problems())
+    s = fixture_scene.session("insertion")
+    for name, label in (
+        ("P", "target.10"),
+        ("R", "target.12"),
+        ("S", "target.11"),
+        ("A", "target.13"),
+        ("B", "target.14"),
+        ("C", "target.15"),
+        ("D", "target.16"),
+    ):
+        assert s.pick_label(label, name).ok
+    assert s.construct("line-through", ["A", "B"], "L").ok
+    assert s.construct("line-through", ["A", "B"], "M").ok
+    refusals = [c.text for c in s.checks() if c.level == "refuse"]
+    assert any("no pose satisfies this task" in t and "the same line" in t for t in refusals)
+    s.undo()
+    assert s.construct("line-through", ["C", "D"], "M").ok
+    checks = s.checks()
+    assert not [c for c in checks if c.level == "refuse"] and any("well conditioned" in c.text for c in checks)
+
+
+def test_registered_features_are_found_again_in_a_later_operation(fixture_scene):
+    s = fixture_scene.session("positioning")
+    r = s.pick("ext_left", *off(fixture_scene.uv("target.10")[0], 3), name="P")
+    assert r.ok and s.accept().ok
+    assert s.register("tool.point", "P").ok
+    assert not s.register("nothing", "Z").ok
+    assert s.begin("alignment", fixture_scene.frames).ok
+    r = s.use("tool.point", "P")
+    assert r.ok and s.roles.get("P") == "P" and s.features["P"].picks["ext_right"].target_id == 10
+    assert not s.use("tool.tip").ok
+
+
+def test_the_true_match_is_proposed_first_in_95_percent_of_picks():
+    tally = epipolar_trials(scenes=("home", "floppy"), seeds=(0, 1))
+    assert sum(tally.matchable.values()) >= 40
+    assert tally.rate() >= 0.95, tally.misses
+    assert tally.rate(("target",)) == 1.0
