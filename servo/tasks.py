@@ -28,6 +28,7 @@ MIN_PLANE_SINE = np.sin(np.radians(3.0))
 SATISFY_SLACK_FRACTION = 0.25
 SATISFY_SLACK_M = 0.01
 PARALLEL_SINE = np.sin(np.radians(3.0))
+SATISFY_MIN_CONDITIONING = np.sin(np.radians(10.0))
 
 
 def _line_distance(p1: np.ndarray, d1: np.ndarray, p2: np.ndarray, d2: np.ndarray) -> tuple[float, float]:
@@ -288,6 +289,12 @@ class Stack(Task):
             else:
                 A, B = rig.line_points(m, name)
             return A, B - A
+
+        # a line seen from nearly within its own back-projected plane triangulates poorly (a short
+        # baseline, the palm pair's 6 cm): the conditioning check judges such a task, not this one
+        for name in (L, M):
+            if through.get(name) is None and line_conditioning(*rig.cams, *m.lines[name]) < SATISFY_MIN_CONDITIONING:
+                return None
 
         XP, XR, XS = (rig.point(m, n) for n in (P, R, S))
         r = _point_line_distance(XS, XP, XR - XP)
