@@ -25,6 +25,9 @@ def main(argv: list[str] | None = None) -> int:
     s.add_argument("--seed", type=int, default=0, help="believed calibration and start pose (as the remote's)")
     s.add_argument("--key-file", type=Path, default=None, help="with --remote: the shared link key")
     s.add_argument("--log", type=Path, default=None, help="the session log (default: sessions/DATE-TIME.log)")
+    s.add_argument(
+        "--in-process", action="store_true", help="run the remote site in a thread of this process, not a child"
+    )
 
     c = sub.add_parser("cameras", help="write every camera's image with the feature catalogue drawn on top")
     c.add_argument("--out", type=Path, required=True)
@@ -81,6 +84,7 @@ def main(argv: list[str] | None = None) -> int:
                 log,
                 jitter_s=args.jitter,
                 loss=args.loss,
+                in_process=args.in_process,
             )
         except ValueError as e:
             p.error(str(e))

@@ -168,12 +168,23 @@ def serve(
     log_path: Path | None = None,
     jitter_s: float = 0.0,
     loss: float = 0.0,
+    in_process: bool = False,
 ) -> None:
+    """The workstation. The remote site runs as a child process (its own interpreter, so the page and
+    the station never hold up its control loop), or in a thread of this one with ``in_process``, or is
+    another machine's (``remote``)."""
+    child = None
+    if remote is None and not in_process:
+        from app.remote_child import start_remote_child
+
+        child = start_remote_child(scene, seed, delay_s, jitter_s, loss)
+        remote, key_file = child.address, child.key_file
+    where = "in this process" if remote is None else ("a child process at " if child else "") + remote
     config = StationConfig(scene, seed, delay_s, remote, key_file, log_path, jitter_s=jitter_s, loss=loss)
     ws = Workstation(host, port, config)
     print(
         f"teleservo workstation on http://{host}:{port}  (scene {scene}, delay {delay_s:.2f} s each way, "
-        f"remote {remote or 'in this process'}; session log {log_path}; Ctrl-C to stop)",
+        f"remote {where}; session log {log_path}; Ctrl-C to stop)",
         flush=True,
     )
     try:
@@ -182,3 +193,5 @@ def serve(
         pass
     finally:
         ws.close()
+        if child is not None:
+            child.close()

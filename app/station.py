@@ -129,12 +129,12 @@ class Station:
     def run(self) -> None:
         self.local = LocalModel(self.believed, uplink_delay_s=self.config.delay_s)
         self.ready.set()
-        period = 1.0 / self.config.rate_hz
         try:
             while not self._stop.is_set():
                 t = time.monotonic()
                 self.tick()
-                time.sleep(max(0.0, period - (time.monotonic() - t)))
+                # the model's cycles at the remote's own rate, as it reports it
+                time.sleep(max(0.0, self.local.dt - (time.monotonic() - t)))
         finally:
             self.local.close()  # in this thread: its GL context was made here
             self._done.set()
@@ -144,6 +144,9 @@ class Station:
         self._drain(self._actions)
         self.link.poll()
         if self.local is not None:
+            t = self.link.telemetry
+            if t is not None and t.get("loop_hz"):
+                self.local.set_rate(t["loop_hz"])
             self.local.step(self.link)
         self._refresh()
 

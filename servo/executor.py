@@ -7,6 +7,7 @@ believed calibration; the remote site and the local predictive model run it unch
 
 from __future__ import annotations
 
+import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -111,6 +112,7 @@ class Executor:
         warm_up()  # before any cycle: the loop's first one must not stop to compile the trackers
         self.site = site
         self.dt = 1.0 / rate_hz
+        self.timing: dict[str, float] = {}  # the last cycle's seconds: tracking (and constructions), servo
         self.regulator = regulator or PIRegulator()
         kin = site.believed.kinematics
         self.joints = site.arm_joints
@@ -469,18 +471,24 @@ class Executor:
     def cycle(self, frames: Mapping[str, Frame] | None = None) -> OperationResult | None:
         """One control cycle on ``frames`` (captured now when not given); the result once it ended.
 
-        The caller lets ``dt`` pass between cycles, with the command of this one applied.
+        The caller lets ``dt`` pass between cycles, with the command of this one applied; a caller
+        that runs at the rate its machine sustains sets ``dt`` to the time it will hold this command
+        (the integral and the bound on each cycle's image motion go by it).
         """
         spec = self._spec
         frames = frames if frames is not None else self.site.capture(spec.rig)
+        t0 = time.perf_counter()
         enc = self.site.encoders()
         self.predicted = False
         first = self._result.cycles == 0
         got = self._approach.measure(frames, enc) if self._approach is not None else self._stereo(frames, enc, first)
+        t1 = time.perf_counter()
         if isinstance(got, str):
             return self._stop("rejected" if first else "failed", got)
         e, J, operator = got
-        return self._servo(e, J, operator, enc)
+        done = self._servo(e, J, operator, enc)
+        self.timing = {"tracking": t1 - t0, "servo": time.perf_counter() - t1}
+        return done
 
     def _stereo(self, frames: Mapping[str, Frame], enc: dict[str, float], first: bool) -> tuple | str:
         """The stereo task's error, Jacobian and operator twist from both images; or why not."""

@@ -33,6 +33,7 @@ from sim.site import SiteIO
 from sim.world import ARM_JOINTS, HEADS, World
 
 DRIFT_BODIES: tuple[str, ...] = ("link3", "link5", "palm", "tool_plate")
+MIN_RATE_HZ, MAX_RATE_HZ = 4.0, 25.0  # the remote's loop rates the model follows
 
 
 @dataclass(frozen=True)
@@ -118,6 +119,11 @@ class LocalModel:
 
     def close(self) -> None:
         self.renderer.close()
+
+    def set_rate(self, hz: float) -> None:
+        """Predict at the control rate the remote reports it sustains: its cycles, not ours, shape the
+        path (a slower loop holds each command longer and bounds each step's motion by it)."""
+        self.dt = self.executor.dt = 1.0 / float(np.clip(hz, MIN_RATE_HZ, MAX_RATE_HZ))
 
     # -- state ----------------------------------------------------------------------------------------
     def sync(self, joints: dict[str, float]) -> None:

@@ -95,16 +95,23 @@ class RemoteSite:
         self.stopped_at: dict[str, float] = {}  # estop / silence -> when motion was commanded to rest
         self.realtime_factor: float | None = None  # site time per wall second, when run in real time
         self.loop_hz: float | None = None
+        self.timings: deque[dict[str, float]] = deque(maxlen=250)  # seconds a part, the last cycles
 
     # -- one control cycle ----------------------------------------------------------------------------
-    def tick(self) -> None:
+    def tick(self, hold_s: float | None = None) -> None:
+        """One control cycle; its command is held for ``hold_s`` of the world's time (one period by
+        default: a real-time runner gives the time until the next cycle, however long this one took)."""
+        hold = self.dt if hold_s is None else hold_s
+        t0 = time.perf_counter()
         now = self.clock.now()
         for m in self.link.poll():
             self._handle(m, now)
         self._watch_silence(now)
         images_due = self._images_due(now)
         extra = tuple(c for c in self.config.telemetry_cameras if c not in self.config.cameras) if images_due else ()
+        t1 = time.perf_counter()
         frames = self.site.capture(self.config.cameras + extra)
+        t2 = time.perf_counter()
         # the ring keeps grey images (what the trackers read): a third of the memory, 16 s of the
         # pair in about 250 MB instead of 740
         self.ring.append({c: replace(frames[c], image=to_grey_u8(frames[c].image)) for c in self.config.cameras})
@@ -114,14 +121,31 @@ class RemoteSite:
             if self._jog is not None and now > self._jog.until:
                 self._jog = None
             self.executor.operator_twist = None if self._jog is None else self._jog.twist
+            self.executor.dt = hold
             done = self.executor.cycle(frames)
             if done is not None:
                 self._finished(done)
         else:
             self._apply_jog(now)
+        t3 = time.perf_counter()
         self._report_limits()
         self._telemetry(now, frames, images_due)
-        self.site.advance(self.dt)
+        t4 = time.perf_counter()
+        self.site.advance(hold)
+        t5 = time.perf_counter()
+        ran = self.executor.running or (self.executor.timing and t3 - t2 > 0)
+        part = self.executor.timing if ran else {}
+        self.timings.append(
+            {
+                "render": t2 - t1,
+                "tracking": part.get("tracking", 0.0),
+                "servo": part.get("servo", 0.0),
+                "link": (t1 - t0) + (t4 - t3),
+                "physics": t5 - t4,
+                "total": t5 - t0,
+            }
+        )
+        self.executor.timing = {}
 
     def _report_limits(self) -> None:
         for e in self.site.limit_events():
@@ -349,8 +373,16 @@ class RemoteSite:
             "frame": next(iter(self.ring[-1].values())).index if self.ring else None,
             "realtime_factor": self.realtime_factor,
             "loop_hz": self.loop_hz,
+            "cycle_ms": self.cycle_ms(),
             "link_rejections": len(self.link.events),
         }
+
+
+    def cycle_ms(self, quantile: float = 0.5) -> dict[str, float]:
+        """Where the recent cycles spent their time, by part (ms, the given quantile of each)."""
+        if not self.timings:
+            return {}
+        return {k: 1000 * float(np.quantile([t[k] for t in self.timings], quantile)) for k in self.timings[0]}
 
 
 def _result_body(r: OperationResult) -> dict[str, Any]:
@@ -366,25 +398,33 @@ def _result_body(r: OperationResult) -> dict[str, Any]:
     }
 
 
-def run_realtime(remote: RemoteSite, stop: threading.Event, window: int = 50) -> None:
-    """Tick at the control rate on the wall clock until ``stop`` is set.
+MAX_HOLD_S = 0.25  # a cycle that ran this long holds its command no longer: the world then falls behind
 
-    A tick that overruns its period is not made up in a burst: the site's time then runs slower
-    than the wall clock, and ``realtime_factor`` (site seconds per wall second over the last
-    ``window`` ticks) says by how much.
+
+def run_realtime(remote: RemoteSite, stop: threading.Event, window: int = 50) -> None:
+    """Run the site in real time until ``stop`` is set: the world keeps the wall clock.
+
+    The control loop runs at the rate the machine sustains, up to its configured rate. Each cycle's
+    command is held until the next cycle starts: one period when the cycle fits in it, and when it
+    overran, as long as it took, so the world's time catches up with the wall clock instead of the
+    world waiting for its computer (a robot does not stop while its controller thinks). Only a cycle
+    longer than ``MAX_HOLD_S`` leaves the world behind; ``realtime_factor`` (site seconds per wall
+    second over the last ``window`` cycles) and ``loop_hz`` say how it went.
     """
     marks: deque[tuple[float, float]] = deque(maxlen=window)
-    next_t = time.monotonic()
+    wall0, sim0 = time.monotonic(), remote.site.time
     while not stop.is_set():
-        remote.tick()
+        start = time.monotonic()
+        # where the world should be when this cycle's command ends: a period from now, on the wall clock
+        behind = (start - wall0) - (remote.site.time - sim0)
+        hold = min(max(remote.dt, behind + remote.dt), MAX_HOLD_S)
+        remote.tick(hold)
         now = time.monotonic()
         marks.append((now, remote.site.time))
         if len(marks) > 1:
             (w0, s0), (w1, s1) = marks[0], marks[-1]
             remote.realtime_factor = (s1 - s0) / (w1 - w0)
             remote.loop_hz = (len(marks) - 1) / (w1 - w0)
-        next_t += remote.dt
-        if next_t > now:
-            time.sleep(next_t - now)
-        else:
-            next_t = now
+        wait = start + remote.dt - now
+        if wait > 0:
+            time.sleep(wait)

@@ -1,5 +1,7 @@
 """The site's executor on rendered images of the true world, with a miscalibrated believed model."""
 
+import dataclasses
+
 import numpy as np
 
 from servo.executor import Executor
@@ -174,3 +176,49 @@ def test_a_scene_target_hidden_to_the_end_is_carried_by_the_rest_of_the_fixture(
     assert r.sim_time_s - 0.04 * site.after > 3.5  # covered for longer than max_hidden_s
     mm, _ = true_errors(ex.world, ex.catalogue, "positioning")
     assert mm < 0.35
+
+
+def test_the_servo_is_as_accurate_at_8_hz_as_at_25(ex, start, believed):
+    """A loop that runs at the rate its machine sustains: each command held for the slower period,
+    each step's image motion bounded by it; the time to converge may differ, the accuracy may not."""
+    out = {}
+    for hz in (8.0, 25.0):
+        for kind in ("positioning", "insertion"):
+            ex.reset(start)
+            r = Executor(ex.site(believed), rate_hz=hz).run(spec(kind))
+            assert r.status == "converged", (hz, kind, r.reason)
+            out[hz, kind] = (*true_errors(ex.world, ex.catalogue, kind), r.sim_time_s)
+    for kind in ("positioning", "insertion"):
+        assert out[8.0, kind][0] < 0.35 and out[8.0, kind][1] < 0.5  # the 25 Hz tests' bounds
+        assert abs(out[8.0, kind][0] - out[25.0, kind][0]) < 0.15
+
+
+class PushedSite:
+    """The site with something pressing on the hand from cycle ``after`` on, harder by ``rise`` N a cycle
+    (in the sensor's frame): contact, as the wrist sensor would read it."""
+
+    def __init__(self, site: SiteIO, after: int, rise: float) -> None:
+        self._site, self._after, self._rise, self.cycles = site, after, rise, 0
+
+    def __getattr__(self, name):
+        return getattr(self._site, name)
+
+    def capture(self, cameras):
+        self.cycles += 1
+        return self._site.capture(cameras)
+
+    def sensors(self):
+        s = self._site.sensors()
+        extra = max(0, self.cycles - self._after) * self._rise
+        return dataclasses.replace(s, wrist_force=np.asarray(s.wrist_force) + np.array([0.0, extra, 0.0]))
+
+
+def test_contact_on_the_way_stops_the_arm_in_the_cycle_the_wrist_force_passes_its_limit(ex, start, believed):
+    ex.reset(start)
+    site = PushedSite(ex.site(believed), after=10, rise=3.0)
+    e = Executor(site)
+    r = e.run(spec("insertion"))
+    assert r.status == "failed" and "over the 12 N contact limit" in r.reason, r.reason
+    # 3 N a cycle from cycle 10: 12 N at cycle 14, past it at 15, the cycle that stopped
+    assert site.cycles == 15 and r.cycles == 14
+    assert np.abs(ex.world.arm_qdot).max() < 1e-3 or np.allclose(ex.world.arm_command, 0.0)

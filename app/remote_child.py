@@ -1,0 +1,91 @@
+"""The remote site as a child process of `teleservo serve` (the default): one command for the user, and
+no interpreter lock shared between the remote's control loop and the page and the station.
+
+The child is `teleservo remote` on a free loopback port with a fresh link key (a file only this user can
+read, removed when the child ends); it prints its address when it listens, and the station connects to
+it. The uplink's delay, jitter and loss are the child's (it holds commands for them); the downlink's are
+the station's.
+"""
+
+from __future__ import annotations
+
+import os
+import secrets
+import subprocess
+import sys
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+READY_PREFIX = "teleservo remote site on "
+
+
+@dataclass
+class RemoteChild:
+    process: subprocess.Popen
+    address: str
+    key_file: Path
+
+    def close(self, timeout_s: float = 10.0) -> None:
+        if self.process.poll() is None:
+            self.process.terminate()
+            try:
+                self.process.wait(timeout_s)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait(timeout_s)
+        self.key_file.unlink(missing_ok=True)
+
+
+def start_remote_child(
+    scene: str, seed: int, delay_s: float, jitter_s: float = 0.0, loss: float = 0.0, rate_hz: float = 25.0
+) -> RemoteChild:
+    """Start `teleservo remote` and wait until it listens; ValueError with its last words if it does not."""
+    fd, name = tempfile.mkstemp(prefix="teleservo-key-")
+    with os.fdopen(fd, "wb") as fh:  # mkstemp makes it readable by this user only
+        fh.write(secrets.token_hex(32).encode())
+    key = Path(name)
+    cmd = [
+        sys.executable,
+        "-m",
+        "app",
+        "remote",
+        "--listen",
+        "tcp://127.0.0.1:*",
+        "--key-file",
+        str(key),
+        "--scene",
+        scene,
+        "--seed",
+        str(seed),
+        "--uplink-delay",
+        str(delay_s),
+        "--uplink-jitter",
+        str(jitter_s),
+        "--uplink-loss",
+        str(loss),
+        "--rate",
+        str(rate_hz),
+    ]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1)
+    said = []
+    for line in proc.stdout:
+        said.append(line.rstrip())
+        if line.startswith(READY_PREFIX):
+            address = line[len(READY_PREFIX) :].split()[0]
+            _drain(proc)
+            return RemoteChild(proc, address, key)
+    proc.wait()
+    key.unlink(missing_ok=True)
+    raise ValueError("the remote site did not start: " + " / ".join(said[-5:]))
+
+
+def _drain(proc: subprocess.Popen) -> None:
+    """Pass the child's later output on to ours, so its notes and errors are not lost."""
+    import threading
+
+    def pump() -> None:
+        for line in proc.stdout:
+            print(f"[remote] {line.rstrip()}", flush=True)
+
+    threading.Thread(target=pump, name="remote output", daemon=True).start()
