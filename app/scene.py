@@ -1,7 +1,9 @@
 """The workcell in viser: MuJoCo geoms merged per body into one mesh once, then only poses updated.
 
 Colours come from each geom's material or rgba; marker textures are left out of the 3-D view (the
-camera images show them).
+camera images show them). The browser renders on demand (viser's canvas draws a frame when something
+changed): with WebGL in software a frame of the cell costs tens of milliseconds of a core the sites
+need, so shadows are off and a pose goes out only when its body has moved.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ import viser
 from sim.mj import mujoco
 
 _T = mujoco.mjtGeom
+MOVED = 1e-5  # metres, or quaternion components: below this a body is shown where it was
 
 
 def _geom_mesh(model: mujoco.MjModel, g: int) -> trimesh.Trimesh | None:
@@ -61,15 +64,28 @@ class SceneView:
         self._handles: dict[int, viser.MeshHandle] = {}
         for b, mesh in body_meshes(model).items():
             name = model.body(b).name or f"body{b}"
-            self._handles[b] = server.scene.add_mesh_trimesh(f"{root}/{name}", mesh)
+            self._handles[b] = server.scene.add_mesh_trimesh(
+                f"{root}/{name}", mesh, cast_shadow=False, receive_shadow=False
+            )
         # Only bodies that can move need updating; the rest are posed once.
         self._moving = [b for b in self._handles if model.body_weldid[b] != 0 or model.body_jntnum[b] > 0]
         self._static = [b for b in self._handles if b not in self._moving]
+        self._sent: dict[int, np.ndarray] = {}  # the pose each body was last shown at
 
-    def update(self, data: mujoco.MjData, everything: bool = False) -> None:
+    def update(self, data: mujoco.MjData, everything: bool = False) -> int:
+        """Send the poses of the bodies that moved (all of them with ``everything``); how many went."""
         bodies = self._moving + (self._static if everything else [])
-        with self._server.atomic():
-            for b in bodies:
-                h = self._handles[b]
-                h.position = data.xpos[b]
-                h.wxyz = data.xquat[b]
+        moved = []
+        for b in bodies:
+            pose = np.concatenate([data.xpos[b], data.xquat[b]])
+            last = self._sent.get(b)
+            if everything or last is None or np.abs(pose - last).max() > MOVED:
+                moved.append((b, pose))
+        if moved:
+            with self._server.atomic():
+                for b, pose in moved:
+                    h = self._handles[b]
+                    h.position = pose[:3]
+                    h.wxyz = pose[3:]
+                    self._sent[b] = pose
+        return len(moved)

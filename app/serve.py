@@ -21,7 +21,7 @@ from sim.assets import load_model
 from sim.world import ARM_JOINTS, HEADS
 
 IMAGE_PERIOD_S = 0.25
-SCENE_PERIOD_S = 0.1
+SCENE_PERIOD_S = 0.2  # the 3-D view at most 5 times a second, and only what moved
 CAMERAS = {
     "ext_left": "external left",
     "ext_right": "external right",

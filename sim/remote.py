@@ -143,6 +143,7 @@ class RemoteSite:
                 "link": (t1 - t0) + (t4 - t3),
                 "physics": t5 - t4,
                 "total": t5 - t0,
+                "servoing": float(bool(part)),
             }
         )
         self.executor.timing = {}
@@ -374,15 +375,18 @@ class RemoteSite:
             "realtime_factor": self.realtime_factor,
             "loop_hz": self.loop_hz,
             "cycle_ms": self.cycle_ms(),
+            "cycle_ms_p95": self.cycle_ms(0.95),
             "link_rejections": len(self.link.events),
         }
 
-
     def cycle_ms(self, quantile: float = 0.5) -> dict[str, float]:
-        """Where the recent cycles spent their time, by part (ms, the given quantile of each)."""
-        if not self.timings:
+        """Where the recent cycles spent their time, by part (ms, the given quantile of each): over the
+        cycles that servoed when there are any among them, else over the idle ones."""
+        running = [t for t in self.timings if t["servoing"]]
+        ticks = running or list(self.timings)
+        if not ticks:
             return {}
-        return {k: 1000 * float(np.quantile([t[k] for t in self.timings], quantile)) for k in self.timings[0]}
+        return {k: 1000 * float(np.quantile([t[k] for t in ticks], quantile)) for k in ticks[0] if k != "servoing"}
 
 
 def _result_body(r: OperationResult) -> dict[str, Any]:

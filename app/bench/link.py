@@ -140,10 +140,40 @@ def bench_link() -> tuple[dict, list[tuple[str, str, str]]]:
     out["prediction_drift_mismatch_mm"], out["prediction_drift_mismatch_deg"], mismatch = _drift(
         ex, believed, q0, 0.010
     )
+    out.update(_rate_accuracy(ex))
     ex.close()
+    out.update(_child_remote(page=False))
+    out.update(_child_remote(page=True))
+    out["cycle_ms"] = out.get("cycle_ms_child", {})
+    out["cycle_ms_p95"] = out.get("cycle_ms_p95_child", {})
+    parts = lambda d: ", ".join(f"{k} {v:.1f}" for k, v in d.items() if k != "total")  # noqa: E731
     rows = [
         (
-            "remote loop, servoing (stereo)",
+            "remote as a child process, servoing",
+            f"{out['remote_loop_hz_child']:.1f} Hz",
+            f"real-time factor {out['remote_realtime_factor_child']:.2f} ({out['status_child']}); "
+            f"idle {out['remote_idle_loop_hz_child']:.1f} Hz",
+        ),
+        (
+            "  the same, the page open in Chromium",
+            f"{out['remote_loop_hz_with_page']:.1f} Hz",
+            f"real-time factor {out['remote_realtime_factor_with_page']:.2f} ({out['status_with_page']}); "
+            f"goal >= 0.98 and >= 15 Hz",
+        ),
+        (
+            "  cycle by part, median ms",
+            f"{out['cycle_ms'].get('total', float('nan')):.1f} ms",
+            parts(out["cycle_ms"]) + "; p95 " + f"{out['cycle_ms_p95'].get('total', float('nan')):.1f} ms",
+        ),
+        (
+            "positioning at 8 Hz",
+            f"{out['positioning_error_mm_8hz']:.3f} mm",
+            f"at 25 Hz {out['positioning_error_mm_25hz']:.3f} mm; {out['positioning_time_s_8hz']:.1f} s against "
+            f"{out['positioning_time_s_25hz']:.1f} s; converged {out['positioning_converged_8hz']} and "
+            f"{out['positioning_converged_25hz']} of 3",
+        ),
+        (
+            "remote loop in-process, servoing (stereo)",
             f"{out['remote_loop_hz']:.1f} Hz",
             f"real-time factor {out['remote_realtime_factor']:.2f} at a 25 Hz target ({out['realtime_status']})",
         ),
@@ -176,3 +206,106 @@ def bench_link() -> tuple[dict, list[tuple[str, str, str]]]:
         ),
     ]
     return out, rows
+
+
+def _child_remote(page: bool, idle_s: float = 4.0, timeout_s: float = 90.0) -> dict:
+    """As `teleservo serve` runs by default: the remote in a child process, the station and the page's
+    server here; with ``page``, headless Chromium holds the page open (WebGL in software). A positioning
+    is dispatched behind a 0.5 s link; loop rate, real-time factor and cycle parts come from telemetry."""
+    import shutil
+    import socket
+    import subprocess
+    import tempfile
+
+    from app.remote_child import start_remote_child
+    from app.serve import Workstation
+    from app.station import StationConfig
+
+    child = start_remote_child("fixture", 0, 0.5)
+    with socket.socket() as sk:
+        sk.bind(("127.0.0.1", 0))
+        port = sk.getsockname()[1]
+    ws = Workstation("127.0.0.1", port, StationConfig("fixture", 0, 0.5, child.address, child.key_file))
+    thread = threading.Thread(target=ws.run, daemon=True)
+    thread.start()
+    browser, profile = None, tempfile.mkdtemp(prefix="teleservo-bench-chromium-")
+    out: dict = {}
+    try:
+        if page:
+            chromium = shutil.which("chromium") or "/usr/bin/chromium"
+            browser = subprocess.Popen(
+                [
+                    chromium,
+                    "--headless=new",
+                    "--no-sandbox",
+                    "--use-angle=swiftshader",
+                    "--enable-unsafe-swiftshader",
+                    "--disable-background-networking",
+                    "--disable-component-update",
+                    "--no-first-run",
+                    f"--user-data-dir={profile}",
+                    "--window-size=1600,1000",
+                    f"http://127.0.0.1:{port}/",
+                ],
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+            )
+        st = ws.station
+        end = time.monotonic() + 30.0
+        while st.link.telemetry is None and time.monotonic() < end:
+            time.sleep(0.1)
+        time.sleep(idle_s)
+        idle = dict(st.link.telemetry or {})
+        st.dispatch("positioning")
+        samples = []
+        end = time.monotonic() + timeout_s
+        status = "timed out"
+        while time.monotonic() < end:
+            t = st.link.telemetry
+            if t is not None and t.get("operation") is not None and t.get("loop_hz"):
+                samples.append(t)
+            done = [d.result for d in st.link.operations.values() if d.result is not None]
+            if done:
+                status = done[-1]["status"]
+                break
+            time.sleep(0.2)
+        half = samples[len(samples) // 2 :] or samples
+        key = "_with_page" if page else "_child"
+        out[f"remote_loop_hz{key}"] = statistics.median([t["loop_hz"] for t in half]) if half else float("nan")
+        out[f"remote_realtime_factor{key}"] = (
+            statistics.median([t["realtime_factor"] for t in half]) if half else float("nan")
+        )
+        out[f"remote_idle_loop_hz{key}"] = idle.get("loop_hz") or float("nan")
+        out[f"cycle_ms{key}"] = half[-1].get("cycle_ms", {}) if half else {}
+        out[f"cycle_ms_p95{key}"] = half[-1].get("cycle_ms_p95", {}) if half else {}
+        out[f"status{key}"] = status
+    finally:
+        if browser is not None:
+            browser.terminate()
+            browser.wait(10)
+        ws.close()
+        thread.join(10)
+        child.close()
+        shutil.rmtree(profile, ignore_errors=True)
+    return out
+
+
+def _rate_accuracy(ex: Experiment, seeds: tuple[int, ...] = (0, 1, 2)) -> dict:
+    """The fixture positioning servoed at 8 and at 25 Hz from the same starts: true error (mm) and time."""
+    from servo.executor import Executor
+    from sim.experiment import true_errors
+
+    out = {}
+    for hz in (8, 25):
+        mm, secs = [], []
+        for seed in seeds:
+            q0 = ex.start_pose(np.random.default_rng(seed))[0]
+            believed = CalibrationError.sample(seed).believed(ex.truth)
+            ex.reset(q0)
+            r = Executor(ex.site(believed), rate_hz=hz).run(spec("positioning"))
+            mm.append(true_errors(ex.world, ex.catalogue, "positioning")[0] if r.status == "converged" else np.nan)
+            secs.append(r.sim_time_s)
+        out[f"positioning_error_mm_{hz}hz"] = float(np.nanmedian(mm))
+        out[f"positioning_time_s_{hz}hz"] = float(np.median(secs))
+        out[f"positioning_converged_{hz}hz"] = int(np.sum(np.isfinite(mm)))
+    return out
