@@ -15,7 +15,6 @@ import statistics
 import time
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from servo.camera import Intrinsics, PinholeCamera, look_at
@@ -59,45 +58,28 @@ def servo_step_us(repeats: int = 2000) -> float:
 
 def plot(trials: list[Trial], path: Path) -> None:
     """Final true positioning error against calibration-error magnitude, both methods, log scale."""
-    W, H, pad = 720, 480, 70
-    img = np.full((H, W, 3), 255, np.uint8)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
     pts = [t for t in trials if t.kind == "positioning"]
     mags = sorted({t.magnitude for t in pts})
-    lo, hi = -2.0, 2.0  # log10 mm
-
-    def xy(m, mm):
-        x = pad + (W - 2 * pad) * (m - mags[0]) / max(mags[-1] - mags[0], 1e-9)
-        y = H - pad - (H - 2 * pad) * (np.clip(np.log10(max(mm, 1e-3)), lo, hi) - lo) / (hi - lo)
-        return int(x), int(y)
-
-    cv2.rectangle(img, (pad, pad), (W - pad, H - pad), (0, 0, 0), 1)
-    for e in range(int(lo), int(hi) + 1):
-        y = xy(mags[0], 10.0**e)[1]
-        cv2.line(img, (pad - 5, y), (W - pad, y), (220, 220, 220), 1)
-        cv2.putText(img, f"{10.0**e:g}", (8, y + 5), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1)
-    for m in mags:
-        x = xy(m, 1)[0]
-        cv2.putText(img, f"{m:g}x", (x - 12, H - pad + 22), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1)
-    for key, colour, label in (
-        ("servo_mm", (200, 80, 0), "visual servo"),
-        ("baseline_mm", (0, 0, 200), "look-then-move"),
-    ):
+    fig, ax = plt.subplots(figsize=(7.2, 4.8), dpi=100)
+    for key, colour, label in (("servo_mm", "tab:blue", "visual servo"), ("baseline_mm", "tab:red", "look-then-move")):
+        ax.scatter([t.magnitude for t in pts], [max(getattr(t, key), 1e-3) for t in pts], s=8, color=colour, alpha=0.5)
         med = [statistics.median([getattr(t, key) for t in pts if t.magnitude == m]) for m in mags]
-        line = [xy(m, v) for m, v in zip(mags, med, strict=True)]
-        for t in pts:
-            cv2.circle(img, xy(t.magnitude, getattr(t, key)), 2, colour, -1)
-        cv2.polylines(img, [np.array(line)], False, colour, 2)
-        cv2.putText(img, label, (line[-1][0] - 130, line[-1][1] - 10), cv2.FONT_HERSHEY_SIMPLEX, 0.5, colour, 1)
-    cv2.putText(
-        img,
-        "final true positioning error (mm) vs calibration error (x default)",
-        (pad, 40),
-        cv2.FONT_HERSHEY_SIMPLEX,
-        0.55,
-        (0, 0, 0),
-        1,
-    )
-    cv2.imwrite(str(path), img)
+        ax.plot(mags, [max(v, 1e-3) for v in med], "-o", color=colour, label=f"{label} (median)")
+    ax.set_yscale("log")
+    ax.set_xticks(mags, [f"{m:g}x" for m in mags])
+    ax.set_xlabel("calibration error (times the default errors)")
+    ax.set_ylabel("final positioning error in the true world (mm)")
+    ax.set_title("final true positioning error against calibration error", fontsize=11)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
 
 
 def _median(values: list[float]) -> float:
