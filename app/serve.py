@@ -15,19 +15,17 @@ from pathlib import Path
 import numpy as np
 import viser
 
+from app.page import overlays
+from app.page.panel import SessionPanel
+from app.page.screens import Click, Screens
 from app.scene import SceneView
-from app.station import OPERATIONS, Station, StationConfig
+from app.session.operations import RIGS
+from app.station import Station, StationConfig
 from sim.assets import load_model
 from sim.world import ARM_JOINTS, HEADS
 
-IMAGE_PERIOD_S = 0.25
+IMAGE_PERIOD_S = 0.05  # a delayed image reaches its screen within this of its arrival
 SCENE_PERIOD_S = 0.2  # the 3-D view at most 5 times a second, and only what moved
-CAMERAS = {
-    "ext_left": "external left",
-    "ext_right": "external right",
-    "palm_left": "palm left",
-    "palm_right": "palm right",
-}
 
 
 class Workstation:
@@ -40,6 +38,10 @@ class Workstation:
         self.server.initial_camera.look_at = (0.0, 0.0, 0.3)
         self.model = load_model()  # the nominal model: the 3-D view draws the local prediction
         self.scene = SceneView(self.server, self.model)
+        self.screens = Screens(self.server, self._clicked)
+        self._overlays_dirty = True
+        # a new browser starts in front of the images: the operator's main loop is clicking them
+        self.server.on_client_connect(lambda client: self.screens.view(client))
         self._stop = threading.Event()
         self._synced_controls = False
         self._build_gui(config)
@@ -54,25 +56,21 @@ class Workstation:
         )
         self.link_md = gui.add_markdown("link: starting…")
         self.remote_md = gui.add_markdown("")
-        with gui.add_folder("Safety"):
-            stop = gui.add_button("E-STOP", color="red")
-            stop.on_click(lambda _: self.station.estop())
-            reset = gui.add_button("reset e-stop")
-            reset.on_click(lambda _: self.station.reset())
-        with gui.add_folder("Operation"):
-            self.kind = gui.add_dropdown("kind", tuple(OPERATIONS), initial_value="positioning")
-            preview = gui.add_button("preview on the local model")
-            preview.on_click(lambda _: self.station.preview(self.kind.value))
-            dispatch = gui.add_button("dispatch to the remote")
-            dispatch.on_click(lambda _: self.station.dispatch(self.kind.value))
-            abort = gui.add_button("abort")
-            abort.on_click(lambda _: self.station.abort())
-            self.operation_md = gui.add_markdown("")
-        self.images = {}
+        # always at the top: the stop, and the link and the remote as they stand
+        stop = gui.add_button("E-STOP", color="red")
+        stop.on_click(lambda _: self.station.estop())
+        reset = gui.add_button("reset e-stop")
+        reset.on_click(lambda _: self.station.reset())
+        self.panel = SessionPanel(self.server, self.station, self._overlays_changed)
+        self.operation_md = gui.add_markdown("")
         with gui.add_folder("Cameras"):
+            self.rig = gui.add_dropdown("screens", tuple(RIGS), initial_value="external")
+            self.rig.on_update(lambda _: self._show_rig())
+            look = gui.add_button("view the images")
+            look.on_click(lambda e: self.screens.view(e.client))
+            cell = gui.add_button("view the cell")
+            cell.on_click(lambda e: self._view_cell(e.client))
             blank = np.zeros((480, 640, 3), np.uint8)
-            for name, label in CAMERAS.items():
-                self.images[name] = gui.add_image(blank, label=f"{label} (remote, delayed)", format="jpeg")
             self.predicted = gui.add_image(blank, label="external left (local prediction)", format="jpeg")
         kin = self.station.believed.kinematics
         cols = kin.columns(ARM_JOINTS)
@@ -94,6 +92,63 @@ class Workstation:
                 for s in (pan, tilt):
                     s.on_update(self._head_callback(head))
         self.notes_md = gui.add_markdown("")
+
+    def _clicked(self, c: Click) -> None:
+        self.panel.click(c)
+
+    def _overlays_changed(self) -> None:
+        self._overlays_dirty = True
+
+    def _show_rig(self) -> None:
+        self.screens.show(RIGS[self.rig.value])
+        self._shown.clear()
+        self._overlays_dirty = True
+
+    def _view_cell(self, client: viser.ClientHandle) -> None:
+        with client.atomic():
+            client.camera.position = (1.1, -1.3, 1.0)
+            client.camera.look_at = (0.0, 0.0, 0.3)
+
+    def _refresh_screens(self) -> None:
+        """The rig's images on the screens (the held ones while an operation is built), then overlays."""
+        st = self.station
+        s = st.session
+        held = (
+            s is not None
+            and s.operation is not None
+            and s.frames is not None
+            and set(s.rig) == set(self.screens.cameras)
+        )
+        for cam in self.screens.cameras:
+            if held:
+                key = ("held", s.frames.index)
+                if self._shown.get(cam) != key:
+                    self.screens.set_image(cam, s.frames.images[cam], s.frames.index)
+                    self._shown[cam] = key
+                    self._overlays_dirty = True
+                continue
+            im = st.link.images.get(cam)
+            if im is not None and self._shown.get(cam) != ("live", im.frame):
+                self.screens.set_image(cam, im.decode(), im.frame)
+                self._shown[cam] = ("live", im.frame)
+                self._overlays_dirty = True
+        if self._overlays_dirty and s is not None and st.local is not None:
+            self._overlays_dirty = False
+            self._draw_overlays(held)
+
+    def _draw_overlays(self, held: bool) -> None:
+        st, s = self.station, self.station.session
+        now = st.local.joints()
+        for cam in self.screens.cameras:
+            joints = (
+                dict(s.frames.joints)
+                if held
+                else (st.link.images[cam].joints if cam in st.link.images and st.link.images[cam].joints else now)
+            )
+            self.screens.draw(cam, "model", overlays.model_wireframe(s.catalogue, st.local, st.believed, cam, joints))
+            self.screens.draw(cam, "phantom", overlays.phantom(s.catalogue, st.local, st.believed, cam, now, joints))
+            self.screens.draw(cam, "picks", *overlays.picks(s, cam))
+            self.screens.draw(cam, "proposal", *overlays.proposal(s, cam))
 
     def _send_joints(self) -> None:
         if self._synced_controls:
@@ -125,8 +180,9 @@ class Workstation:
     def _page_loop(self) -> None:
         st = self.station
         st.ready.wait()
-        shown: dict[str, int] = {}
+        self._shown: dict[str, tuple] = {}
         next_image = next_scene = 0.0
+        self.panel.refresh()
         while not self._stop.is_set():
             now = time.monotonic()
             v = st.view
@@ -139,11 +195,7 @@ class Workstation:
                 self._sync_controls(t["joints"])
             if now >= next_image:
                 next_image = now + IMAGE_PERIOD_S
-                for cam, handle in self.images.items():
-                    im = st.link.images.get(cam)
-                    if im is not None and shown.get(cam) != im.frame:
-                        handle.image = im.decode()
-                        shown[cam] = im.frame
+                self._refresh_screens()
                 if st.local is not None and st.local.last_image is not None:
                     self.predicted.image = st.local.last_image
             if now >= next_scene and st.local is not None:

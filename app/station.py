@@ -13,13 +13,17 @@ import secrets
 import threading
 import time
 from collections.abc import Callable
+from concurrent.futures import Future
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from app.session import FrameSet, Session
+from app.session.preview import for_model
 from servo.operation import OperationSpec
 from sim.calibration import believed_calibration
+from sim.catalogue import load_catalogue
 from sim.experiment import spec as fixture_spec
 from sim.link.channel import DirectionSettings, LinkSettings
 from sim.link.clock import WallClock
@@ -89,6 +93,8 @@ class Station:
             log = SessionLog(config.log_path, header)
         self.link = GroundLink(Endpoint(key, self.clock, g), log=log)
         self.local: LocalModel | None = None  # built in the station's thread (its renderer's GL context)
+        self.session: Session | None = None  # the operator's, built with the local model (its scene model)
+        self.dispatched_frame: int | None = None  # the held frame of the operation last dispatched
         self.view = StationView()
         self.previews: dict[str, Preview] = {}
         self.drift_at_end: Drift | None = None
@@ -115,6 +121,56 @@ class Station:
     def preview(self, kind: str) -> None:
         self._actions.put(lambda: self._preview(kind))
 
+    def call(self, fn: Callable[[], object]) -> Future:
+        """Run ``fn`` in the station's loop (where the session and the local model live); its result."""
+        fut: Future = Future()
+
+        def run() -> None:
+            try:
+                fut.set_result(fn())
+            except Exception as e:  # the page shows it; the loop goes on
+                fut.set_exception(e)
+
+        self._actions.put(run)
+        return fut
+
+    def held_frames(self, rig: tuple[str, str]) -> FrameSet | None:
+        """The newest images of both cameras of ``rig`` taken at one instant, as they came down."""
+        ims = [self.link.images.get(c) for c in rig]
+        if any(i is None for i in ims) or ims[0].frame != ims[1].frame:
+            return None
+        return FrameSet(
+            ims[0].frame, ims[0].sim_time_s, {c: i.decode() for c, i in zip(rig, ims, strict=True)}, ims[0].joints or {}
+        )
+
+    def dispatch_session(self, **options) -> str:
+        """The session's operation up the link, and predicted on the local model; or why not."""
+        spec = self.session.spec(**options)
+        if isinstance(spec, str):
+            return spec
+        refused = [c.text for c in self.session.checks() if c.level == "refuse"]
+        if refused:
+            return "refused before dispatch: " + "; ".join(refused)
+        predicted = for_model(self.session, self.local, **options)
+        if not isinstance(predicted, str):
+            self.local.dispatch(*predicted)
+        self._watching = self.link.dispatch(spec)
+        self.drift_at_end = None
+        self.dispatched_frame = self.session.frames.index  # the page shows live images again
+        return f"{spec.kind} dispatched as op {self._watching}" + (
+            f" (the model cannot predict it: {predicted})" if isinstance(predicted, str) else ""
+        )
+
+    def preview_session(self, **options) -> str:
+        """The session's operation run to its end on the local model now (its state put back)."""
+        got = for_model(self.session, self.local, **options)
+        if isinstance(got, str):
+            return f"no preview: {got}"
+        spec, history = got
+        p = self.local.preview(spec, between=self._keep_alive, rate_hz=12.5, history=history)
+        self.previews[self.session.operation.kind] = p
+        return f"preview: {p.result.status} {p.result.reason} ({p.result.sim_time_s:.1f} s)"
+
     def joints(self, q: np.ndarray) -> None:
         q = np.asarray(q, float).copy()
         self._actions.put(lambda: self.link.joints(q))
@@ -127,7 +183,9 @@ class Station:
 
     # -- the loop (the station's thread) --------------------------------------------------------------
     def run(self) -> None:
-        self.local = LocalModel(self.believed, uplink_delay_s=self.config.delay_s)
+        scenario = "home" if self.config.scene == "fixture" else self.config.scene
+        self.local = LocalModel(self.believed, scenario, uplink_delay_s=self.config.delay_s)
+        self.session = Session(self.believed, load_catalogue(), self.local, self.config.scene)
         self.ready.set()
         try:
             while not self._stop.is_set():

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from app.session.session import FrameSet, Session
 from servo.operation import OperationSpec
+from servo.site import Frame
+from sim.local import LocalModel
 
 
 def model_spec(s: Session, frames: FrameSet, **options) -> OperationSpec | str:
@@ -39,3 +41,26 @@ def model_spec(s: Session, frames: FrameSet, **options) -> OperationSpec | str:
         if m.roles.get(role) != name:
             m.assign(role, name)
     return m.spec(**options)
+
+
+def model_frames(local: LocalModel, cams: tuple[str, str]) -> tuple[FrameSet, dict[str, Frame]]:
+    """The model's own images of ``cams`` now, as a frame set to pick on and as the executor's frames."""
+    f = local.capture(cams)
+    first = f[cams[0]]
+    return FrameSet(first.index, first.time, {c: f[c].image for c in cams}, local.joints()), f
+
+
+def for_model(s: Session, local: LocalModel, **options) -> tuple[OperationSpec, list[dict[str, Frame]]] | str:
+    """What the local model runs for the session's operation (preview or prediction): the spec re-picked
+    on the model's own frame, with that frame; or why it cannot."""
+    fs, raw = model_frames(local, s.rig)
+    spec = model_spec(s, fs, **options)
+    return spec if isinstance(spec, str) else (spec, [raw])
+
+
+def model_goal(s: Session, local: LocalModel) -> dict[str, tuple[float, float]] | None:
+    """The approach's goal taught on the model too: where its own palm camera sees the targets (its
+    images are not the remote's, so the remote's goal image would be out of its reach)."""
+    fs, _ = model_frames(local, ("palm_left", "palm_right"))
+    model = Session(s.believed, s.catalogue, local)
+    return model.goal_image if model.teach(fs).ok else None

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from app.session.preview import model_spec
+from app.session.preview import for_model, model_goal
 from app.session.script import Script, ScriptError, ScriptOperation, load_script
 from app.session.session import FrameSet, Reply, Session
 from app.session.truth import TruthMeter, believed_for, build_true_world
@@ -136,7 +136,7 @@ class ScriptedSession:
             r = s.teach(fs)
             if r.ok:
                 self.meter.teach()
-                s.model_goal_image = self._model_goal()
+                s.model_goal_image = model_goal(s, self.local)
             status = "converged" if r.ok else "rejected"
             return OperationReport(
                 "teach", status, "" if r.ok else r.text, op.expect, status == op.expect, wall_s=time.perf_counter() - t0
@@ -222,13 +222,6 @@ class ScriptedSession:
             rep.remote["predicted_error_history_px"] = lr.error_history
         return self._end(rep, op, t0)
 
-    def _model_goal(self) -> dict[str, tuple[float, float]] | None:
-        """The same goal taught on the model: where its own palm camera sees the targets (its images are
-        not the remote's, so the remote's goal image would be out of its reach)."""
-        fs, _ = self._model_frames_of(("palm_left", "palm_right"))
-        model = Session(self.believed, self.catalogue, self.local)
-        return model.goal_image if model.teach(fs).ok else None
-
     def _jog(self, op: ScriptOperation, t0: float) -> OperationReport:
         """The operator's twists with nothing running (a jog), then time for them to reach the ground."""
         start = self.sites.clock.now()
@@ -241,24 +234,13 @@ class ScriptedSession:
             "jog", "converged", "", op.expect, op.expect == "converged", wall_s=time.perf_counter() - t0
         )
 
-    def _model_frames(self, op: ScriptOperation) -> tuple[FrameSet, dict]:
-        from app.session.operations import OPERATIONS
-
-        return self._model_frames_of(OPERATIONS[op.kind].cameras)
-
-    def _model_frames_of(self, cams: tuple[str, str]) -> tuple[FrameSet, dict]:
-        f = self.local.capture(cams)
-        first = f[cams[0]]
-        return FrameSet(first.index, first.time, {c: f[c].image for c in cams}, self.local.joints()), f
-
     def _model_history(self, op: ScriptOperation, options: dict):
         """The spec re-picked on the model's own frame, with that frame: what the prediction runs."""
-        fs, raw = self._model_frames(op)
-        spec = model_spec(self.session, fs, **options)
-        if isinstance(spec, str):
-            self.log(f"  the local model cannot predict it: {spec}")
+        got = for_model(self.session, self.local, **options)
+        if isinstance(got, str):
+            self.log(f"  the local model cannot predict it: {got}")
             return None
-        return spec, [raw]
+        return got
 
     def _preview(self, op: ScriptOperation, options: dict) -> dict[str, Any]:
         got = self._model_history(op, options)

@@ -191,6 +191,16 @@ class Session:
         return Reply(True, f"{kind}: {op.summary}. {self.prompt().text}")
 
     @property
+    def pending(self) -> Proposal | None:
+        """The proposal for the pick awaiting its match in the other camera, if one is."""
+        return None if self._pending is None else self._pending.proposal
+
+    @property
+    def pending_pick(self) -> Snapped | None:
+        """The pick awaiting its match, as snapped in its own camera."""
+        return None if self._pending is None else self._pending.first
+
+    @property
     def rig(self) -> tuple[str, str]:
         return self.operation.cameras if self.operation is not None else RIGS["external"]
 
@@ -277,6 +287,7 @@ class Session:
         frame: int | None = None,
         type: str | None = None,
         name: str | None = None,
+        helper: bool = False,
     ) -> Reply:
         """A click at (u, v) in ``camera`` on ``frame``: snapped to a feature of ``type`` (by default the
         types the prompt asks for, tried in order), then its match proposed in the other camera; a
@@ -307,8 +318,8 @@ class Session:
             reasons.append(got)
         else:
             return Reply(False, "; ".join(dict.fromkeys(reasons)))
-        named = name is not None
-        name = name or self._next_name(got.kind)
+        named = name is not None or helper
+        name = name or (self._helper_name(got.kind) if helper else self._next_name(got.kind))
         if name in self.features:
             return Reply(False, f"{name} is already a feature of this operation: undo it, or give another name")
         other = self.rig[1] if camera == self.rig[0] else self.rig[0]
@@ -490,6 +501,14 @@ class Session:
             self.roles[slot.role] = f.name
             return f"the operation's {slot.role}"
         return ""
+
+    def _helper_name(self, kind: str) -> str:
+        """A name for an input of a construction: it fills no slot of the operation."""
+        base = "p" if kind == "point" else "l"
+        k = 1
+        while f"{base}{k}" in self.features:
+            k += 1
+        return f"{base}{k}"
 
     def _next_name(self, kind: str) -> str:
         slot = self._slot()

@@ -1,0 +1,1 @@
+"""The workstation page's parts: the clickable camera screens and what is drawn over them."""
