@@ -14,9 +14,12 @@ from pathlib import Path
 
 import numpy as np
 import viser
+from viser import uplot
 
 from app.page import overlays
+from app.page.lease import Lease
 from app.page.panel import SessionPanel
+from app.page.scene3d import Scene3D
 from app.page.screens import Click, Screens
 from app.scene import SceneView
 from app.session.operations import RIGS
@@ -26,6 +29,7 @@ from sim.world import ARM_JOINTS, HEADS
 
 IMAGE_PERIOD_S = 0.05  # a delayed image reaches its screen within this of its arrival
 SCENE_PERIOD_S = 0.2  # the 3-D view at most 5 times a second, and only what moved
+JOG_AXES = {"x": 0, "y": 1, "z": 2, "about x": 3, "about y": 4, "about z": 5}  # world axes, at the palm
 
 
 class Workstation:
@@ -39,9 +43,12 @@ class Workstation:
         self.model = load_model()  # the nominal model: the 3-D view draws the local prediction
         self.scene = SceneView(self.server, self.model)
         self.screens = Screens(self.server, self._clicked)
+        self.scene3d = Scene3D(self.server, self.station.believed)
         self._overlays_dirty = True
-        # a new browser starts in front of the images: the operator's main loop is clicking them
-        self.server.on_client_connect(lambda client: self.screens.view(client))
+        self._shown: dict[str, tuple] = {}  # what each screen shows: ("live" or "held", frame)
+        self.lease = Lease()
+        self.server.on_client_connect(self._connected)
+        self.server.on_client_disconnect(lambda client: self.lease.disconnect(client.client_id))
         self._stop = threading.Event()
         self._synced_controls = False
         self._build_gui(config)
@@ -56,13 +63,41 @@ class Workstation:
         )
         self.link_md = gui.add_markdown("link: starting…")
         self.remote_md = gui.add_markdown("")
-        # always at the top: the stop, and the link and the remote as they stand
+        # always at the top: the stop (any browser's), the link and the remote as they stand, the lease
         stop = gui.add_button("E-STOP", color="red")
         stop.on_click(lambda _: self.station.estop())
         reset = gui.add_button("reset e-stop")
-        reset.on_click(lambda _: self.station.reset())
-        self.panel = SessionPanel(self.server, self.station, self._overlays_changed)
+        reset.on_click(self._guard(lambda _: self.station.reset()))
+        self.lease_md = gui.add_markdown(self.lease.describe())
+        take = gui.add_button("take control")
+        take.on_click(lambda e: self.lease.take(e.client_id))
+        self.panel = SessionPanel(self.server, self.station, self._overlays_changed, self._guard)
+        with gui.add_folder("Operator (free DOF)"):
+            gui.add_markdown(
+                "each press moves for 0.4 s and stops by itself (a dead-man: nothing moves once you let go "
+                "or leave the page); in an alignment it moves only what the task leaves free"
+            )
+            self.jog_axis = gui.add_dropdown("along", tuple(JOG_AXES), initial_value="z")
+            self.jog_speed = gui.add_slider("speed (mm/s, deg/s)", 1.0, 30.0, 1.0, 10.0)
+            for sign, label in ((1.0, "move +"), (-1.0, "move -")):
+                b = gui.add_button(label)
+                b.on_click(self._guard(lambda _e, sgn=sign: self._nudge(sgn)))
         self.operation_md = gui.add_markdown("")
+        self.error_plot = gui.add_uplot(
+            (np.zeros(1), np.full(1, np.nan), np.full(1, np.nan)),
+            (
+                uplot.Series(label="s since dispatch"),
+                uplot.Series(label="remote (telemetry)", stroke="#1f77b4", width=2),
+                uplot.Series(label="local model (predicted)", stroke="#ff7f0e", width=2, dash=[6, 4]),
+            ),
+            title="largest image error (px)",
+            scales={"x": uplot.Scale(time=False), "y": uplot.Scale(distr=3)},
+            aspect=1.6,
+        )
+        self._error_series: dict[float, float] = {}  # remote sim time -> error, for operation _error_op
+        self._error_op: int | None = None
+        self.scene_menu = gui.add_dropdown("scene", ("fixture", "floppy", "oru", "home"), initial_value=config.scene)
+        self.scene_menu.on_update(self._guard(lambda _: self.station.scene(self.scene_menu.value)))
         with gui.add_folder("Cameras"):
             self.rig = gui.add_dropdown("screens", tuple(RIGS), initial_value="external")
             self.rig.on_update(lambda _: self._show_rig())
@@ -79,10 +114,10 @@ class Workstation:
         with gui.add_folder("Arm joints (deg)"):
             for i, j in enumerate(ARM_JOINTS):
                 s = gui.add_slider(j, float(np.degrees(lower[i])), float(np.degrees(upper[i])), 0.5, 0.0)
-                s.on_update(lambda _: self._send_joints())
+                s.on_update(self._guard(lambda _: self._send_joints()))
                 self.joint_sliders.append(s)
             g = gui.add_slider("gripper opening (mm)", 0.0, 40.0, 0.5, 30.0)
-            g.on_update(lambda _: self.station.gripper(g.value / 1000.0))
+            g.on_update(self._guard(lambda _: self.station.gripper(g.value / 1000.0)))
         self.head_sliders: dict[str, list[viser.GuiSliderHandle]] = {}
         with gui.add_folder("Camera heads (deg)"):
             for head in HEADS:
@@ -90,11 +125,40 @@ class Workstation:
                 tilt = gui.add_slider(f"{head} tilt", -45.0, 45.0, 0.5, 0.0)
                 self.head_sliders[head] = [pan, tilt]
                 for s in (pan, tilt):
-                    s.on_update(self._head_callback(head))
+                    s.on_update(self._guard(self._head_callback(head)))
         self.notes_md = gui.add_markdown("")
 
+    def _connected(self, client: viser.ClientHandle) -> None:
+        self.lease.connect(client.client_id)
+        client.gui.add_markdown(f"this browser is #{client.client_id}")
+        # a new browser starts in front of the images: the operator's main loop is clicking them
+        self.screens.view(client)
+
+    def _guard(self, fn):
+        """A control's callback that only the lease's holder may fire; the others are told who holds it."""
+
+        def cb(event) -> None:
+            who = getattr(event, "client_id", None)
+            if who is None:
+                return  # the server moved the widget itself (the sliders follow the remote): no command
+            if self.lease.allows(who):
+                fn(event)
+            else:
+                self.panel.answer.content = "**refused**: " + self.lease.refusal()
+
+        return cb
+
+    def _nudge(self, sign: float) -> None:
+        axis = JOG_AXES[self.jog_axis.value]
+        twist = np.zeros(6)
+        twist[axis] = sign * self.jog_speed.value * (1e-3 if axis < 3 else np.pi / 180)
+        self.station.velocity(twist, 0.4)
+
     def _clicked(self, c: Click) -> None:
-        self.panel.click(c)
+        if self.lease.allows(c.client_id):
+            self.panel.click(c)
+        else:
+            self.panel.answer.content = "**refused**: " + self.lease.refusal()
 
     def _overlays_changed(self) -> None:
         self._overlays_dirty = True
@@ -150,6 +214,18 @@ class Workstation:
             self.screens.draw(cam, "picks", *overlays.picks(s, cam))
             self.screens.draw(cam, "proposal", *overlays.proposal(s, cam))
 
+    def _update_scene3d(self) -> None:
+        st = self.station
+        self.scene3d.cameras(st.local.joints())
+        if st.link.telemetry is not None:
+            self.scene3d.ghost(st.link.telemetry["joints"])
+        s = st.session
+        if s is not None:
+            self.scene3d.markers({n: f.point3d for n, f in list(s.features.items()) if f.point3d is not None})
+            p = st.previews.get(s.operation.kind) if s.operation is not None else None
+            if p is not None:
+                self.scene3d.path(p.path)
+
     def _send_joints(self) -> None:
         if self._synced_controls:
             self.station.joints(np.radians([s.value for s in self.joint_sliders]))
@@ -180,28 +256,58 @@ class Workstation:
     def _page_loop(self) -> None:
         st = self.station
         st.ready.wait()
-        self._shown: dict[str, tuple] = {}
         next_image = next_scene = 0.0
         self.panel.refresh()
         while not self._stop.is_set():
-            now = time.monotonic()
-            v = st.view
-            self.link_md.content = v.link
-            self.remote_md.content = v.remote
-            self.operation_md.content = v.operation
-            self.notes_md.content = "  \n".join(v.notes)
-            t = st.link.telemetry
-            if t is not None and not self._synced_controls:
-                self._sync_controls(t["joints"])
-            if now >= next_image:
-                next_image = now + IMAGE_PERIOD_S
-                self._refresh_screens()
-                if st.local is not None and st.local.last_image is not None:
-                    self.predicted.image = st.local.last_image
-            if now >= next_scene and st.local is not None:
-                next_scene = now + SCENE_PERIOD_S
-                self.scene.update(st.local.world.data)
+            try:
+                next_image, next_scene = self._refresh_page(next_image, next_scene)
+            except Exception as e:  # the page must outlive one bad refresh (it reads the station's state live)
+                self.notes_md.content = f"page refresh failed: {e!r}"
             time.sleep(0.05)
+
+    def _refresh_page(self, next_image: float, next_scene: float) -> tuple[float, float]:
+        st = self.station
+        now = time.monotonic()
+        v = st.view
+        self.link_md.content = v.link
+        self.lease_md.content = self.lease.describe()
+        self.remote_md.content = v.remote
+        self.operation_md.content = v.operation
+        self.notes_md.content = "  \n".join(v.notes)
+        t = st.link.telemetry
+        if t is not None and not self._synced_controls:
+            self._sync_controls(t["joints"])
+        if now >= next_image:
+            next_image = now + IMAGE_PERIOD_S
+            self._refresh_screens()
+            if st.local is not None and st.local.last_image is not None:
+                self.predicted.image = st.local.last_image
+        if now >= next_scene and st.local is not None:
+            next_scene = now + SCENE_PERIOD_S
+            self.scene.update(st.local.world.data)
+            self._update_scene3d()
+            self._plot_errors()
+        return next_image, next_scene
+
+    def _plot_errors(self) -> None:
+        """The running operation's image error, as the remote reports it and as the model predicts it."""
+        st, t = self.station, self.station.link.telemetry
+        if t is None or not t["image_error_px"] or t.get("operation") is None:
+            return
+        if self._error_op != t["operation"]:
+            self._error_op, self._error_series = t["operation"], {}
+        self._error_series[round(t["sim_time_s"], 2)] = t["image_error_px"][-1]
+        times = sorted(self._error_series)
+        t0 = times[0] - st.local.dt * (len(t["image_error_px"]) - 1) if times else 0.0
+        remote_x = np.array(times) - t0
+        predicted = st.local.executor.progress.error_history if st.local.executor.running else []
+        pred_x = np.arange(len(predicted)) * st.local.dt
+        x = np.union1d(remote_x, pred_x)
+        y_remote = np.interp(x, remote_x, [self._error_series[k] for k in times], left=np.nan, right=np.nan)
+        y_pred = (
+            np.interp(x, pred_x, predicted, left=np.nan, right=np.nan) if len(predicted) else np.full_like(x, np.nan)
+        )
+        self.error_plot.data = (x, y_remote, y_pred)
 
     def close(self) -> None:
         self._stop.set()

@@ -171,6 +171,24 @@ class Station:
         self.previews[self.session.operation.kind] = p
         return f"preview: {p.result.status} {p.result.reason} ({p.result.sim_time_s:.1f} s)"
 
+    def scene(self, name: str) -> None:
+        """Both sites to another scene: the remote over the link, the local model and the session here."""
+
+        def change() -> None:
+            self.link.scene(name)
+            self.local.reset("home" if name == "fixture" else name)
+            self.session.scene = name
+            self.session.clear()
+            self.session.operation = None
+            self.previews.clear()
+
+        self._actions.put(change)
+
+    def velocity(self, twist: np.ndarray, duration_s: float) -> None:
+        """An operator twist for the free DOF (or a jog when idle), held for ``duration_s`` at most."""
+        t = np.asarray(twist, float).copy()
+        self._actions.put(lambda: self.link.velocity(t, duration_s))
+
     def joints(self, q: np.ndarray) -> None:
         q = np.asarray(q, float).copy()
         self._actions.put(lambda: self.link.joints(q))

@@ -120,6 +120,13 @@ class LocalModel:
     def close(self) -> None:
         self.renderer.close()
 
+    def reset(self, scenario: str) -> None:
+        """The model in another scene: nothing predicted carries over; it re-syncs on the next telemetry."""
+        self.executor.abort("the scene changed")
+        self.world.reset(scenario)
+        self.history.clear()
+        self.synced = False
+
     def set_rate(self, hz: float) -> None:
         """Predict at the control rate the remote reports it sustains: its cycles, not ours, shape the
         path (a slower loop holds each command longer and bounds each step's motion by it)."""

@@ -15,6 +15,7 @@ from __future__ import annotations
 import threading
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
 from typing import Any
 
@@ -69,8 +70,17 @@ def _jpeg(image: np.ndarray, quality: int) -> bytes:
 class RemoteSite:
     """Call :meth:`tick` once per control cycle; it lets one cycle of the world's time pass."""
 
-    def __init__(self, site: SiteIO, endpoint: Endpoint, config: RemoteConfig | None = None) -> None:
+    def __init__(
+        self,
+        site: SiteIO,
+        endpoint: Endpoint,
+        config: RemoteConfig | None = None,
+        reset_scene: Callable[[str], str] | None = None,
+    ) -> None:
         self.config = config or RemoteConfig()
+        # the wiring's way to put the world in another scene (it holds the world; this site does not):
+        # returns why not, or ""
+        self.reset_scene = reset_scene
         self.site = site
         self.executor = Executor(self.site, self.config.rate_hz)
         self.link = endpoint
@@ -197,10 +207,28 @@ class RemoteSite:
                     self._say("gripper command refused: the e-stop is latched")
                 else:
                     self.site.set_gripper(float(b["opening_m"]))
+            elif m.kind == "scene":
+                self._scene(str(b["name"]))
             elif m.kind != "heartbeat":
                 self._say(f"unknown command {m.kind!r}: ignored")
         except (KeyError, TypeError, ValueError) as e:
             self._say(f"{m.kind} command refused: malformed ({e})")
+
+    def _scene(self, name: str) -> None:
+        """The site put in another scene (the wiring knows how): whatever runs is aborted first, and the
+        frames of the old scene leave the ring (no spec picked on them can be found in the new one)."""
+        if self.reset_scene is None:
+            return self._say(f"scene {name!r} refused: this site cannot change its scene")
+        if self.executor.running:
+            self._finished(self.executor.abort(f"aborted: the scene changes to {name}"))
+        self._jog = None
+        self._joint_target = None
+        why = self.reset_scene(name)
+        if why:
+            return self._say(f"scene {name!r} refused: {why}")
+        self.ring.clear()
+        self._say(f"scene {name}: the site is reset to it")
+        return None
 
     def _dispatch(self, op: int, spec_msg: dict, now: float) -> None:
         self.arrivals[op] = now

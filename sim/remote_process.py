@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import signal
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -50,13 +51,46 @@ def build_world(scene: str, seed: int) -> tuple[World, Renderer]:
     return world, Renderer(world.model)
 
 
+def scene_resetter(world: World, seed: int) -> Callable[[str], str]:
+    """How the wiring puts the site's world in another scene: the fixture at its start pose for the seed
+    (computed once, with the experiment's world), the others at their keyframes."""
+    starts: dict[str, np.ndarray] = {}
+
+    def reset(name: str) -> str:
+        if name not in SCENES:
+            return f"unknown scene; known: {', '.join(SCENES)}"
+        now = world.time  # the site's clock runs on through a change of scene (telemetry, the real-time loop)
+        if name == "fixture":
+            from sim.experiment import HEAD_TILT_DEG, SCENARIO, Experiment
+
+            if "fixture" not in starts:
+                ex = Experiment()
+                starts["fixture"] = ex.start_pose(np.random.default_rng(seed))[0]
+                ex.close()
+            world.reset(SCENARIO)
+            for head in ("left", "right"):
+                world.place_head(head, 0.0, np.radians(HEAD_TILT_DEG))
+            world.place_arm(starts["fixture"])
+        else:
+            world.reset(name, seed=seed)
+        world.data.time = now
+        return ""
+
+    return reset
+
+
 def serve_remote(setup: RemoteSetup, stop: threading.Event | None = None) -> None:
     key = load_key(setup.key_file)
     world, renderer = build_world(setup.scene, setup.seed)
     believed = believed_calibration(setup.seed, setup.calibration_scale)
     clock = WallClock()
     carrier = ZmqCarrier(setup.listen, True, setup.uplink, clock, setup.seed)
-    remote = RemoteSite(SiteIO(world, renderer, believed), Endpoint(key, clock, carrier), setup.config)
+    remote = RemoteSite(
+        SiteIO(world, renderer, believed),
+        Endpoint(key, clock, carrier),
+        setup.config,
+        scene_resetter(world, setup.seed),
+    )
     stop = stop or threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     print(f"teleservo remote site on {carrier.address} (scene {setup.scene}, seed {setup.seed})", flush=True)
@@ -81,7 +115,9 @@ def start_in_thread(
 
     def main() -> None:
         world, renderer = build_world(scene, seed)
-        remote = RemoteSite(SiteIO(world, renderer, believed_calibration(seed)), endpoint, config)
+        remote = RemoteSite(
+            SiteIO(world, renderer, believed_calibration(seed)), endpoint, config, scene_resetter(world, seed)
+        )
         built.append(remote)
         try:
             run_realtime(remote, stop)

@@ -105,7 +105,7 @@ def picks(s: Session, camera: str) -> tuple[list[Segment], list[Label]]:
     segs: list[Segment] = []
     labels: list[Label] = []
     w, h = SIZE
-    for f in s.features.values():
+    for f in list(s.features.values()):
         v = f.values.get(camera)
         if v is None:
             continue

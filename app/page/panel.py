@@ -22,40 +22,42 @@ NONE = "-"
 
 
 class SessionPanel:
-    def __init__(self, server: viser.ViserServer, station: Station, changed: Callable[[], None]) -> None:
+    def __init__(
+        self, server: viser.ViserServer, station: Station, changed: Callable[[], None], guard: Callable = lambda f: f
+    ) -> None:
         self.server, self.station, self.changed = server, station, changed
         gui = server.gui
         with gui.add_folder("Operation"):
             self.kind = gui.add_dropdown("operation", tuple(OPERATIONS), initial_value="positioning")
             begin = gui.add_button("begin on the images now")
-            begin.on_click(lambda _: self._begin())
+            begin.on_click(guard(lambda _: self._begin()))
             self.prompt = gui.add_markdown("choose an operation and begin: the images are held while you pick")
             self.pick_as = gui.add_dropdown("pick as", PICK_AS, initial_value="auto")
             self.helper = gui.add_checkbox("picks build a construction", False)
             self.candidate = gui.add_dropdown("candidate", ("1",), initial_value="1")
             accept = gui.add_button("accept the candidate")
-            accept.on_click(lambda _: self._do(lambda s: s.accept(int(self.candidate.value) - 1)))
+            accept.on_click(guard(lambda _: self._do(lambda s: s.accept(int(self.candidate.value) - 1))))
             self.label = gui.add_dropdown("model feature", (NONE,), initial_value=NONE)
             from_model = gui.add_button("pick from the model")
-            from_model.on_click(lambda _: self._from_model())
+            from_model.on_click(guard(lambda _: self._from_model()))
             with gui.add_folder("Construction", expand_by_default=False):
                 self.construction = gui.add_dropdown("kind", tuple(INPUT_KINDS), initial_value="line-through")
                 self.inputs = [gui.add_dropdown(f"on {k}", (NONE,), initial_value=NONE) for k in "abc"]
                 self.name = gui.add_text("name (a role fills it)", "")
                 build = gui.add_button("build")
-                build.on_click(lambda _: self._construct())
+                build.on_click(guard(lambda _: self._construct()))
             undo = gui.add_button("undo")
-            undo.on_click(lambda _: self._do(lambda s: s.undo()))
+            undo.on_click(guard(lambda _: self._do(lambda s: s.undo())))
             clear = gui.add_button("clear")
-            clear.on_click(lambda _: self._do(lambda s: s.clear()))
+            clear.on_click(guard(lambda _: self._do(lambda s: s.clear())))
             self.answer = gui.add_markdown("")
             self.checks = gui.add_markdown("")
             preview = gui.add_button("preview on the local model")
-            preview.on_click(lambda _: self._run(lambda: self.station.preview_session()))
+            preview.on_click(guard(lambda _: self._run(lambda: self.station.preview_session())))
             dispatch = gui.add_button("dispatch to the remote")
-            dispatch.on_click(lambda _: self._run(lambda: self.station.dispatch_session()))
+            dispatch.on_click(guard(lambda _: self._run(lambda: self.station.dispatch_session())))
             abort = gui.add_button("abort")
-            abort.on_click(lambda _: self.station.abort())
+            abort.on_click(guard(lambda _: self.station.abort()))
         self._labels_filled = False
 
     # -- actions (viser's threads; the work is done in the station's loop) --------------------------------

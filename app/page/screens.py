@@ -37,6 +37,7 @@ class Click:
     frame: int | None
     u: float
     v: float
+    client_id: int | None = None  # the browser it came from (the control lease decides)
 
 
 def pixel_to_world(origin: np.ndarray, uv: np.ndarray, lift: float = 0.0) -> np.ndarray:
@@ -111,7 +112,7 @@ class Screens:
             uv = ray_to_pixel(self.origins[k], np.array(event.ray_origin), np.array(event.ray_direction))
             if uv is not None:
                 cam = self.cameras[k]
-                self.on_click(Click(cam, self.frames.get(cam), float(uv[0]), float(uv[1])))
+                self.on_click(Click(cam, self.frames.get(cam), float(uv[0]), float(uv[1]), event.client_id))
 
         return cb
 

@@ -118,6 +118,10 @@ class GroundLink:
     def aim(self, head: str, pan_rad: float, tilt_rad: float) -> None:
         self._send("aim", {"head": head, "pan": float(pan_rad), "tilt": float(tilt_rad)})
 
+    def scene(self, name: str) -> None:
+        """Put the remote in another scene (it aborts what runs first)."""
+        self._send("scene", {"name": str(name)})
+
     def gripper(self, opening_m: float) -> None:
         self._send("gripper", {"opening_m": float(opening_m)})
 

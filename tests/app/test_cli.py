@@ -101,7 +101,9 @@ def test_the_workstation_commands_the_remote_over_the_link_and_shows_what_comes_
         assert _wait(j1_there, 60)
         assert _wait(lambda: "j4 at its upper position limit" in ws.notes_md.content, 30)
         assert "link up" in ws.link_md.content and "downlink 0.3" in ws.link_md.content
-        assert _wait(lambda: ws.images["ext_left"].image.mean() > 20, 30)  # the remote's images arrived
+        # the remote's images arrived on the page's screens
+        assert _wait(lambda: ws._shown.get("ext_left", ("", -1))[0] == "live", 30)
+        assert ws.screens._images[0].image.mean() > 20
         st.estop()
         assert _wait(lambda: "E-STOP" in ws.remote_md.content, 30)
     finally:

@@ -152,5 +152,25 @@ def test_an_operator_builds_and_dispatches_a_positioning_with_mouse_clicks(stati
             # and the true world agrees: P within a few millimetres of the clicked point in space
             P_now = feature_world(world, cat["target.10"])[0][0]
             assert np.linalg.norm(P_now - Q) < 0.005
+
+            # a second browser watches: it sees who holds the lease, and its clicks command nothing
+            holder = ws.lease.holder
+            other = browser.new_context(viewport={"width": SIZE[0], "height": SIZE[1]}).new_page()
+            other.goto(f"http://127.0.0.1:{free_port_module}/")
+            other.get_by_text(f"browser #{holder} holds the lease").wait_for(timeout=60000)
+            wait(lambda: len(ws.server.get_clients()) == 2, 30, "the second browser")
+            second = next(c for c in ws.server.get_clients().values() if c.client_id != holder)
+            n = len(s.features)
+            xy = to_screen(
+                pixel_to_world(ws.screens.origins[0], np.array([[320.0, 240.0]]))[0],
+                second.camera.position,
+                second.camera.look_at,
+                second.camera.fov,
+                SIZE,
+            )
+            other.mouse.click(float(xy[0]), float(xy[1]))
+            wait(lambda: "holds the control lease" in ws.panel.answer.content, 10, "the refusal of the watcher")
+            assert len(s.features) == n and ws.lease.holder == holder
+            other.screenshot(path=str(shots / "5-watching.png"))
         finally:
             browser.close()

@@ -224,3 +224,30 @@ def test_malformed_and_unknown_commands_are_answered_and_nothing_moves(ex, belie
     assert "unknown command 'teleport'" in notes
     assert "no camera head 'middle'" in notes
     assert np.abs(ex.world.arm_q - q0).max() < 1e-4
+
+
+def test_the_ground_puts_the_remote_in_another_scene_and_an_unknown_one_is_refused(ex, believed, start):
+    from sim.remote_process import scene_resetter
+
+    ls = linked(ex, believed, start, LinkSettings.symmetric(0.3))
+    ls.remote.reset_scene = scene_resetter(ex.world, 0)
+    try:
+        op = ls.dispatch(spec("positioning"))
+        ls.run_until(lambda: ls.remote.executor.running, 5.0)
+        ls.ground.scene("floppy")
+        ls.ground.scene("moon")
+        before = next(iter(ls.remote.ring[-1].values())).index
+        ls.run_for(2.0)
+        notes = " | ".join(t for _, t in ls.ground.notes)
+        # what ran is aborted first, the world is the floppy's (the disk in the gripper), the ring renewed
+        assert (
+            ls.ground.result(op)["status"] == "aborted"
+            and "the scene changes to floppy" in ls.ground.result(op)["reason"]
+        )
+        assert "scene floppy: the site is reset to it" in notes and ex.world.disk_holder == "gripper"
+        assert "scene 'moon' refused: unknown scene" in notes
+        assert all(next(iter(f.values())).index > before for f in ls.remote.ring)
+        times = [next(iter(f.values())).time for f in ls.remote.ring]
+        assert times == sorted(times)  # the site's clock ran on through the change
+    finally:
+        ex.reset(start)
