@@ -55,18 +55,41 @@ def _describe(r: Record) -> Seen:
     return Seen(r.at, r.kind)
 
 
+def _link_text(header: dict) -> str:
+    """The link's settings as the header holds them: both directions, or the delay each way."""
+    link = header.get("link")
+    if isinstance(link, dict) and "uplink" in link:
+
+        def one(d: dict) -> str:
+            return (
+                f"{d.get('delay_s', 0):.2f} s"
+                + (f" + up to {d['jitter_s']:.2f} s" if d.get("jitter_s") else "")
+                + (f", {100 * d['loss']:.0f} % lost" if d.get("loss") else "")
+            )
+
+        return f"uplink {one(link['uplink'])}, downlink {one(link['downlink'])}"
+    if "delay_s" in header:
+        extra = f", remote {header['remote']}" if header.get("remote") else ", remote in this process"
+        return (
+            f"{header['delay_s']:.2f} s each way" + extra + (f", scene {header['scene']}" if "scene" in header else "")
+        )
+    return "settings not recorded"
+
+
 def replay(path: str | Path, images: Path | None = None, telemetry: bool = False) -> int:
     header = read_header(path)
-    print(f"session log {path}: link {header.get('link')}")
+    print(f"session log {path}: link {_link_text(header)}; times from the session's start")
     if images is not None:
         images.mkdir(parents=True, exist_ok=True)
     n = 0
+    start = None
     for s in timeline(path):
+        start = s.at if start is None else start
         if s.text.startswith("telemetry") and not telemetry:
             continue
-        print(f"{s.at:9.2f} s  {s.text}")
+        print(f"{s.at - start:9.2f} s  {s.text}")
         if s.image is not None and images is not None:
             cam, frame, jpeg = s.image
-            (images / f"{s.at:09.3f}_{cam}_frame{frame}.jpg").write_bytes(jpeg)
+            (images / f"{s.at - start:09.3f}_{cam}_frame{frame}.jpg").write_bytes(jpeg)
         n += 1
     return n

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import threading
 import time
+from collections import deque
 from pathlib import Path
 
 import numpy as np
@@ -27,7 +28,8 @@ from app.station import Station, StationConfig
 from sim.assets import load_model
 from sim.world import ARM_JOINTS, HEADS
 
-IMAGE_PERIOD_S = 0.05  # a delayed image reaches its screen within this of its arrival
+PHANTOM_PERIOD_S = 0.08  # the predicted hand over the images up to 12 times a second, while it moves
+IMAGE_PERIOD_S = 0.04  # a delayed image reaches its screen within this of its arrival
 SCENE_PERIOD_S = 0.2  # the 3-D view at most 5 times a second, and only what moved
 JOG_AXES = {"x": 0, "y": 1, "z": 2, "about x": 3, "about y": 4, "about z": 5}  # world axes, at the palm
 
@@ -46,6 +48,13 @@ class Workstation:
         self.scene3d = Scene3D(self.server, self.station.believed)
         self._overlays_dirty = True
         self._shown: dict[str, tuple] = {}  # what each screen shows: ("live" or "held", frame)
+        self._phantom_joints: dict[str, float] | None = None
+        self._running_drawn: float | None = None
+        self._phantom_at = 0.0
+        # what the page took, for `teleservo bench ui`: the last few hundred of each
+        self.timings: dict[str, deque] = {
+            k: deque(maxlen=500) for k in ("image_latency_ms", "overlay_ms", "overlays_drawn", "phantom_drawn")
+        }
         self.lease = Lease()
         self.server.on_client_connect(self._connected)
         self.server.on_client_disconnect(lambda client: self.lease.disconnect(client.client_id))
@@ -182,6 +191,7 @@ class Workstation:
             and s.operation is not None
             and s.frames is not None
             and set(s.rig) == set(self.screens.cameras)
+            and s.frames.index != st.dispatched_frame  # once dispatched, the operator watches it live
         )
         for cam in self.screens.cameras:
             if held:
@@ -195,24 +205,76 @@ class Workstation:
             if im is not None and self._shown.get(cam) != ("live", im.frame):
                 self.screens.set_image(cam, im.decode(), im.frame)
                 self._shown[cam] = ("live", im.frame)
+                self.timings["image_latency_ms"].append(1000 * (st.link.clock.now() - im.arrived))
                 self._overlays_dirty = True
-        if self._overlays_dirty and s is not None and st.local is not None:
+        for cam in self.screens.cameras:
+            shown = self._shown.get(cam)
+            if shown is None:
+                continue
+            if shown[0] == "held":
+                self.screens.caption(cam, f"{cam} · frame {shown[1]} · held while you pick")
+            else:
+                im = st.link.images[cam]
+                delay = st.link.state().downlink_delay_s or 0.0
+                self.screens.caption(
+                    cam, f"{cam} · frame {im.frame} · {st.link.clock.now() - im.arrived + delay:.1f} s old"
+                )
+        if s is None or st.local is None:
+            return
+        self._draw_running()
+        if self._overlays_dirty:
             self._overlays_dirty = False
+            t = time.perf_counter()
             self._draw_overlays(held)
+            self.timings["overlay_ms"].append(1000 * (time.perf_counter() - t))
+            self.timings["overlays_drawn"].append(time.perf_counter())
+        elif time.perf_counter() - self._phantom_at >= PHANTOM_PERIOD_S:
+            self._draw_phantom(held)
+
+    def _draw_running(self) -> None:
+        """While the remote servoes: what it tracks and the error it closes, as its telemetry says."""
+        st = self.station
+        t = st.link.telemetry
+        d = st.link.operations.get(st._watching) if st._watching is not None else None
+        key = (t or {}).get("sim_time_s")
+        if key == self._running_drawn:
+            return
+        self._running_drawn = key
+        tracked = (t or {}).get("tracked") or {}
+        live = d is not None and d.result is None and tracked and d.spec.rig == self.screens.cameras
+        for k, cam in enumerate(self.screens.cameras):
+            segs, labels = overlays.running(tracked, d.spec.roles, d.spec.kind, k) if live else ([], [])
+            self.screens.draw(cam, "running", segs, labels)
+
+    def _joints_for(self, cam: str, held: bool) -> dict[str, float]:
+        """The encoders an image shown was taken at (its cameras' poses)."""
+        st, s = self.station, self.station.session
+        if held:
+            return dict(s.frames.joints)
+        im = st.link.images.get(cam)
+        return im.joints if im is not None and im.joints else st.local.joints()
+
+    def _draw_phantom(self, held: bool) -> None:
+        """The predicted hand over each delayed image, redrawn as the model moves (the predictive display)."""
+        st = self.station
+        now = st.predicted_now()
+        if self._phantom_joints == now:
+            return
+        self._phantom_joints, self._phantom_at = now, time.perf_counter()
+        for cam in self.screens.cameras:
+            segs = overlays.phantom(st.session.catalogue, st.local, st.believed, cam, now, self._joints_for(cam, held))
+            self.screens.draw(cam, "phantom", segs)
+        self.timings["phantom_drawn"].append(self._phantom_at)
 
     def _draw_overlays(self, held: bool) -> None:
         st, s = self.station, self.station.session
-        now = st.local.joints()
         for cam in self.screens.cameras:
-            joints = (
-                dict(s.frames.joints)
-                if held
-                else (st.link.images[cam].joints if cam in st.link.images and st.link.images[cam].joints else now)
-            )
+            joints = self._joints_for(cam, held)
             self.screens.draw(cam, "model", overlays.model_wireframe(s.catalogue, st.local, st.believed, cam, joints))
-            self.screens.draw(cam, "phantom", overlays.phantom(s.catalogue, st.local, st.believed, cam, now, joints))
             self.screens.draw(cam, "picks", *overlays.picks(s, cam))
             self.screens.draw(cam, "proposal", *overlays.proposal(s, cam))
+        self._phantom_joints = None
+        self._draw_phantom(held)
 
     def _update_scene3d(self) -> None:
         st = self.station
@@ -263,7 +325,7 @@ class Workstation:
                 next_image, next_scene = self._refresh_page(next_image, next_scene)
             except Exception as e:  # the page must outlive one bad refresh (it reads the station's state live)
                 self.notes_md.content = f"page refresh failed: {e!r}"
-            time.sleep(0.05)
+            time.sleep(0.02)
 
     def _refresh_page(self, next_image: float, next_scene: float) -> tuple[float, float]:
         st = self.station

@@ -22,6 +22,7 @@ import numpy as np
 from app.session import FrameSet, Session
 from app.session.preview import for_model
 from servo.operation import OperationSpec
+from servo.site import ARM_JOINTS
 from sim.calibration import believed_calibration
 from sim.catalogue import load_catalogue
 from sim.experiment import spec as fixture_spec
@@ -74,6 +75,7 @@ class Station:
         self._stop = threading.Event()
         self._actions: queue.Queue[Callable[[], None]] = queue.Queue()
         self._urgent: queue.Queue[Callable[[], None]] = queue.Queue()
+        self._wake = threading.Event()  # set when an action is queued
         if config.remote is None:
             key = secrets.token_bytes(32)
             link = LinkSettings.symmetric(config.delay_s, jitter_s=config.jitter_s, loss=config.loss)
@@ -89,12 +91,20 @@ class Station:
             self._remote_thread, self._remote = None, []
         log = None
         if config.log_path is not None:
-            header = {"scene": config.scene, "seed": config.seed, "delay_s": config.delay_s, "remote": config.remote}
+            settings = DirectionSettings(config.delay_s, config.jitter_s, config.loss)
+            header = {
+                "scene": config.scene,
+                "seed": config.seed,
+                "delay_s": config.delay_s,
+                "remote": config.remote,
+                "link": LinkSettings(settings, settings).summary(),
+            }
             log = SessionLog(config.log_path, header)
         self.link = GroundLink(Endpoint(key, self.clock, g), log=log)
         self.local: LocalModel | None = None  # built in the station's thread (its renderer's GL context)
         self.session: Session | None = None  # the operator's, built with the local model (its scene model)
         self.dispatched_frame: int | None = None  # the held frame of the operation last dispatched
+        self.local_stepped_at = 0.0  # when the local model last stepped (wall clock)
         self.view = StationView()
         self.previews: dict[str, Preview] = {}
         self.drift_at_end: Drift | None = None
@@ -107,10 +117,12 @@ class Station:
         self._urgent.put(self.link.estop)
         if self.local is not None:
             self._urgent.put(lambda: self.local.abort("emergency stop"))
+        self._wake.set()
 
     def abort(self) -> None:
         self._urgent.put(self.link.abort)
         self._urgent.put(lambda: self.local and self.local.abort())
+        self._wake.set()
 
     def reset(self) -> None:
         self._actions.put(self.link.reset)
@@ -132,7 +144,17 @@ class Station:
                 fut.set_exception(e)
 
         self._actions.put(run)
+        self._wake.set()
         return fut
+
+    def predicted_now(self) -> dict[str, float]:
+        """The local model's joints carried on from its last step to this instant at their velocities:
+        the display's prediction between the model's cycles (which run at the remote's rate)."""
+        q = self.local.joints()
+        dt = min(max(time.monotonic() - self.local_stepped_at, 0.0), self.local.dt)
+        for j, v in zip(ARM_JOINTS, self.local.world.arm_qdot, strict=True):
+            q[j] += float(v) * dt
+        return q
 
     def held_frames(self, rig: tuple[str, str]) -> FrameSet | None:
         """The newest images of both cameras of ``rig`` taken at one instant, as they came down."""
@@ -209,8 +231,14 @@ class Station:
             while not self._stop.is_set():
                 t = time.monotonic()
                 self.tick()
-                # the model's cycles at the remote's own rate, as it reports it
-                time.sleep(max(0.0, self.local.dt - (time.monotonic() - t)))
+                # the model's cycles at the remote's own rate, as it reports it; an operator's action
+                # between them is done at once, not at the next cycle (a click waits for nobody)
+                deadline = t + self.local.dt
+                while (left := deadline - time.monotonic()) > 0 and not self._stop.is_set():
+                    if self._wake.wait(left):
+                        self._wake.clear()
+                        self._drain(self._urgent)
+                        self._drain(self._actions)
         finally:
             self.local.close()  # in this thread: its GL context was made here
             self._done.set()
@@ -224,6 +252,7 @@ class Station:
             if t is not None and t.get("loop_hz"):
                 self.local.set_rate(t["loop_hz"])
             self.local.step(self.link)
+            self.local_stepped_at = time.monotonic()
         self._refresh()
 
     def _keep_alive(self) -> None:

@@ -40,6 +40,12 @@ def _session() -> tuple[dict, list[tuple[str, str, str]]]:
     return bench_session()
 
 
+def _ui() -> tuple[dict, list[tuple[str, str, str]]]:
+    from app.bench.ui import bench_ui
+
+    return bench_ui()
+
+
 SERVO_PLOT = "bench_servo.png"
 SECTIONS: dict[str, Callable[..., tuple[dict, list[tuple[str, str, str]]]]] = {
     "sim": _sim,
@@ -47,6 +53,7 @@ SECTIONS: dict[str, Callable[..., tuple[dict, list[tuple[str, str, str]]]]] = {
     "servo": _servo,
     "link": _link,
     "session": _session,
+    "ui": _ui,
 }
 
 

@@ -25,10 +25,30 @@ PHANTOM_RGB = (60, 220, 255)
 PICK_RGB = (255, 230, 0)
 LINE_RGB = (120, 255, 120)
 EPIPOLAR_RGB = (255, 140, 0)
+RUN_RGB = (255, 80, 80)
 CROSS_PX = 7.0
 
 Segment = tuple[np.ndarray, np.ndarray, tuple]
 Label = tuple[np.ndarray, str]
+
+
+class _Poses:
+    """Body poses at one set of encoders, each computed once (one drawing asks for each body many times)."""
+
+    def __init__(self, model, joints: dict) -> None:
+        self.model, self.joints = model, joints
+        self._pose: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        self._hand: dict[str, bool] = {}
+
+    def __call__(self, body: str) -> tuple[np.ndarray, np.ndarray]:
+        if body not in self._pose:
+            self._pose[body] = self.model.body_pose_at(body, self.joints)
+        return self._pose[body]
+
+    def on_hand(self, body: str) -> bool:
+        if body not in self._hand:
+            self._hand[body] = self.model.moves_with_hand(body)
+        return self._hand[body]
 
 
 def _cross(uv: np.ndarray, rgb: tuple, r: float = CROSS_PX) -> list[Segment]:
@@ -58,10 +78,11 @@ def clip_line(l: np.ndarray, size: tuple[int, int] = SIZE) -> tuple[np.ndarray, 
 def model_wireframe(catalogue: Catalogue, model, believed: Calibration, camera: str, joints: dict) -> list[Segment]:
     cam = believed.camera(camera, joints)
     out: list[Segment] = []
+    poses = _Poses(model, joints)
     for f in catalogue:
         if f.kind not in ("edge", "target"):
             continue
-        p, R = model.body_pose_at(f.body, joints)
+        p, R = poses(f.body)
         if f.kind == "edge":
             pts = f.points @ R.T + p
         else:
@@ -86,10 +107,11 @@ def phantom(
     """The hand's targets and fingertips where the model predicts them now, seen by the camera as it was."""
     cam = believed.camera(camera, joints_then)
     out: list[Segment] = []
+    poses = _Poses(model, joints_now)
     for f in catalogue:
-        if not model.moves_with_hand(f.body) or f.kind not in ("target", "point", "edge"):
+        if f.kind not in ("target", "point", "edge") or not poses.on_hand(f.body):
             continue
-        p, R = model.body_pose_at(f.body, joints_now)
+        p, R = poses(f.body)
         pts = f.points @ R.T + p
         if np.any(cam.depth(pts) <= 0):
             continue
@@ -151,4 +173,23 @@ def proposal(s: Session, camera: str) -> tuple[list[Segment], list[Label]]:
     for n, c in enumerate(p.candidates, 1):
         segs += _cross(c.uv, EPIPOLAR_RGB, 5.0)
         labels.append((c.uv + [6.0, 6.0], str(n)))
+    return segs, labels
+
+
+def running(
+    tracked: dict[str, list], roles: dict[str, str], kind: str, camera_index: int
+) -> tuple[list[Segment], list[Label]]:
+    """During a run, from telemetry: the tracked points, and for a positioning the image error vector
+    from the hand's P to the goal Q."""
+    segs: list[Segment] = []
+    labels: list[Label] = []
+    pts = {n: np.asarray(v[camera_index], float) for n, v in tracked.items() if len(v) > camera_index}
+    for n, uv in pts.items():
+        segs += _cross(uv, RUN_RGB, 4.0)
+        labels.append((uv + [6.0, 6.0], n))
+    p, q = pts.get(roles.get("P", "")), pts.get(roles.get("Q", ""))
+    if kind == "positioning" and p is not None and q is not None and np.linalg.norm(q - p) > 1.0:
+        d = (q - p) / np.linalg.norm(q - p)
+        side = np.array([-d[1], d[0]]) * 5
+        segs += [(p, q, RUN_RGB), (q, q - 9 * d + side, RUN_RGB), (q, q - 9 * d - side, RUN_RGB)]
     return segs, labels

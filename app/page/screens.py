@@ -116,6 +116,20 @@ class Screens:
 
         return cb
 
+    def caption(self, camera: str, text: str) -> None:
+        """A line of text above the screen: which camera, which frame, how old."""
+        k = self.index(camera)
+        if k is None:
+            return
+        key = (k, "caption")
+        p = pixel_to_world(self.origins[k], np.array([[0.0, -14.0]]), LIFT_M)[0]
+        h = self._layers.get(key)
+        if h:
+            h[0].text = text
+        else:
+            side = ("left", "right")[k]
+            self._layers[key] = [self.server.scene.add_label(f"/captions/{side}", text, position=tuple(p))]
+
     def set_image(self, camera: str, image: np.ndarray, frame: int | None) -> None:
         k = self.index(camera)
         if k is not None:

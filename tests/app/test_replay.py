@@ -42,7 +42,12 @@ def test_the_log_replays_what_arrived_when_it_arrived(tmp_path, capsys):
     out = tmp_path / "frames"
     assert main(["replay", str(log), "--images", str(out)]) == 0
     assert len(list(out.glob("*.jpg"))) == len(images)
-    assert "target 42" in capsys.readouterr().out
+    out_text = capsys.readouterr().out
+    assert "target 42" in out_text
+    # the header says the link's settings, and times run from the session's start
+    assert "link uplink" in out_text and "times from the session's start" in out_text
+    first = next(line for line in out_text.splitlines() if line.strip().endswith("s") is False and " s  " in line)
+    assert float(first.split()[0]) < 1.0
 
 
 def test_a_file_that_is_not_a_log_is_refused_with_the_reason(tmp_path, capsys):

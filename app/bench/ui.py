@@ -1,0 +1,117 @@
+"""`teleservo bench ui`: the page through a real browser (headless Chromium, WebGL in software).
+
+The workstation runs the fixture behind a 1 s link with its remote in this process; Playwright clicks
+the left screen a few pixels off each of the fixture's targets, with real mouse events. Measured:
+- ``click_to_feature_ms``: from the mouse click to the snapped feature and its proposal drawn (the
+  overlay update sent to the page), median;
+- ``overlay_ms``: computing and sending every overlay of both screens for one new image, median;
+- ``image_latency_ms``: from an image's arrival at the ground station to its screen's update, median;
+- ``ui_predicted_hz``: how often the predicted hand (the local model's) is redrawn over the images
+  while the model moves (a positioning dispatched), per camera.
+The benchmark knows where the targets are (a report may); the page does not.
+"""
+
+from __future__ import annotations
+
+import shutil
+import socket
+import statistics
+import threading
+import time
+
+import numpy as np
+
+from app.page.screens import pixel_to_world, to_screen
+from app.serve import Workstation
+from app.station import StationConfig
+from tracking.targets import TargetDetector
+
+SIZE = (1600, 1000)
+
+
+def _wait(cond, timeout_s: float) -> bool:
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if cond():
+            return True
+        time.sleep(0.01)
+    return False
+
+
+def bench_ui() -> tuple[dict, list[tuple[str, str, str]]]:
+    from playwright.sync_api import sync_playwright
+
+    with socket.socket() as sk:
+        sk.bind(("127.0.0.1", 0))
+        port = sk.getsockname()[1]
+    ws = Workstation("127.0.0.1", port, StationConfig(scene="fixture", delay_s=1.0))
+    thread = threading.Thread(target=ws.run, daemon=True)
+    thread.start()
+    clicks_ms: list[float] = []
+    out: dict = {}
+    try:
+        with sync_playwright() as p:
+            browser = p.chromium.launch(
+                executable_path=shutil.which("chromium") or "/usr/bin/chromium",
+                headless=True,
+                args=[
+                    "--no-sandbox",
+                    "--use-angle=swiftshader",
+                    "--enable-unsafe-swiftshader",
+                    "--disable-background-networking",
+                    "--disable-component-update",
+                ],
+            )
+            try:
+                page = browser.new_page(viewport={"width": SIZE[0], "height": SIZE[1]})
+                page.goto(f"http://127.0.0.1:{port}/")
+                page.get_by_text("begin on the images now").wait_for(timeout=60000)
+                _wait(lambda: ws.station.held_frames(("ext_left", "ext_right")) is not None, 60)
+                page.get_by_text("begin on the images now").click()
+                s = ws.station.session
+                _wait(lambda: s.operation is not None, 10)
+                cam = next(iter(ws.server.get_clients().values())).camera
+                found = {d.target_id: d.centre for d in TargetDetector().detect(s.frames.images["ext_left"])}
+                for tid in sorted(found):
+                    uv = found[tid] + np.array([3.0, -2.0])
+                    xy = to_screen(
+                        pixel_to_world(ws.screens.origins[0], uv[None])[0], cam.position, cam.look_at, cam.fov, SIZE
+                    )
+                    t = time.perf_counter()
+                    page.mouse.click(float(xy[0]), float(xy[1]))
+                    drawn = ws.timings["overlays_drawn"]
+                    if _wait(lambda t=t, d=drawn: d and d[-1] > t and s.pending is not None, 5):
+                        clicks_ms.append(1000 * (drawn[-1] - t))
+                    time.sleep(0.3)
+                # the model moving: a positioning dispatched, the predicted hand redrawn as it goes
+                ws.station.dispatch("positioning")
+                _wait(lambda: ws.station.local.executor.running, 10)
+                t0 = time.perf_counter()
+                time.sleep(5.0)
+                drawn = [t for t in ws.timings["phantom_drawn"] if t >= t0]
+                out["ui_predicted_hz"] = len(drawn) / 5.0
+            finally:
+                browser.close()
+    finally:
+        ws.close()
+        thread.join(10)
+    out["click_to_feature_ms"] = statistics.median(clicks_ms) if clicks_ms else float("nan")
+    out["click_to_feature_clicks"] = len(clicks_ms)
+    out["overlay_ms"] = statistics.median(ws.timings["overlay_ms"]) if ws.timings["overlay_ms"] else float("nan")
+    lat = ws.timings["image_latency_ms"]
+    out["image_latency_ms"] = statistics.median(lat) if lat else float("nan")
+    rows = [
+        (
+            "click to snapped feature drawn",
+            f"{out['click_to_feature_ms']:.0f} ms",
+            f"median of {len(clicks_ms)} real mouse clicks; goal 150 ms",
+        ),
+        ("overlays for one new image", f"{out['overlay_ms']:.1f} ms", "both screens, every layer; goal 30 ms"),
+        ("delayed image to its screen", f"{out['image_latency_ms']:.0f} ms", "after its arrival; goal 100 ms"),
+        (
+            "predicted hand over the images",
+            f"{out['ui_predicted_hz']:.1f} Hz",
+            "per camera, while it moves; goal 10 Hz",
+        ),
+    ]
+    return out, rows
