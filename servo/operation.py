@@ -167,7 +167,7 @@ _FEATURE_TYPES = {c.__name__: c for c in (*BASIC, *CONSTRUCTIONS)}
 TRACKED_FROM_FRAME = (PatternPoint, CornerPoint, EdgeLine)
 
 
-def feature_kind(f: Feature, by_name: dict[str, Feature]) -> str:
+def feature_kind(f: Feature) -> str:
     """Whether a feature's image state is a point or a line."""
     if isinstance(f, EdgeLine):
         return "line"
@@ -274,7 +274,7 @@ class OperationSpec:
             if isinstance(f, CONSTRUCTIONS):
                 want, _ = CONSTRUCTION_KINDS[type(f)]
                 for x, k in zip((f.a, f.b), want, strict=True):
-                    if x in by_name and feature_kind(by_name[x], by_name) != k:
+                    if x in by_name and feature_kind(by_name[x]) != k:
                         out.append(f"{f.name} ({type(f).__name__}) is built on {x}, which is not a {k}")
         if out:
             return out
@@ -282,7 +282,7 @@ class OperationSpec:
             if name not in by_name:
                 continue
             want = "line" if role in ("L", "M") else "point"
-            if feature_kind(by_name[name], by_name) != want:
+            if feature_kind(by_name[name]) != want:
                 out.append(f"{role} must be a {want}, and {name} is not")
         return out
 

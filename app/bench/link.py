@@ -232,17 +232,13 @@ def _child_remote(page: bool, idle_s: float = 4.0, timeout_s: float = 90.0) -> d
     out: dict = {}
     try:
         if page:
-            chromium = shutil.which("chromium") or "/usr/bin/chromium"
+            from app.page.browser import ARGS, CHROMIUM
+
             browser = subprocess.Popen(
                 [
-                    chromium,
+                    CHROMIUM,
                     "--headless=new",
-                    "--no-sandbox",
-                    "--use-angle=swiftshader",
-                    "--enable-unsafe-swiftshader",
-                    "--disable-background-networking",
-                    "--disable-component-update",
-                    "--no-first-run",
+                    *ARGS,
                     f"--user-data-dir={profile}",
                     "--window-size=1600,1000",
                     f"http://127.0.0.1:{port}/",

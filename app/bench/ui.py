@@ -13,7 +13,6 @@ The benchmark knows where the targets are (a report may); the page does not.
 
 from __future__ import annotations
 
-import shutil
 import socket
 import statistics
 import threading
@@ -21,6 +20,7 @@ import time
 
 import numpy as np
 
+from app.page.browser import launch
 from app.page.screens import pixel_to_world, to_screen
 from app.serve import Workstation
 from app.station import StationConfig
@@ -51,17 +51,7 @@ def bench_ui() -> tuple[dict, list[tuple[str, str, str]]]:
     out: dict = {}
     try:
         with sync_playwright() as p:
-            browser = p.chromium.launch(
-                executable_path=shutil.which("chromium") or "/usr/bin/chromium",
-                headless=True,
-                args=[
-                    "--no-sandbox",
-                    "--use-angle=swiftshader",
-                    "--enable-unsafe-swiftshader",
-                    "--disable-background-networking",
-                    "--disable-component-update",
-                ],
-            )
+            browser = launch(p)
             try:
                 page = browser.new_page(viewport={"width": SIZE[0], "height": SIZE[1]})
                 page.goto(f"http://127.0.0.1:{port}/")

@@ -124,6 +124,8 @@ class Screens:
         key = (k, "caption")
         p = pixel_to_world(self.origins[k], np.array([[0.0, -14.0]]), LIFT_M)[0]
         h = self._layers.get(key)
+        if h and h[0].text == text:
+            return
         if h:
             h[0].text = text
         else:

@@ -298,7 +298,7 @@ class Session:
         image = self.frames.images[camera]
         click = np.array([u, v], float)
         if self._pending is not None and camera == self._pending.proposal.camera:
-            got = snap(self._pending.first.type, camera, image, click, detections=self._det_for(camera))
+            got = snap(self._pending.first.type, camera, image, click, detections=self.detections(camera))
             if isinstance(got, str):
                 return Reply(False, f"{self._pending.name}: {got}")
             return self._match(got, chosen=True)
@@ -312,7 +312,7 @@ class Session:
             return Reply(False, f"unknown feature type {type!r}; known: {', '.join(PICK_TYPES)}")
         reasons = []
         for t in types:
-            got = snap(t, camera, image, click, detections=self._det_for(camera))
+            got = snap(t, camera, image, click, detections=self.detections(camera))
             if isinstance(got, Snapped):
                 break
             reasons.append(got)
@@ -332,8 +332,8 @@ class Session:
             self.frames.images[other],
             other,
             *F,
-            det_first=self._det_for(camera),
-            det_second=self._det_for(other),
+            det_first=self.detections(camera),
+            det_second=self.detections(other),
             segment=self._depth_segment(camera, other, got.uv),
         )
         prop = self._model_first(got, prop)
@@ -389,9 +389,6 @@ class Session:
         dist = [float(abs(prop.line[:2] @ c.uv + prop.line[2])) for c in cands]
         note = f"ranked by the model: {found[0]} is expected {off(best):.1f} px from the first candidate"
         return replace(prop, candidates=cands, distances_px=dist, note=prop.note or note)
-
-    def _det_for(self, camera: str) -> list[TargetDetection]:
-        return self.detections(camera)
 
     def accept(self, index: int = 0) -> Reply:
         """Accept the proposed match number ``index`` (0: the best) of the pick awaiting one."""
@@ -638,11 +635,10 @@ class Session:
             return self.pick_label(old.label, name or label)
         picks = {}
         for cam, s in old.picks.items():
-            at = s.uv
             if old.type == "target":
                 got = target_by_id(self.frames.images[cam], cam, s.target_id, self.detections(cam))
             else:
-                got = snap(old.type, cam, self.frames.images[cam], at)
+                got = snap(old.type, cam, self.frames.images[cam], s.uv)
             if isinstance(got, str):
                 return Reply(False, f"{label}: not found again in {cam}: {got}")
             picks[cam] = got

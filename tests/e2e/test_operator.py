@@ -8,7 +8,6 @@ directory (kept where TELESERVO_SHOTS points, for the README).
 from __future__ import annotations
 
 import os
-import shutil
 import threading
 import time
 from pathlib import Path
@@ -16,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from app.page.browser import launch
 from app.page.screens import pixel_to_world, to_screen
 from app.serve import Workstation
 from app.station import StationConfig
@@ -24,7 +24,6 @@ from sim.render import mujoco_camera
 
 playwright = pytest.importorskip("playwright.sync_api")
 
-CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 SIZE = (1600, 1000)
 
 
@@ -64,17 +63,7 @@ def test_an_operator_builds_and_dispatches_a_positioning_with_mouse_clicks(stati
     shots = Path(os.environ.get("TELESERVO_SHOTS", tmp_path))
     shots.mkdir(parents=True, exist_ok=True)
     with playwright.sync_playwright() as p:
-        browser = p.chromium.launch(
-            executable_path=CHROMIUM,
-            headless=True,
-            args=[
-                "--no-sandbox",
-                "--use-angle=swiftshader",
-                "--enable-unsafe-swiftshader",
-                "--disable-background-networking",
-                "--disable-component-update",
-            ],
-        )
+        browser = launch(p)
         try:
             page = browser.new_page(viewport={"width": SIZE[0], "height": SIZE[1]})
             page.goto(f"http://127.0.0.1:{free_port_module}/")
