@@ -28,7 +28,7 @@ from app.station import Station, StationConfig
 from sim.assets import load_model
 from sim.world import ARM_JOINTS, HEADS
 
-PHANTOM_PERIOD_S = 0.08  # the predicted hand over the images up to 12 times a second, while it moves
+PHANTOM_PERIOD_S = 0.07  # the predicted hand over the images up to 14 times a second, while it moves
 IMAGE_PERIOD_S = 0.04  # a delayed image reaches its screen within this of its arrival
 SCENE_PERIOD_S = 0.2  # the 3-D view at most 5 times a second, and only what moved
 JOG_AXES = {"x": 0, "y": 1, "z": 2, "about x": 3, "about y": 4, "about z": 5}  # world axes, at the palm
@@ -50,6 +50,7 @@ class Workstation:
         self._shown: dict[str, tuple] = {}  # what each screen shows: ("live" or "held", frame)
         self._phantom_joints: dict[str, float] | None = None
         self._running_drawn: float | None = None
+        self._held = False  # whether the screens show an operation's held frames
         self._phantom_at = 0.0
         # what the page took, for `teleservo bench ui`: the last few hundred of each
         self.timings: dict[str, deque] = {
@@ -228,8 +229,7 @@ class Workstation:
             self._draw_overlays(held)
             self.timings["overlay_ms"].append(1000 * (time.perf_counter() - t))
             self.timings["overlays_drawn"].append(time.perf_counter())
-        elif time.perf_counter() - self._phantom_at >= PHANTOM_PERIOD_S:
-            self._draw_phantom(held)
+        self._held = held
 
     def _draw_running(self) -> None:
         """While the remote servoes: what it tracks and the error it closes, as its telemetry says."""
@@ -342,6 +342,12 @@ class Workstation:
         if now >= next_image:
             next_image = now + IMAGE_PERIOD_S
             self._refresh_screens()
+        if (
+            st.session is not None
+            and st.local is not None
+            and time.perf_counter() - self._phantom_at >= PHANTOM_PERIOD_S
+        ):
+            self._draw_phantom(self._held)
             if st.local is not None and st.local.last_image is not None:
                 self.predicted.image = st.local.last_image
         if now >= next_scene and st.local is not None:

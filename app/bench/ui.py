@@ -1,6 +1,7 @@
 """`teleservo bench ui`: the page through a real browser (headless Chromium, WebGL in software).
 
-The workstation runs the fixture behind a 1 s link with its remote in this process; Playwright clicks
+The workstation runs the fixture behind a 1 s link, its remote a child process as `teleservo serve` runs
+it; Playwright clicks
 the left screen a few pixels off each of the fixture's targets, with real mouse events. Measured:
 - ``click_to_feature_ms``: from the mouse click to the snapped feature and its proposal drawn (the
   overlay update sent to the page), median;
@@ -22,6 +23,7 @@ import numpy as np
 
 from app.page.browser import launch
 from app.page.screens import pixel_to_world, to_screen
+from app.remote_child import start_remote_child
 from app.serve import Workstation
 from app.station import StationConfig
 from tracking.targets import TargetDetector
@@ -44,7 +46,9 @@ def bench_ui() -> tuple[dict, list[tuple[str, str, str]]]:
     with socket.socket() as sk:
         sk.bind(("127.0.0.1", 0))
         port = sk.getsockname()[1]
-    ws = Workstation("127.0.0.1", port, StationConfig(scene="fixture", delay_s=1.0))
+    # as `teleservo serve` runs it: the remote in a child process (no interpreter lock shared with the page)
+    child = start_remote_child("fixture", 0, 1.0)
+    ws = Workstation("127.0.0.1", port, StationConfig("fixture", 0, 1.0, child.address, child.key_file))
     thread = threading.Thread(target=ws.run, daemon=True)
     thread.start()
     clicks_ms: list[float] = []
@@ -85,6 +89,7 @@ def bench_ui() -> tuple[dict, list[tuple[str, str, str]]]:
     finally:
         ws.close()
         thread.join(10)
+        child.close()
     out["click_to_feature_ms"] = statistics.median(clicks_ms) if clicks_ms else float("nan")
     out["click_to_feature_clicks"] = len(clicks_ms)
     out["overlay_ms"] = statistics.median(ws.timings["overlay_ms"]) if ws.timings["overlay_ms"] else float("nan")

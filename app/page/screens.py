@@ -73,6 +73,7 @@ class Screens:
         self.origins = {}
         self._images = {}
         self._layers: dict[tuple[int, str], list] = {}
+        self._content: dict[tuple[int, str], tuple] = {}  # what each layer shows now
         blank = np.full((h, w, 3), 40, np.uint8)
         for k, side in enumerate(("left", "right")):
             centre = CENTRE + R_SCREEN[:, 0] * (k - 0.5) * (w * PX_M + GAP_M)
@@ -103,6 +104,7 @@ class Screens:
 
     def show(self, cameras: tuple[str, str]) -> None:
         self.cameras = cameras
+        self._content.clear()  # the other rig's overlays: everything is drawn anew
 
     def index(self, camera: str) -> int | None:
         return self.cameras.index(camera) if camera in self.cameras else None
@@ -149,6 +151,14 @@ class Screens:
         k = self.index(camera)
         if k is None:
             return
+        # an overlay the browser already shows is not sent again (most layers change with few images)
+        content = (
+            np.array([[*a, *b, *c] for a, b, c in segments], float).tobytes(),
+            tuple((tuple(np.round(np.asarray(uv, float), 2)), t) for uv, t in labels),
+        )
+        if self._content.get((k, layer)) == content:
+            return
+        self._content[(k, layer)] = content
         for h in self._layers.pop((k, layer), []):
             h.remove()
         handles = []
