@@ -271,8 +271,10 @@ class Workstation:
         for cam in self.screens.cameras:
             joints = self._joints_for(cam, held)
             self.screens.draw(cam, "model", overlays.model_wireframe(s.catalogue, st.local, st.believed, cam, joints))
-            self.screens.draw(cam, "picks", *overlays.picks(s, cam))
-            self.screens.draw(cam, "proposal", *overlays.proposal(s, cam))
+            # the picks belong to the held images: on live ones (an operation dispatched) they would sit
+            # where things were, and the run's own overlay shows where they are
+            self.screens.draw(cam, "picks", *(overlays.picks(s, cam) if held else ([], [])))
+            self.screens.draw(cam, "proposal", *(overlays.proposal(s, cam) if held else ([], [])))
         self._phantom_joints = None
         self._draw_phantom(held)
 
