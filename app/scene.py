@@ -62,7 +62,8 @@ class SceneView:
     def __init__(self, server: viser.ViserServer, model: mujoco.MjModel, root: str = "/cell") -> None:
         self._server = server
         self._handles: dict[int, viser.MeshHandle] = {}
-        for b, mesh in body_meshes(model).items():
+        meshes = body_meshes(model)
+        for b, mesh in meshes.items():
             name = model.body(b).name or f"body{b}"
             self._handles[b] = server.scene.add_mesh_trimesh(
                 f"{root}/{name}", mesh, cast_shadow=False, receive_shadow=False
@@ -71,6 +72,7 @@ class SceneView:
         self._moving = [b for b in self._handles if model.body_weldid[b] != 0 or model.body_jntnum[b] > 0]
         self._static = [b for b in self._handles if b not in self._moving]
         self._sent: dict[int, np.ndarray] = {}  # the pose each body was last shown at
+        self.meshes = {model.body(b).name: m for b, m in meshes.items() if b in self._moving}  # for a ghost
 
     def update(self, data: mujoco.MjData, everything: bool = False) -> int:
         """Send the poses of the bodies that moved (all of them with ``everything``); how many went."""

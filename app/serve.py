@@ -45,7 +45,7 @@ class Workstation:
         self.model = load_model()  # the nominal model: the 3-D view draws the local prediction
         self.scene = SceneView(self.server, self.model)
         self.screens = Screens(self.server, self._clicked)
-        self.scene3d = Scene3D(self.server, self.station.believed)
+        self.scene3d = Scene3D(self.server, self.station.believed, self.scene.meshes)
         self._overlays_dirty = True
         self._shown: dict[str, tuple] = {}  # what each screen shows: ("live" or "held", frame)
         self._phantom_joints: dict[str, float] | None = None

@@ -46,6 +46,15 @@ class SessionPanel:
                 self.name = gui.add_text("name (a role fills it)", "")
                 build = gui.add_button("build")
                 build.on_click(guard(lambda _: self._construct()))
+            with gui.add_folder("Registered features", expand_by_default=False):
+                self.registered = gui.add_markdown("none yet")
+                self.reg_feature = gui.add_dropdown("feature", (NONE,), initial_value=NONE)
+                self.reg_label = gui.add_text("as label", "tool.tip")
+                register = gui.add_button("register")
+                register.on_click(guard(lambda _: self._register()))
+                self.reg_use = gui.add_dropdown("use", (NONE,), initial_value=NONE)
+                use = gui.add_button("use in this operation")
+                use.on_click(guard(lambda _: self._use()))
             undo = gui.add_button("undo")
             undo.on_click(guard(lambda _: self._do(lambda s: s.undo())))
             clear = gui.add_button("clear")
@@ -82,6 +91,16 @@ class SessionPanel:
         if self.label.value != NONE:
             label = self.label.value
             self._do(lambda s: s.pick_label(label))
+
+    def _register(self) -> None:
+        name, label = self.reg_feature.value, self.reg_label.value.strip()
+        if name != NONE and label:
+            self._do(lambda s: s.register(label, name))
+
+    def _use(self) -> None:
+        if self.reg_use.value != NONE:
+            label = self.reg_use.value
+            self._do(lambda s: s.use(label))
 
     def _construct(self) -> None:
         kind = self.construction.value
@@ -128,8 +147,15 @@ class SessionPanel:
         n = len(pending.candidates) if pending is not None else 0
         self.candidate.options = tuple(str(k) for k in range(1, max(n, 1) + 1))
         names = (NONE, *s.features)
-        for d in self.inputs:
+        for d in (*self.inputs, self.reg_feature):
             d.options = names
+        self.reg_use.options = (NONE, *s.registered)
+        self.registered.content = (
+            "  \n".join(
+                f"**{k}**: {f.type} {f.name}" + (f" ({f.label})" if f.label else "") for k, f in s.registered.items()
+            )
+            or "none yet"
+        )
         if s.operation is not None and not isinstance(s.spec(), str):
             checks = s.checks()
             mark = {"refuse": "✗", "warn": "!", "ok": "✓"}

@@ -6,6 +6,7 @@ tool. Each is sent only when it changed."""
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 import viser
 import viser.transforms as vtf
 
@@ -14,12 +15,31 @@ from servo.calibration import Calibration
 CAMERAS = ("ext_left", "ext_right", "palm_left", "palm_right")
 
 
+GHOST_OPACITY = 0.3
+
+
 class Scene3D:
-    def __init__(self, server: viser.ViserServer, believed: Calibration) -> None:
+    def __init__(
+        self, server: viser.ViserServer, believed: Calibration, arm_meshes: dict[str, object] | None = None
+    ) -> None:
         self.server, self.believed = server, believed
         self._frustums: dict[str, viser.CameraFrustumHandle] = {}
         self._last: dict[str, object] = {}
         self._ghost = server.scene.add_frame("/remote/palm", axes_length=0.08, axes_radius=0.004, origin_radius=0.01)
+        # the remote's arm as telemetry last reported it: translucent, over the model's opaque one
+        kin = believed.kinematics
+        self._ghost_bodies = {}
+        for name, mesh in (arm_meshes or {}).items():
+            if kin.model.existFrame(name, pin.FrameType.BODY):  # the arm's bodies (not the free disk)
+                self._ghost_bodies[name] = server.scene.add_mesh_simple(
+                    f"/remote/arm/{name}",
+                    np.asarray(mesh.vertices),
+                    np.asarray(mesh.faces),
+                    color=(255, 120, 60),
+                    opacity=GHOST_OPACITY,
+                    cast_shadow=False,
+                    receive_shadow=False,
+                )
         self._markers: list = []
 
     def _changed(self, key: str, value) -> bool:
@@ -54,10 +74,17 @@ class Scene3D:
                 h.wxyz, h.position = wxyz, tuple(cam.c)
 
     def ghost(self, remote_joints: dict[str, float]) -> None:
+        """The remote's arm where its last telemetry says (a downlink delay old), through the believed kinematics."""
         kin = self.believed.kinematics
-        p, R = kin.frame_pose(kin.q(remote_joints), "palm", body=True)
-        if self._changed("ghost", np.concatenate([p, R.ravel()])):
+        if not self._changed("ghost", np.array([remote_joints[j] for j in sorted(remote_joints)])):
+            return
+        q = kin.q(remote_joints)
+        p, R = kin.frame_pose(q, "palm", body=True)
+        with self.server.atomic():
             self._ghost.position, self._ghost.wxyz = tuple(p), vtf.SO3.from_matrix(R).wxyz
+            for name, h in self._ghost_bodies.items():
+                pb, Rb = kin.frame_pose(q, name, body=True)
+                h.position, h.wxyz = tuple(pb), vtf.SO3.from_matrix(Rb).wxyz
 
     def markers(self, points: dict[str, np.ndarray]) -> None:
         flat = np.array([v for k in sorted(points) for v in points[k]]) if points else np.zeros(0)

@@ -1,0 +1,72 @@
+"""The page's wiring without a browser: clicks reach the session only from the lease's holder, features are
+registered and used again from the panel, the scene menu resets both sites over the link, and the
+screens map pixels to the 3-D view and back."""
+
+import threading
+import time
+
+import numpy as np
+
+from app.page.screens import Click, pixel_to_world, ray_to_pixel, to_screen
+from app.serve import Workstation
+from app.station import StationConfig
+from tracking.targets import TargetDetector
+
+
+def wait(cond, timeout_s: float) -> bool:
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if cond():
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def test_a_pixel_goes_to_the_screen_and_a_ray_through_it_comes_back_to_the_same_pixel():
+    origin = np.array([0.1, 2.5, 0.3])
+    uv = np.array([[0.0, 0.0], [639.0, 479.0], [321.37, 17.5]])
+    world = pixel_to_world(origin, uv)
+    eye = np.array([0.3, 1.2, 0.6])
+    for p, want in zip(world, uv, strict=True):
+        got = ray_to_pixel(origin, eye, (p - eye) / np.linalg.norm(p - eye))
+        assert np.allclose(got, want, atol=1e-9)
+    # and where a browser's camera shows it: the centre of its view is what it looks at
+    assert np.allclose(to_screen(world[2], eye, world[2], np.radians(50), (1600, 1000)), (800, 500))
+    assert ray_to_pixel(origin, eye, np.array([1.0, 0.0, 0.0])) is None  # along the screen: no pixel
+
+
+def test_the_lease_registered_features_and_the_scene_menu(free_port):
+    ws = Workstation("127.0.0.1", free_port, StationConfig(scene="fixture", delay_s=0.3))
+    thread = threading.Thread(target=ws.run, daemon=True)
+    thread.start()
+    st = ws.station
+    try:
+        assert wait(lambda: st.held_frames(("ext_left", "ext_right")) is not None, 60)
+        ws.lease.connect(7)  # browser 7 came first: it holds the lease
+        ws.lease.connect(8)
+        ws.panel._begin()
+        s = st.session
+        assert wait(lambda: s.operation is not None, 10)
+        uv = next(d.centre for d in TargetDetector().detect(s.frames.images["ext_left"]) if d.target_id == 10)
+        ws._clicked(Click("ext_left", s.frames.index, float(uv[0]), float(uv[1]), client_id=8))
+        assert "browser #7 holds the control lease" in ws.panel.answer.content and s.pending is None
+        ws._clicked(Click("ext_left", s.frames.index, float(uv[0]) + 2, float(uv[1]), client_id=7))
+        assert wait(lambda: s.pending is not None, 10)
+        st.call(lambda: s.accept()).result(10)
+        ws.panel.reg_feature.value = "P"
+        ws.panel.reg_label.value = "plate.P"
+        ws.panel._register()
+        assert wait(lambda: "plate.P" in s.registered and "plate.P" in ws.panel.registered.content, 10)
+        ws.panel.kind.value = "alignment"
+        ws.panel._begin()
+        assert wait(lambda: s.operation is not None and s.operation.kind == "alignment", 10)
+        ws.panel.reg_use.value = "plate.P"
+        ws.panel._use()
+        assert wait(lambda: "plate.P" in s.features, 10)
+        # the scene menu: both sites to the floppy scene, the session's operation dropped
+        st.scene("floppy")
+        assert wait(lambda: any("scene floppy: the site is reset to it" in t for _, t in st.link.notes), 30)
+        assert s.operation is None and s.scene == "floppy"
+    finally:
+        ws.close()
+        thread.join(timeout=10)
