@@ -29,6 +29,7 @@ from sim.assets import load_model
 from sim.world import ARM_JOINTS, HEADS
 
 PHANTOM_PERIOD_S = 0.07  # the predicted hand over the images up to 14 times a second, while it moves
+TEXT_PERIOD_S = 0.5
 IMAGE_PERIOD_S = 0.04  # a delayed image reaches its screen within this of its arrival
 SCENE_PERIOD_S = 0.2  # the 3-D view at most 5 times a second, and only what moved
 JOG_AXES = {"x": 0, "y": 1, "z": 2, "about x": 3, "about y": 4, "about z": 5}  # world axes, at the palm
@@ -51,6 +52,7 @@ class Workstation:
         self._phantom_joints: dict[str, float] | None = None
         self._running_drawn: float | None = None
         self._held = False  # whether the screens show an operation's held frames
+        self._next_text = 0.0
         self._phantom_at = 0.0
         # what the page took, for `teleservo bench ui`: the last few hundred of each
         self.timings: dict[str, deque] = {
@@ -332,12 +334,20 @@ class Workstation:
     def _refresh_page(self, next_image: float, next_scene: float) -> tuple[float, float]:
         st = self.station
         now = time.monotonic()
-        v = st.view
-        self.link_md.content = v.link
-        self.lease_md.content = self.lease.describe()
-        self.remote_md.content = v.remote
-        self.operation_md.content = v.operation
-        self.notes_md.content = "  \n".join(v.notes)
+        if now >= self._next_text:
+            # the panel's text twice a second: the link's numbers change every cycle, and each change
+            # has the browser lay out and redraw its panel (in software, a share of a core)
+            self._next_text = now + TEXT_PERIOD_S
+            v = st.view
+            for md, text in (
+                (self.link_md, v.link),
+                (self.lease_md, self.lease.describe()),
+                (self.remote_md, v.remote),
+                (self.operation_md, v.operation),
+                (self.notes_md, "  \n".join(v.notes)),
+            ):
+                if md.content != text:
+                    md.content = text
         t = st.link.telemetry
         if t is not None and not self._synced_controls:
             self._sync_controls(t["joints"])
