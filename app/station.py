@@ -158,12 +158,7 @@ class Station:
 
     def held_frames(self, rig: tuple[str, str]) -> FrameSet | None:
         """The newest images of both cameras of ``rig`` taken at one instant, as they came down."""
-        ims = [self.link.images.get(c) for c in rig]
-        if any(i is None for i in ims) or ims[0].frame != ims[1].frame:
-            return None
-        return FrameSet(
-            ims[0].frame, ims[0].sim_time_s, {c: i.decode() for c, i in zip(rig, ims, strict=True)}, ims[0].joints or {}
-        )
+        return FrameSet.came_down(self.link.images, rig)
 
     def dispatch_session(self, **options) -> str:
         """The session's operation up the link, and predicted on the local model; or why not."""

@@ -36,7 +36,7 @@ def check_operation(s: Session) -> list[Check]:
     out += [Check("warn", f"{f.name}: {f.note}") for f in s.features.values() if f.note.startswith("a midpoint")]
     if spec.kind == "approach":
         return out + [Check("ok", f"ready: {len(spec.features)} taught targets seen by {spec.rig[0]}")]
-    out += _sides(s)
+    out += _sides(s, spec)
     if any(c.level == "refuse" for c in out):
         return out
     out += _geometry(s, spec)
@@ -51,19 +51,19 @@ def check_operation(s: Session) -> list[Check]:
     return out
 
 
-def _sides(s: Session) -> list[Check]:
+def _sides(s: Session, spec) -> list[Check]:
     """Each role on the right side: the hand's on bodies that move with it, the goal's on bodies that
     do not (as the model knows them)."""
     from app.session.session import Check
 
     out = []
     by_name = s.features
+    spec_features = {f.name: f for f in spec.features}
     for slot in s.operation.slots:
         name = s.roles[slot.role]
         bodies = {}
-        for b in _basic_names(s, name):
-            f = by_name[b]
-            bodies[b] = f.body
+        for b in basics_under(name, spec_features):
+            bodies[b] = by_name[b].body
         for b, body in bodies.items():
             if body is None:
                 if by_name[b].type != "fixed":
@@ -93,13 +93,6 @@ def _sides(s: Session) -> list[Check]:
                     )
                 )
     return out
-
-
-def _basic_names(s: Session, name: str) -> set[str]:
-    f = s.features[name]
-    if f.picks:
-        return {name}
-    return set().union(*(_basic_names(s, x) for x in f.of)) if f.of else set()
 
 
 def _geometry(s: Session, spec) -> list[Check]:

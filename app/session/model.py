@@ -124,13 +124,14 @@ class ModelImages:
                 run = np.degrees(np.arctan2(*(pr.uv[1] - pr.uv[0])[::-1]))
                 if abs((run - angle_deg + 90.0) % 180.0 - 90.0) > ASSOCIATE_DEG:
                     continue
-            d = _segment_distance(uv, pr.uv[0], pr.uv[1]) if edge else float(np.linalg.norm(pr.uv[0] - uv))
+            d = segment_distance(uv, pr.uv[0], pr.uv[1]) if edge else float(np.linalg.norm(pr.uv[0] - uv))
             if d <= ASSOCIATE_PX and (best is None or d < best[1]):
                 best = (f.label, d)
         return best
 
 
-def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+def segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    """Distance (px) from a point to the segment from a to b."""
     ab = b - a
     t = float(np.clip((p - a) @ ab / max(ab @ ab, 1e-12), 0.0, 1.0))
     return float(np.linalg.norm(p - (a + t * ab)))

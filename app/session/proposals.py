@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from app.session.model import segment_distance
 from app.session.picking import Snapped, snap
 from tracking.stereo import EpipolarMatcher, epipolar_line, fundamental_from_targets
 from tracking.targets import TargetDetection
@@ -114,7 +115,7 @@ def propose(
                 found.append(got)
     # fixed points have no appearance to match: the operator picks on the line
     if segment is not None and s.type != "target":
-        found = [c for c in found if _segment_distance(c.uv, *segment) <= band_px]
+        found = [c for c in found if segment_distance(c.uv, *segment) <= band_px]
     found = _unique(found)[:limit]
     dist = [float(abs(line[:2] @ c.uv + line[2])) for c in found]
     note = ""
@@ -143,12 +144,6 @@ def epipolar_check(F: np.ndarray, first_uv: np.ndarray, second_uv: np.ndarray, b
             "error allows: it is probably not the same physical feature"
         )
     return ""
-
-
-def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
-    ab = b - a
-    t = float(np.clip((p - a) @ ab / max(float(ab @ ab), 1e-12), 0.0, 1.0))
-    return float(np.linalg.norm(p - (a + t * ab)))
 
 
 def _turned_deg(a: float | None, b: float | None) -> float:

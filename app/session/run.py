@@ -81,19 +81,16 @@ class ScriptedSession:
         self.truth.close()
 
     # -- images as the ground has them -------------------------------------------------------------------
-    def frames(self, cameras: tuple[str, str], after: int = -1, timeout_s: float = 15.0) -> FrameSet:
-        """The newest set of both cameras' images of one instant that came down after frame ``after``."""
-        g = self.sites.ground
+    def frames(self, cameras: tuple[str, str], timeout_s: float = 15.0) -> FrameSet:
+        """The newest set of both cameras' images of one instant that has come down (waiting for one)."""
+        images = self.sites.ground.images
 
         def ready() -> bool:
-            ims = [g.images.get(c) for c in cameras]
-            return all(i is not None for i in ims) and len({i.frame for i in ims}) == 1 and ims[0].frame > after
+            return FrameSet.pair_arrived(images, cameras)
 
         if not ready() and not self.sites.run_until(ready, timeout_s):
             raise PickFailedError(0, "link", f"no images of {' and '.join(cameras)} came down within {timeout_s:.0f} s")
-        ims = {c: g.images[c] for c in cameras}
-        first = ims[cameras[0]]
-        return FrameSet(first.frame, first.sim_time_s, {c: i.decode() for c, i in ims.items()}, first.joints or {})
+        return FrameSet.came_down(images, cameras)
 
     # -- one operation ----------------------------------------------------------------------------------
     def build(self, op: ScriptOperation, frames: FrameSet) -> None:
@@ -271,10 +268,6 @@ class ScriptedSession:
             not op.reason_contains or op.reason_contains.lower() in rep.reason.lower()
         )
         rep.wall_s = time.perf_counter() - t0
-        s = self.session
-        if rep.as_expected or rep.status == "converged":
-            for label, name in op.register.items():
-                s.register(label, name)
         return rep
 
     def report(self, ops: list[OperationReport]) -> dict[str, Any]:

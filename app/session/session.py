@@ -65,6 +65,24 @@ class FrameSet:
     images: Mapping[str, np.ndarray]
     joints: Mapping[str, float]
 
+    @staticmethod
+    def pair_arrived(images: Mapping[str, object], rig: tuple[str, str]) -> bool:
+        """Whether both cameras' images of one frame have come down (nothing decoded to tell)."""
+        ims = [images.get(c) for c in rig]
+        return all(i is not None for i in ims) and ims[0].frame == ims[1].frame
+
+    @classmethod
+    def came_down(cls, images: Mapping[str, object], rig: tuple[str, str]) -> FrameSet | None:
+        """The newest images of both cameras of ``rig`` taken at one instant, as the link delivered
+        them (its ``RemoteImage``s by camera); None until both cameras' images of one frame are there."""
+        if not cls.pair_arrived(images, rig):
+            return None
+        ims = [images[c] for c in rig]
+        first = ims[0]
+        return cls(
+            first.frame, first.sim_time_s, {c: i.decode() for c, i in zip(rig, ims, strict=True)}, first.joints or {}
+        )
+
 
 @dataclass
 class Feature:

@@ -17,14 +17,11 @@ import pinocchio as pin
 from app.session.session import Feature, Session
 from sim.calibration import CalibrationError, CalibrationErrorMagnitudes, true_calibration
 from sim.catalogue import Catalogue
+from sim.experiment import crossing
 from sim.meters import feature_world, point_line_distance, pose_onto_lines
 from sim.render import Renderer
 from sim.world import World
 from sim.world_error import WorldError, WorldErrorMagnitudes
-
-Point = np.ndarray  # (3,)
-Direction = tuple[str, np.ndarray]  # ("dir", unit vector): a vanishing point, at infinity
-Line = tuple[np.ndarray, np.ndarray]  # (point, unit direction)
 
 
 @dataclass
@@ -96,7 +93,8 @@ class TruthMeter:
             a, b = ins
             return (a, (b - a) / np.linalg.norm(b - a))
         if f.type == "intersection":
-            return _closest_point(*ins)
+            (p, u), (q, v) = ins
+            return crossing(p, p + u, q, q + v)
         if f.type == "vanishing-point":
             return ("dir", ins[0][1])
         if f.type in ("towards", "parallel-line"):
@@ -143,13 +141,3 @@ class TruthMeter:
         local = np.array([R.T @ (geo[k] - pos) for k in "PRS"])
         _, R_goal = pose_onto_lines((pos, R), local, [(lp, lv), (lp, lv), (mp, mv)])
         return 1000 * max(dP, dR, dS), float(np.degrees(np.linalg.norm(pin.log3(R @ R_goal.T)))), ""
-
-
-def _closest_point(a: Line, b: Line) -> np.ndarray:
-    (p, u), (q, v) = a, b
-    w = p - q
-    bb, d, e = u @ v, u @ w, v @ w
-    den = 1 - bb * bb
-    s = (bb * e - d) / den
-    t = (e - bb * d) / den
-    return (p + s * u + q + t * v) / 2
