@@ -60,11 +60,8 @@ def _sides(s: Session, spec) -> list[Check]:
     by_name = s.features
     spec_features = {f.name: f for f in spec.features}
     for slot in s.operation.slots:
-        name = s.roles[slot.role]
-        bodies = {}
-        for b in basics_under(name, spec_features):
-            bodies[b] = by_name[b].body
-        for b, body in bodies.items():
+        for b in basics_under(s.roles[slot.role], spec_features):
+            body = by_name[b].body
             if body is None:
                 if by_name[b].type != "fixed":
                     out.append(
