@@ -15,6 +15,7 @@ import numpy as np
 
 from servo.approach import Approach
 from servo.control import Monitor, PIRegulator, twist_to_joints
+from servo.geometry import stand_off
 from servo.operation import (
     CONSTRUCTIONS,
     ROLES,
@@ -27,6 +28,7 @@ from servo.operation import (
     Midpoint,
     OperationSpec,
     PatternPoint,
+    StandOff,
     TargetPoint,
     Towards,
     Vanishing,
@@ -36,8 +38,9 @@ from servo.site import TWIST_FRAME, Frame, Site
 from servo.tasks import Measurement, PointToPoint, Rig, Task, alignment_4dof, regulator_6dof
 from tracking import warm_up
 from tracking.corners import Corner
-from tracking.edges import EdgeSegment
+from tracking.edges import EdgeGeometry, EdgeSegment
 from tracking.network import (
+    EdgeAnchor,
     RigidGroup,
     Value,
     finite,
@@ -48,7 +51,8 @@ from tracking.network import (
     vanishing_point,
 )
 from tracking.ssd import SSDPattern
-from tracking.targets import Target
+from tracking.stereo import fundamental_from_targets
+from tracking.targets import Target, TargetDetector
 
 
 @dataclass
@@ -129,6 +133,8 @@ class Executor:
         # turned edge-on for 1.1 s on its way in (bench seed 31) outlasted the earlier 1 s.
         self.max_hidden_hand_s = 2.0
         self._on_hand: dict[str, tuple[np.ndarray, dict[str, float], tuple[np.ndarray, np.ndarray]]] = {}
+        self._anchor: dict[tuple[str, str], tuple[str, EdgeAnchor]] = {}  # hand edges' windows, by corner
+        self._F: np.ndarray | None = None  # first camera to second, from the targets (stand-offs)
         self.predicted = False
         self.operator_gain = 1.0  # 1/s
         # Contact: the wrist force in world axes (the sensor's frame turned by the believed kinematics,
@@ -198,7 +204,18 @@ class Executor:
                 if held is None:
                     return f"{f.name}: {reason} in {cam}"
                 values[key] = held
-            for f in features:
+        # constructions, in the spec's order, in both images (a stand-off needs both at once)
+        for f in features:
+            if isinstance(f, StandOff):
+                got = self._stand_off(spec, f, values, rig)
+                if isinstance(got, str):
+                    return f"{f.name}: {got}"
+                for cam, uv in zip(spec.rig, got, strict=True):
+                    values[(f.name, cam)] = Value("point", np.array([*uv, 1.0]))
+                continue
+            if not isinstance(f, CONSTRUCTIONS):
+                continue
+            for cam in spec.rig:
                 key = (f.name, cam)
                 if isinstance(f, LineThrough):
                     values[key] = line_through(values[(f.a, cam)], values[(f.b, cam)])
@@ -212,6 +229,7 @@ class Executor:
                     values[key] = line_towards(values[(f.a, cam)], values[(f.b, cam)])
                 if not values[key].ok:
                     return f"{f.name} in {cam}: {values[key].reason}"
+        self._down_link(spec, values)
         for f in features:
             a, b = values[(f.name, spec.rig[0])], values[(f.name, spec.rig[1])]
             if a.kind == "point":
@@ -241,6 +259,54 @@ class Executor:
     @staticmethod
     def _robot_names(spec: OperationSpec) -> set[str]:
         return hand_features(spec)
+
+    def _stand_off(
+        self, spec: OperationSpec, f: StandOff, values: dict[tuple[str, str], Value], rig: Rig
+    ) -> tuple[np.ndarray, np.ndarray] | str:
+        if self._F is None:
+            return "no epipolar geometry from the targets to place it by"
+        a, b = spec.rig
+        x = [finite(values[(f.b, c)].h) for c in (a, b)]
+        if any(p is None for p in x):
+            return f"{f.b} lies at infinity"
+        return stand_off(*rig.cams, self._F, (values[(f.a, a)].h, values[(f.a, b)].h), (x[0], x[1]), f.height_m)
+
+    def _epipolar_from_targets(self, spec: OperationSpec, history: Sequence[Mapping[str, Frame]]) -> str:
+        """F from the targets both cameras of the rig see, for the stand-off points (weak calibration)."""
+        self._F = None
+        if not any(isinstance(f, StandOff) for f in needed_features(spec)):
+            return ""
+        frames = history[0] if history else self.site.capture(spec.rig)
+        det = TargetDetector()
+        try:
+            self._F = fundamental_from_targets(*(det.detect(frames[c].image) for c in spec.rig))
+        except ValueError as e:
+            return f"a stand-off needs the epipolar geometry from the targets: {e}"
+        return ""
+
+    def _down_link(self, spec: OperationSpec, values: dict[tuple[str, str], Value]) -> None:
+        """A hand edge picked for a corner (a meet of two edges) keeps its window where it was on the
+        edge relative to that corner: otherwise the window stays put in the image while the edge
+        slides along itself, and runs off the end of it (the corner tracker's own down-link, for
+        corners built from edges picked apart)."""
+        hand = self._robot_names(spec)
+        for f in needed_features(spec):
+            if not isinstance(f, Meet):
+                continue
+            for e in (f.a, f.b):
+                for cam in spec.rig:
+                    t = self._trackers.get((e, cam))
+                    corner = finite(values[(f.name, cam)].h)
+                    if not isinstance(t, EdgeSegment) or t.state is None or t.state.lost or corner is None:
+                        continue
+                    if e not in hand and f.name not in hand:
+                        continue
+                    key = (e, cam)
+                    if key not in self._anchor:  # the first corner an edge serves holds its window
+                        self._anchor[key] = (f.name, EdgeAnchor(t.window.centre, corner))
+                    meet, anchor = self._anchor[key]
+                    if meet == f.name:
+                        t.predict(anchor.place(t.state.direction, corner))
 
     def _robot_fallback(
         self, spec: OperationSpec, f: TargetPoint, cam: str, image: np.ndarray, enc: dict[str, float], rig: Rig
@@ -370,6 +436,7 @@ class Executor:
         self._hidden.clear()
         self._group_ref.clear()
         self._on_hand.clear()
+        self._anchor.clear()
         self._approach = None
         why = self._fixed_point_problem(spec)
         if why:
@@ -381,7 +448,8 @@ class Executor:
                 return OperationResult(spec.kind, "rejected", why)
             self._approach = approach
         else:
-            why = self._catch_up(spec, history)
+            why = self._epipolar_from_targets(spec, history)
+            why = why or self._catch_up(spec, history)
             if why:
                 return OperationResult(spec.kind, "rejected", why)
         self._spec = spec
@@ -443,7 +511,8 @@ class Executor:
             t = Corner(name=name)
             return t, t.initialise(image, np.asarray(click[:2], float))
         if isinstance(f, EdgeLine):
-            t = EdgeSegment(name=name)
+            geometry = EdgeGeometry(search=f.search_px) if f.search_px else None
+            t = EdgeSegment(geometry, name=name)
             return t, t.initialise(image, np.asarray(click[:2], float), np.radians(click[2]))
         # two levels reach the few pixels a frame moves, and let a click sit 22 px from the border
         t = SSDPattern(levels=2, name=name)
@@ -575,7 +644,13 @@ class Executor:
         tightest search among them (targets 30 px, edges 10, corners 6, patterns about 10). The
         approach's edge windows are moved by its targets' motion before they search, so its targets
         alone bound it."""
-        trackers = self._approach.trackers if self._approach is not None else list(self._trackers.values())
+        if self._approach is not None:
+            trackers = self._approach.trackers
+        else:
+            # a scene feature seen by a fixed rig does not move in the images: its search bounds nothing
+            rig_on_hand = self.site.believed.kinematics.carried_by(self._spec.rig[0], self.joints)
+            hand = self._robot_names(self._spec)
+            trackers = [t for (n, _), t in self._trackers.items() if rig_on_hand or n in hand]
         reach = []
         for t in trackers:
             if isinstance(t, Target):

@@ -98,3 +98,46 @@ def E_matrix(c1: PinholeCamera, c2: PinholeCamera, P: np.ndarray) -> np.ndarray:
     J4 = np.vstack([dg_dP(c1, P), dg_dP(c2, P)])
     U, _, _ = np.linalg.svd(J4, full_matrices=False)
     return U.T
+
+
+# A line within this of the epipolar lines crosses them too obliquely for a match along it to mean much.
+MIN_EPIPOLAR_ANGLE_DEG = 3.0
+
+
+def stand_off(
+    c1: PinholeCamera,
+    c2: PinholeCamera,
+    F: np.ndarray,
+    l: tuple[np.ndarray, np.ndarray],
+    x: tuple[np.ndarray, np.ndarray],
+    height_m: float,
+    up: tuple[float, float, float] = (0.0, 0.0, 1.0),
+) -> tuple[np.ndarray, np.ndarray] | str:
+    """Images (u, v) in both cameras of the point a height up the world line seen as ``l`` from its
+    point seen at ``x``; or why there is none.
+
+    The believed rig says where along the first image's line that height falls (its only use: the
+    height is as good as the calibration). The point is then put on that line exactly, and its match in
+    the second image is where the line crosses the point's epipolar line, from ``F`` (first camera to
+    second, the targets'): the two images are of one point of the line in space, whatever the
+    calibration's error."""
+    l1, l2 = (np.asarray(v, float) / np.hypot(v[0], v[1]) for v in l)
+    try:
+        X, d = triangulate_line(c1, c2, l1, l2)
+    except ValueError as e:
+        return str(e)
+    del X
+    if d @ np.asarray(up, float) < 0:  # "up" the line: away from the floor
+        d = -d
+    P = triangulate(c1, c2, np.asarray(x[0], float), np.asarray(x[1], float))
+    # the image step the height makes, added to where the point is seen (the believed rig's reprojection
+    # of its own triangulation misses by its error; its step over a few millimetres does not)
+    step = c1.project(np.array([P + height_m * d, P]))
+    t = np.asarray(x[0], float) + step[0] - step[1]
+    p1 = t - (l1[:2] @ t + l1[2]) * l1[:2]  # the foot on the first image's line
+    e2 = F @ np.array([p1[0], p1[1], 1.0])
+    e2 = e2 / np.hypot(e2[0], e2[1])
+    if abs(l2[0] * e2[1] - l2[1] * e2[0]) < np.sin(np.radians(MIN_EPIPOLAR_ANGLE_DEG)):
+        return "the line runs along the epipolar lines: its points have no single match in the other image"
+    m = np.cross(l2, e2)
+    return p1, m[:2] / m[2]

@@ -82,6 +82,9 @@ class EdgeLine(_Picked):
 
     name: str
     at: tuple[tuple[str, float, float, float], ...]  # (camera, u, v, angle_deg)
+    # the tracker's search across the edge, px (None: its default): narrower for a scene edge with a
+    # second edge close beside it; a fixed rig never sees a scene edge move
+    search_px: int | None = None
 
 
 @dataclass(frozen=True)
@@ -128,6 +131,22 @@ class Towards:
 
 
 @dataclass(frozen=True)
+class StandOff:
+    """The point on the line ``a`` a height ``height_m`` up from its point ``b`` (the floppy's stand-off).
+
+    It lies exactly on the line in both images, and its two images are of one point in space: the second
+    is where the first's epipolar line (F from the targets both cameras see) crosses the line. Only its
+    height comes from the believed calibration, so the height is as good as that (a tenth off at the
+    default errors) while the task stays exactly on the line: a servo onto it is as calibration-free as
+    one onto the line itself."""
+
+    name: str
+    a: str
+    b: str
+    height_m: float = 0.006
+
+
+@dataclass(frozen=True)
 class Midpoint:
     """The image midpoint of two points. Not projectively invariant: under perspective the image
     midpoint is not the image of the 3-D midpoint, so a task on it cannot be verified precisely by a
@@ -148,20 +167,33 @@ Feature = (
     | Meet
     | Vanishing
     | Towards
+    | StandOff
     | Midpoint
 )
 BASIC = (TargetPoint, PatternPoint, CornerPoint, FixedPoint, EdgeLine)
-CONSTRUCTIONS = (LineThrough, Meet, Vanishing, Towards, Midpoint)
+CONSTRUCTIONS = (LineThrough, Meet, Vanishing, Towards, StandOff, Midpoint)
 # what each construction takes and gives: (kind of a, kind of b) -> kind
 CONSTRUCTION_KINDS: dict[type, tuple[tuple[str, str], str]] = {
     LineThrough: (("point", "point"), "line"),
     Meet: (("line", "line"), "point"),
     Vanishing: (("line", "line"), "point"),
     Towards: (("point", "point"), "line"),
+    StandOff: (("line", "point"), "point"),
     Midpoint: (("point", "point"), "point"),
 }
 # what a projective change of view preserves
-PROJECTIVE = (TargetPoint, PatternPoint, CornerPoint, FixedPoint, EdgeLine, LineThrough, Meet, Vanishing, Towards)
+PROJECTIVE = (
+    TargetPoint,
+    PatternPoint,
+    CornerPoint,
+    FixedPoint,
+    EdgeLine,
+    LineThrough,
+    Meet,
+    Vanishing,
+    Towards,
+    StandOff,
+)
 _FEATURE_TYPES = {c.__name__: c for c in (*BASIC, *CONSTRUCTIONS)}
 # picked on an image: found on the spec's frame and followed to the present before the servo starts
 TRACKED_FROM_FRAME = (PatternPoint, CornerPoint, EdgeLine)
@@ -247,6 +279,9 @@ class OperationSpec:
             out += self._hand_line_problems()
         if self.operator_toward is not None and self.operator_toward not in names:
             out.append(f"operator_toward names {self.operator_toward!r}, which is not among the features")
+        for f in self.features:
+            if isinstance(f, StandOff) and not 0.001 <= f.height_m <= 0.05:
+                out.append(f"{f.name}: a stand-off is 1 to 50 mm up its line, not {1000 * f.height_m:.1f} mm")
         defined: set[str] = set()
         for f in self.features:
             if isinstance(f, CONSTRUCTIONS):
@@ -386,6 +421,10 @@ class OperationSpec:
                     e["at"] = tuple((str(c), float(u), float(v)) for c, u, v in e.get("at", ()))
                 if kind is EdgeLine:
                     e["at"] = tuple((str(c), float(u), float(v), float(a)) for c, u, v, a in e.get("at", ()))
+                    if e.get("search_px") is not None:
+                        e["search_px"] = int(e["search_px"])
+                if kind is StandOff:
+                    e["height_m"] = float(e.get("height_m", 0.006))
                 feats.append(kind(**e))
             kw = {k: v for k, v in d.items() if k != "features"}
             kw["rig"] = tuple(kw.get("rig", ("ext_left", "ext_right")))

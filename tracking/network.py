@@ -243,3 +243,25 @@ class RigidGroup:
             if k not in out:
                 out[k] = np.array([*ref, 1.0]) @ A
         return out, ""
+
+
+class EdgeAnchor:
+    """Down-link from a corner built as the meet of two edges picked apart (XVision's composite
+    predicting its children): the edge's window keeps its distance along the edge from the corner.
+
+    An edge tracker measures motion across the edge only; left alone, its window stays put in the
+    image while the edge slides along itself, and runs off the end of the object. The corner knows
+    where the edge is on the object, so it puts the window back there after every measurement.
+    """
+
+    def __init__(self, centre: np.ndarray, corner: np.ndarray) -> None:
+        arm = np.asarray(centre, float) - np.asarray(corner, float)
+        self.distance = float(np.linalg.norm(arm))
+        self.arm = arm / max(self.distance, 1e-12)  # from the corner along the edge, towards the window
+
+    def place(self, direction: np.ndarray, corner: np.ndarray) -> np.ndarray:
+        """Where the window goes now: ``direction`` is the edge's (it has no sign; the arm's is kept)."""
+        d = np.asarray(direction, float)
+        d = d / np.linalg.norm(d)
+        self.arm = d if d @ self.arm >= 0 else -d
+        return np.asarray(corner, float) + self.distance * self.arm

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from servo.camera import PinholeCamera
-from servo.geometry import triangulate_line
+from servo.geometry import stand_off, triangulate_line
 from servo.operation import LineThrough, Meet, Midpoint, Towards, Vanishing
 from tracking.network import Value, finite, intersection, line_through, line_towards, midpoint, vanishing_point
 
@@ -37,6 +37,7 @@ INPUT_KINDS = {
     "towards": ("point", "point"),
     "midpoint": ("point", "point"),
     "parallel-line": ("line", "line", "point"),
+    "stand-off": ("line", "point"),
 }
 OUTPUT_KIND = {
     "line-through": "line",
@@ -45,7 +46,9 @@ OUTPUT_KIND = {
     "towards": "line",
     "midpoint": "point",
     "parallel-line": "line",
+    "stand-off": "point",
 }
+STAND_OFF_MM = (1.0, 50.0)  # how far up its line a stand-off point may be
 
 
 @dataclass(frozen=True)
@@ -57,7 +60,11 @@ class Built:
 
 
 def evaluate(
-    kind: str, inputs: list[dict[str, Value]], cams: dict[str, PinholeCamera], F_targets: np.ndarray | None = None
+    kind: str,
+    inputs: list[dict[str, Value]],
+    cams: dict[str, PinholeCamera],
+    F_targets: np.ndarray | None = None,
+    height_mm: float | None = None,
 ) -> Built | str:
     """The construction ``kind`` on inputs (their values per camera); or the reason it is refused.
 
@@ -65,6 +72,8 @@ def evaluate(
     lie on each other's epipolar lines, and F from the targets both cameras see (``F_targets``, first
     camera to second) knows the epipolar geometry to a pixel. Without it the believed triangulation
     judges, with room for its error."""
+    if kind == "stand-off":
+        return _stand_off(inputs, cams, F_targets, height_mm)
     out: dict[str, Value] = {}
     for cam in cams:
         v = [x[cam] for x in inputs]
@@ -133,3 +142,23 @@ def _world_line(cams: dict[str, PinholeCamera], names: list[str], x: dict[str, V
     if not np.all(np.isfinite(X)) or not np.all(np.isfinite(d)):
         return None
     return X, d / np.linalg.norm(d)
+
+
+def _stand_off(
+    inputs: list[dict[str, Value]], cams: dict[str, PinholeCamera], F: np.ndarray | None, height_mm: float | None
+) -> Built | str:
+    """The point a height up a line from a point of it, in both images (see ``servo.operation.StandOff``)."""
+    lo, hi = STAND_OFF_MM
+    if height_mm is None or not lo <= height_mm <= hi:
+        return f"stand-off: give its height up the line, {lo:.0f} to {hi:.0f} mm"
+    if F is None:
+        return "stand-off: it needs the epipolar geometry from three or more targets both cameras see"
+    names = list(cams)
+    line, point = inputs
+    x = [finite(point[c].h) for c in names]
+    if any(p is None for p in x):
+        return "stand-off: its point lies at infinity"
+    got = stand_off(cams[names[0]], cams[names[1]], F, tuple(line[c].h for c in names), tuple(x), height_mm / 1000)
+    if isinstance(got, str):
+        return f"stand-off: {got}"
+    return Built({c: Value("point", np.array([*uv, 1.0])) for c, uv in zip(names, got, strict=True)})

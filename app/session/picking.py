@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from tracking.corners import Corner
-from tracking.edges import EdgeSegment
+from tracking.edges import EdgeGeometry, EdgeSegment
 from tracking.ssd import SSDPattern
 from tracking.targets import Target, TargetDetection, TargetDetector
 
@@ -21,6 +21,9 @@ PICK_TYPES: tuple[str, ...] = ("target", "corner", "edge", "pattern", "fixed")
 POINT_TYPES: tuple[str, ...] = ("target", "corner", "pattern", "fixed")
 LINE_TYPES: tuple[str, ...] = ("edge",)
 SNAP_RADIUS_PX = 12.0
+# An edge with a second one beside it is tried again with this narrower search: enough for a scene
+# edge, which a fixed rig never sees move, and clear of a neighbour standing 7 px or more away.
+NARROW_SEARCH_PX = 6
 
 
 @dataclass(frozen=True)
@@ -35,6 +38,7 @@ class Snapped:
     line: np.ndarray | None = None  # an edge's image line (a, b, c), unit (a, b)
     target_id: int | None = None
     quality: dict[str, float] = field(default_factory=dict)  # contrast, residual, texture ...
+    search_px: int | None = None  # an edge's search across itself, when narrower than the tracker's default
 
     @property
     def moved_px(self) -> float:
@@ -96,6 +100,11 @@ def snap(
     if kind == "edge":
         e = EdgeSegment(name=f"edge in {camera}")
         v = e.at_click(image, click, radius_px)
+        search = None
+        if not v and "ambiguous" in v.reason:
+            e = EdgeSegment(EdgeGeometry(search=NARROW_SEARCH_PX), name=f"edge in {camera}")
+            narrow = e.at_click(image, click, radius_px)
+            v, search = (narrow, NARROW_SEARCH_PX) if narrow else (v, None)
         if not v:
             return v.reason
         s = e.state
@@ -113,6 +122,7 @@ def snap(
                 "residual_px": float(s.residual_px),
                 "row_agreement": float(s.quality),
             },
+            search_px=search,
         )
     if kind == "pattern":
         p = SSDPattern(levels=2, name=f"pattern in {camera}")
@@ -150,7 +160,8 @@ def tracks_forward(s: Snapped, image: np.ndarray) -> bool:
     if s.type == "corner":
         return bool(Corner(click_radius_px=4.0).initialise(image, s.uv))
     if s.type == "edge":
-        return bool(EdgeSegment().initialise(image, s.uv, np.radians(s.angle_deg)))
+        geometry = EdgeGeometry(search=s.search_px) if s.search_px else None
+        return bool(EdgeSegment(geometry).initialise(image, s.uv, np.radians(s.angle_deg)))
     if s.type == "pattern":
         return bool(SSDPattern(levels=2).initialise(image, s.uv))
     return True

@@ -114,7 +114,7 @@ class ScriptedSession:
             else:
                 self._ok(s.accept(p.accept), p.line, f"pick {p.name}: accept {p.accept}")
         for c in op.constructs:
-            self._ok(s.construct(c.kind, c.of, c.name), c.line, f"construct {c.name}")
+            self._ok(s.construct(c.kind, c.of, c.name, c.height_mm), c.line, f"construct {c.name}")
         for role, name in op.roles.items():
             self._ok(s.assign(role, name), op.line, f"roles.{role}")
         for label, name in op.register.items():

@@ -83,6 +83,7 @@ class Construct:
     kind: str
     of: list[str]
     line: int
+    height_mm: float | None = None  # a stand-off's
 
 
 @dataclass
@@ -159,7 +160,7 @@ _OPERATION = {
     "settle_cycles": int,
 }
 _PICK = {"name": str, "type": str, "label": str, "at": dict, "accept": int}
-_CONSTRUCT = {"name": str, "kind": str, "of": list}
+_CONSTRUCT = {"name": str, "kind": str, "of": list, "height_mm": float}
 _USE = {"label": str, "name": str}
 _OPERATOR = {"at_s": float, "for_s": float, "twist": list}
 
@@ -355,7 +356,7 @@ def _operation(path, lines, op, start, end, n, catalogue, registered) -> ScriptO
                     f"{d['kind']} is built on {', '.join(want)}, and {x} is a {kinds[x]}",
                 )
         kinds[d["name"]] = OUTPUT_KIND[d["kind"]]
-        o.constructs.append(Construct(d["name"], d["kind"], list(of), cl))
+        o.constructs.append(Construct(d["name"], d["kind"], list(of), cl, d.get("height_mm")))
     roles_line = lines.key("roles", start)
     for role, name in t.get("roles", {}).items():
         if not isinstance(name, str) or name not in kinds:

@@ -42,6 +42,7 @@ from servo.operation import (
     FixedPoint,
     OperationSpec,
     PatternPoint,
+    StandOff,
     TargetPoint,
     Towards,
     Vanishing,
@@ -98,6 +99,7 @@ class Feature:
     body: str | None = None
     note: str = ""  # what the pick or construction said besides yes
     point3d: np.ndarray | None = None  # triangulated with the believed calibration (points)
+    height_mm: float | None = None  # a stand-off's height up its line
 
 
 @dataclass(frozen=True)
@@ -573,8 +575,11 @@ class Session:
         return self._add_basic(name, type, picks, label=label, note=note, record=_record, named=named)
 
     # -- constructions ----------------------------------------------------------------------------------
-    def construct(self, kind: str, of: list[str] | tuple[str, ...], name: str | None = None) -> Reply:
-        """A construction on features of this operation (or registered ones), checked in both images."""
+    def construct(
+        self, kind: str, of: list[str] | tuple[str, ...], name: str | None = None, height_mm: float | None = None
+    ) -> Reply:
+        """A construction on features of this operation (or registered ones), checked in both images
+        (a stand-off takes its height up the line)."""
         if self.operation is None:
             return Reply(False, "choose an operation first")
         want = constructions.INPUT_KINDS.get(kind)
@@ -590,14 +595,15 @@ class Session:
             if f.kind != k:
                 return Reply(False, f"{kind} is built on {', '.join(want)}: {x} is a {f.kind}")
             inputs.append(f.values)
-        built = constructions.evaluate(kind, inputs, self._cameras(), self._targets_F())
+        built = constructions.evaluate(kind, inputs, self._cameras(), self._targets_F(), height_mm)
         if isinstance(built, str):
             return Reply(False, built)
         named = name is not None
         name = name or self._next_name(constructions.OUTPUT_KIND[kind])
         if name in self.features:
             return Reply(False, f"{name} is already a feature of this operation")
-        f = Feature(name, kind, constructions.OUTPUT_KIND[kind], built.values, of=tuple(of), note=built.warning)
+        kind_out = constructions.OUTPUT_KIND[kind]
+        f = Feature(name, kind, kind_out, built.values, of=tuple(of), note=built.warning, height_mm=height_mm)
         self.features[name] = f
         self._undo.append(("feature", name))
         filled = self._fill(f, named)
@@ -736,7 +742,10 @@ class Session:
             at = tuple(
                 (c, float(f.picks[c].uv[0]), float(f.picks[c].uv[1]), float(f.picks[c].angle_deg)) for c in (a, b)
             )
-            return [EdgeLine(f.name, at)]
+            narrow = [f.picks[c].search_px for c in (a, b) if f.picks[c].search_px]
+            return [EdgeLine(f.name, at, min(narrow) if narrow else None)]
+        if f.type == "stand-off":
+            return [StandOff(f.name, f.of[0], f.of[1], f.height_mm / 1000)]
         if f.type == "parallel-line":
             v = f"{f.name}.vanishing"
             return [Vanishing(v, f.of[0], f.of[1]), Towards(f.name, f.of[2], v)]

@@ -254,3 +254,65 @@ def test_the_true_match_is_proposed_first_in_95_percent_of_picks():
     assert sum(tally.matchable.values()) >= 40
     assert tally.rate() >= 0.95, tally.misses
     assert tally.rate(("target",)) == 1.0
+
+
+def test_a_stand_off_up_the_fixture_line_is_a_true_point_of_it(fixture_scene):
+    """Targets 14 and 13 run up the fixture's line L; the stand-off 20 mm up from 14, built on the
+    rendered images, triangulates with the true cameras onto the true line."""
+    s = fixture_scene.session("alignment")
+    for name, label in (("A", "target.14"), ("B", "target.13")):
+        assert s.pick_label(label, name).ok
+    assert s.construct("line-through", ["A", "B"], "L").ok
+    r = s.construct("stand-off", ["L", "A"], "X", 20.0)
+    assert r.ok, r.text
+    P = [fixture_scene.cams[c].projection_matrix for c in RIG]
+    uv = [r.feature.values[c].h[:2] / r.feature.values[c].h[2] for c in RIG]
+    X = cv2.triangulatePoints(*P, uv[0][:, None], uv[1][:, None])
+    X = (X[:3] / X[3]).ravel()
+    a = feature_world(fixture_scene.world, fixture_scene.catalogue["target.14"])[0][0]
+    b = feature_world(fixture_scene.world, fixture_scene.catalogue["target.13"])[0][0]
+    u = (b - a) / np.linalg.norm(b - a)
+    assert np.linalg.norm(np.cross(X - a, u)) < 3e-4  # on the true line, to the targets' own accuracy
+    assert 0.013 < (X - a) @ u < 0.027  # 20 mm asked; the believed rig's scale decides the rest
+    for name, label in (("P", "target.10"), ("R", "target.12")):
+        assert s.pick_label(label, name).ok
+    spec = s.spec()
+    assert not isinstance(spec, str), spec
+    assert any(f.name == "X" and abs(f.height_m - 0.020) < 1e-12 for f in spec.features)
+    assert not s.construct("stand-off", ["L", "A"], "Y").ok  # no height given: refused
+
+
+def test_positioning_onto_a_stand_off_ends_on_the_true_line():
+    """The remote's executor builds the stand-off on its own images (F from the targets it sees) and
+    servoes the plate's target 10 onto it: it ends on the true fixture line, 50 mm up from target 14
+    give or take the believed rig's scale."""
+    from servo.executor import Executor
+
+    scene = Scene("fixture", seed=1)
+    try:
+        site = SiteIO(scene.world, scene.renderer, scene.believed)
+        frames = site.capture(RIG)
+        fs = FrameSet(frames[RIG[0]].index, 0.0, {c: frames[c].image for c in RIG}, site.encoders())
+        s = Session(scene.believed, scene.catalogue, scene.local)
+        assert s.begin("positioning", fs).ok
+        for name, label in (("P", "target.10"), ("A", "target.14"), ("B", "target.13")):
+            assert s.pick_label(label, name).ok
+        assert s.construct("line-through", ["A", "B"], "L").ok
+        assert s.construct("stand-off", ["L", "A"], "Q", 50.0).ok
+        spec = s.spec()
+        assert not isinstance(spec, str), spec
+        ex = Executor(site, rate_hz=12.5)
+        res = ex.begin(spec, [frames])
+        while res is None:
+            res = ex.cycle()
+            if res is None:
+                site.advance(ex.dt)
+        assert res.status == "converged", res.reason
+        P = feature_world(scene.world, scene.catalogue["target.10"])[0][0]
+        a = feature_world(scene.world, scene.catalogue["target.14"])[0][0]
+        b = feature_world(scene.world, scene.catalogue["target.13"])[0][0]
+        u = (b - a) / np.linalg.norm(b - a)
+        assert np.linalg.norm(np.cross(P - a, u)) < 3e-4  # on the line, as positioning on the line itself is
+        assert 0.035 < (P - a) @ u < 0.065
+    finally:
+        scene.close()
