@@ -133,7 +133,7 @@ class Executor:
         # turned edge-on for 1.1 s on its way in (bench seed 31) outlasted the earlier 1 s.
         self.max_hidden_hand_s = 2.0
         self._on_hand: dict[str, tuple[np.ndarray, dict[str, float], tuple[np.ndarray, np.ndarray]]] = {}
-        self._anchor: dict[tuple[str, str], tuple[str, EdgeAnchor]] = {}  # hand edges' windows, by corner
+        self._anchor: dict[tuple[str, str], EdgeAnchor] = {}  # hand edges' windows, by their corners
         self._F: np.ndarray | None = None  # first camera to second, from the targets (stand-offs)
         self.predicted = False
         self.operator_gain = 1.0  # 1/s
@@ -285,28 +285,24 @@ class Executor:
         return ""
 
     def _down_link(self, spec: OperationSpec, values: dict[tuple[str, str], Value]) -> None:
-        """A hand edge picked for a corner (a meet of two edges) keeps its window where it was on the
-        edge relative to that corner: otherwise the window stays put in the image while the edge
-        slides along itself, and runs off the end of it (the corner tracker's own down-link, for
-        corners built from edges picked apart)."""
+        """Each hand edge picked for a corner (a meet of two edges) keeps its window's place along the
+        edge, between its two corners or from its one (``EdgeAnchor``): otherwise the window stays put
+        while the edge slides along itself, and runs off its end."""
         hand = self._robot_names(spec)
+        corners: dict[str, list[str]] = {}
         for f in needed_features(spec):
-            if not isinstance(f, Meet):
-                continue
-            for e in (f.a, f.b):
-                for cam in spec.rig:
-                    t = self._trackers.get((e, cam))
-                    corner = finite(values[(f.name, cam)].h)
-                    if not isinstance(t, EdgeSegment) or t.state is None or t.state.lost or corner is None:
-                        continue
-                    if e not in hand and f.name not in hand:
-                        continue
-                    key = (e, cam)
-                    if key not in self._anchor:  # the first corner an edge serves holds its window
-                        self._anchor[key] = (f.name, EdgeAnchor(t.window.centre, corner))
-                    meet, anchor = self._anchor[key]
-                    if meet == f.name:
-                        t.predict(anchor.place(t.state.direction, corner))
+            if isinstance(f, Meet) and f.name in hand | {x for x in (f.a, f.b) if x in hand}:
+                for e in (f.a, f.b):
+                    corners.setdefault(e, []).append(f.name)
+        for e, meets in corners.items():
+            for cam in spec.rig:
+                t = self._trackers.get((e, cam))
+                at = [finite(values[(m, cam)].h) for m in meets[:2]]
+                if not isinstance(t, EdgeSegment) or t.state is None or t.state.lost or any(p is None for p in at):
+                    continue
+                other = at[1] if len(at) > 1 else None
+                anchor = self._anchor.setdefault((e, cam), EdgeAnchor(t.window.centre, at[0], other))
+                t.predict(anchor.place(t.state.direction, at[0], other))
 
     def _robot_fallback(
         self, spec: OperationSpec, f: TargetPoint, cam: str, image: np.ndarray, enc: dict[str, float], rig: Rig

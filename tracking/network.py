@@ -247,21 +247,31 @@ class RigidGroup:
 
 class EdgeAnchor:
     """Down-link from a corner built as the meet of two edges picked apart (XVision's composite
-    predicting its children): the edge's window keeps its distance along the edge from the corner.
+    predicting its children): the edge's window keeps its place along the edge.
 
     An edge tracker measures motion across the edge only; left alone, its window stays put in the
-    image while the edge slides along itself, and runs off the end of the object. The corner knows
-    where the edge is on the object, so it puts the window back there after every measurement.
+    image while the edge slides along itself, and runs off the end of the object. The corners know
+    where the edge is on the object, so they put the window back after every measurement: at the same
+    fraction of the way between its two corners when it has two (which holds as the object's image
+    grows or shrinks), else at the same distance from its one corner.
     """
 
-    def __init__(self, centre: np.ndarray, corner: np.ndarray) -> None:
-        arm = np.asarray(centre, float) - np.asarray(corner, float)
+    def __init__(self, centre: np.ndarray, corner: np.ndarray, other: np.ndarray | None = None) -> None:
+        centre, corner = np.asarray(centre, float), np.asarray(corner, float)
+        arm = centre - corner
         self.distance = float(np.linalg.norm(arm))
         self.arm = arm / max(self.distance, 1e-12)  # from the corner along the edge, towards the window
+        self.fraction: float | None = None
+        if other is not None:
+            span = np.asarray(other, float) - corner
+            self.fraction = float(arm @ span / (span @ span))
 
-    def place(self, direction: np.ndarray, corner: np.ndarray) -> np.ndarray:
+    def place(self, direction: np.ndarray, corner: np.ndarray, other: np.ndarray | None = None) -> np.ndarray:
         """Where the window goes now: ``direction`` is the edge's (it has no sign; the arm's is kept)."""
+        corner = np.asarray(corner, float)
+        if self.fraction is not None and other is not None:
+            return corner + self.fraction * (np.asarray(other, float) - corner)
         d = np.asarray(direction, float)
         d = d / np.linalg.norm(d)
         self.arm = d if d @ self.arm >= 0 else -d
-        return np.asarray(corner, float) + self.distance * self.arm
+        return corner + self.distance * self.arm

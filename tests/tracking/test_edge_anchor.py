@@ -46,3 +46,24 @@ def test_anchored_edges_follow_their_corner_along_themselves():
 def test_without_the_anchor_a_window_runs_off_the_end_of_its_edge():
     errors = _run(anchored=False)
     assert errors[-1] is None or errors[-1] > 1.0
+
+
+def test_an_edge_between_two_corners_keeps_its_fraction_as_the_object_grows():
+    """The object's image grows by half: an edge anchored between its two corners stays at the same
+    fraction of the way between them, where a fixed distance from one corner would not."""
+    tl, width = np.array([60.5, 50.25]), 40.0
+
+    def image(tl, width):
+        x, y = tl
+        sides = [((x, y), np.pi), ((x, y), np.pi / 2), ((x + width, y + 50), 0.0), ((x + width, y + 50), -np.pi / 2)]
+        return convex_image([[(np.array(p, float), a) for p, a in sides]], size=(240, 160))
+
+    top = EdgeSegment(name="top")
+    assert top.initialise(image(tl, width), tl + [30.0, 0.0], 0.0)  # 3/4 of the way to the right corner
+    anchor = EdgeAnchor(top.window.centre, tl, tl + [width, 0.0])
+    for _ in range(20):
+        tl, width = tl + [-1.0, 0.5], width + 1.0
+        s = top.track(image(tl, width))
+        assert not s.lost
+        top.predict(anchor.place(s.direction, tl, tl + [width, 0.0]))
+        assert abs(top.window.centre[0] - (tl[0] + 0.75 * width)) < 0.5
