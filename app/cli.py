@@ -54,6 +54,13 @@ def main(argv: list[str] | None = None) -> int:
     rp.add_argument("--images", type=Path, default=None, help="also write each image as it arrived")
     rp.add_argument("--telemetry", action="store_true", help="list every telemetry message too")
 
+    d = sub.add_parser("demo", help="a guided demo: the floppy insertion (phase 1, headless)")
+    d.add_argument("demo", choices=("floppy",))
+    d.add_argument("--headless", action="store_true", help="play the guided steps as a simulated operator")
+    d.add_argument("--seed", type=int, default=1, help="the world's errors and the operator's hand")
+    d.add_argument("--delay", type=float, default=3.0, help="link delay each way, s")
+    d.add_argument("--report", type=Path, default=None)
+
     from app.bench import SECTIONS
 
     b = sub.add_parser("bench", help="benchmarks against the paper's figures and peers")
@@ -110,6 +117,12 @@ def main(argv: list[str] | None = None) -> int:
         from app.session.run import run
 
         return run(args.script, args.report, args.plot)
+    elif args.command == "demo":
+        from app.demo.run import main as demo
+
+        if args.delay < 0:
+            p.error("--delay must be >= 0 s")
+        return demo(args.demo, args.headless, args.seed, args.delay, args.report)
     elif args.command == "replay":
         from app.replay import replay
 

@@ -43,9 +43,9 @@
   </default>
 
   <asset>
-    <material name="room" rgba="0.16 0.17 0.19 1" specular="0" shininess="0" reflectance="0"/>
+    <material name="room" rgba="0.55 0.56 0.58 1" specular="0" shininess="0" reflectance="0"/>
     <material name="floor" rgba="0.42 0.45 0.5 1" specular="0" shininess="0" reflectance="0"/>
-    <material name="frame" rgba="0.2 0.21 0.23 1" specular="0" shininess="0" reflectance="0"/>
+    <material name="frame" rgba="0.6 0.61 0.63 1" specular="0" shininess="0" reflectance="0"/>
     <material name="panel" rgba="0.62 0.64 0.67 1" specular="0" shininess="0" reflectance="0"/>
     <material name="steel" rgba="0.7 0.72 0.75 1" specular="0" shininess="0" reflectance="0"/>
     <material name="arm" rgba="0.86 0.86 0.84 1" specular="0" shininess="0" reflectance="0"/>
@@ -54,8 +54,9 @@
     <material name="finger" rgba="0.78 0.8 0.82 1" specular="0" shininess="0" reflectance="0"/>
     <material name="lens" rgba="0.05 0.05 0.06 1" specular="0" shininess="0" reflectance="0"/>
     <material name="drive" rgba="0.86 0.83 0.74 1" specular="0" shininess="0" reflectance="0"/>
+    <material name="drive_side" rgba="0.42 0.45 0.5 1" specular="0" shininess="0" reflectance="0"/>
     <material name="slot" rgba="0.04 0.04 0.05 1" specular="0" shininess="0" reflectance="0"/>
-    <material name="disk" rgba="0.12 0.2 0.55 1" specular="0" shininess="0" reflectance="0"/>
+    <material name="disk" rgba="0.06 0.06 0.07 1" specular="0" shininess="0" reflectance="0"/>
     <material name="shutter" rgba="0.75 0.76 0.78 1" specular="0" shininess="0" reflectance="0"/>
     <material name="label" rgba="0.95 0.95 0.92 1" specular="0" shininess="0" reflectance="0"/>
     <material name="oru" rgba="0.85 0.62 0.2 1" specular="0" shininess="0" reflectance="0"/>
@@ -169,20 +170,28 @@
         </body>
       </body>
 
-      <!-- floppy drive unit: a slot 96 x 6 mm, 70 mm deep, in the top face; vertical side edges
-           parallel to the disk plane (x-z) -->
-      <body name="drive" pos="0.13 -0.03 0">
-        <geom name="drive_base" type="box" pos="0 0 0.04" size="0.065 0.025 0.04" material="drive"/>
-        <geom name="drive_front" type="box" pos="0 -0.014 0.115" size="0.065 0.011 0.035" material="drive"/>
-        <geom name="drive_back" type="box" pos="0 0.014 0.115" size="0.065 0.011 0.035" material="drive"/>
-        <geom name="drive_end_l" type="box" pos="-0.0565 0 0.115" size="0.0085 0.003 0.035" material="drive"/>
-        <geom name="drive_end_r" type="box" pos="0.0565 0 0.115" size="0.0085 0.003 0.035" material="drive"/>
-        <geom name="slot_floor" type="box" pos="0 0 0.0805" size="0.048 0.003 0.0005" material="slot"/>
-        <geom name="slot_liner_f" class="marking" pos="0 -0.00295 0.115" size="0.048 0.00005 0.0349" material="slot"/>
+      <!-- floppy drive unit, 130 x 90 x 150 mm: a slot 96 x 6 mm, 60 mm deep, in the top face 25 mm behind
+           the front; vertical side edges parallel to the disk plane (x-z). The top in front of the slot is a
+           dark bezel: the slot's back lip is then one contrast edge and its ends are clean corners (a slot
+           6 mm wide shows as two edges 4 px apart). The mid-grey side plates make the front face's
+           vertical edges one strong edge each. Turned 25 degrees from the camera baseline: a slot along
+           the baseline would give the servo one constraint in place of two (both back-projected planes
+           would be one plane) -->
+      <body name="drive" pos="0.18 -0.03 0" euler="0 0 -25">
+        <geom name="drive_base" type="box" pos="0 0.02 0.04" size="0.065 0.045 0.04" material="drive"/>
+        <geom name="drive_front" type="box" pos="0 -0.0125 0.115" size="0.065 0.0125 0.035" material="drive"/>
+        <geom name="drive_back" type="box" pos="0 0.0355 0.115" size="0.065 0.0295 0.035" material="drive"/>
+        <geom name="drive_end_l" type="box" pos="-0.0565 0.003 0.115" size="0.0085 0.003 0.035" material="drive"/>
+        <geom name="drive_end_r" type="box" pos="0.0565 0.003 0.115" size="0.0085 0.003 0.035" material="drive"/>
+        <geom name="drive_side_l" type="box" pos="-0.06505 0.02 0.075" size="0.00005 0.045 0.075" material="drive_side"/>
+        <geom name="drive_side_r" type="box" pos="0.06505 0.02 0.075" size="0.00005 0.045 0.075" material="drive_side"/>
+        <geom name="slot_floor" type="box" pos="0 0.003 0.085" size="0.048 0.003 0.005" material="slot"/>
+        <geom name="slot_liner_f" class="marking" pos="0 0.00005 0.115" size="0.048 0.00005 0.0349" material="slot"/>
+        <geom name="slot_liner_b" class="marking" pos="0 0.00595 0.115" size="0.048 0.00005 0.0349" material="slot"/>
+        <geom name="bezel" class="marking" pos="0 -0.0125 0.15005" size="0.048 0.0125 0.00005" material="slot"/>
         <body name="target_6" pos="0 -0.025 0.045" euler="90 0 0">
           <geom name="target_6" class="target" pos="0 0 0.001" size="0.025 0.025 0.001" material="target_6"/>
         </body>
-        <geom name="slot_liner_b" class="marking" pos="0 0.00295 0.115" size="0.048 0.00005 0.0349" material="slot"/>
       </body>
 
       <!-- orbit replaceable unit with grasp handle and the line markings l1, l2 of the paper's fig. 5 -->
@@ -302,14 +311,15 @@
       </body>
     </body>
 
-    <!-- 3.5-inch disk, 90 x 94 x 3 mm: x across its thickness, y along the slot, z along insertion
+    <!-- a disk of 90 x 94 x 0.5 mm (thin enough that its top and side faces do not show as second edges): x across its thickness, y along the slot, z along insertion
          (+z is the shutter end that goes in first) -->
     <body name="disk" pos="0.3 0.14 0.052" gravcomp="1">
       <freejoint name="disk"/>
-      <geom name="disk" type="box" size="0.0015 0.045 0.047" material="disk" mass="0.02"/>
-      <geom name="shutter_front" class="marking" material="shutter" pos="-0.00155 0 0.032" size="0.00005 0.025 0.015"/>
-      <geom name="shutter_back" class="marking" material="shutter" pos="0.00155 0 0.032" size="0.00005 0.025 0.015"/>
-      <geom name="disk_label" class="marking" material="label" pos="-0.00155 0 -0.022" size="0.00005 0.034 0.02"/>
+      <geom name="disk" type="box" size="0.00025 0.045 0.047" material="disk" mass="0.02"/>
+      <!-- the front is plain but for a label in the middle: its edges stand 15 mm clear of the fingertips and
+           of the disk's own edges (an edge window searches 10 px, about 12 mm); the shutter is on the back -->
+      <geom name="shutter_back" class="marking" material="shutter" pos="0.0003 0 0.02" size="0.00005 0.012 0.01"/>
+      <geom name="disk_label" class="marking" material="label" pos="-0.0003 0 0.0075" size="0.00005 0.02 0.0125"/>
     </body>
   </worldbody>
 
@@ -317,7 +327,7 @@
        joint is placed by World.reset from whichever weld the scenario activates -->
   <keyframe>
     <key name="home" qpos="0 0 0 0 -1.570796 0.349066 1.22173 0.0 1.570796 0.0 0.03 0.03 0.3 0.14 0.052 1 0 0 0" ctrl="0 0 0 0 0 0 0.03 0 0 0 0"/>
-    <key name="floppy" qpos="0 0 0 0 -1.249045 -0.117653 1.525906 0.0 1.733339 0.112312 0.0 0.0 0.3 0.14 0.052 1 0 0 0" ctrl="0 0 0 0 0 0 0.0 0 0 0 0"/>
+    <key name="floppy" qpos="-0.244346 0 -0.314159 0 -0.771503 0.058222 1.495234 0.0 1.588137 1.165813 0.0 0.0 0.3 0.14 0.052 1 0 0 0" ctrl="0 0 0 0 0 0 0.0 -0.244346 0 -0.314159 0"/>
     <key name="oru" qpos="0 0 0 0 -2.11122 -0.066375 1.867432 0.0 1.340535 -0.68005 0.03 0.03 0.3 0.14 0.052 1 0 0 0" ctrl="0 0 0 0 0 0 0.03 0 0 0 0"/>
   </keyframe>
 

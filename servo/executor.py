@@ -75,6 +75,7 @@ MAX_GROUP_RESIDUAL_PX = 0.3
 # Each cycle's predicted image motion stays within this fraction of the tightest tracker's search.
 STEP_FRACTION = 0.4
 SSD_REACH_PX = 10.0  # how far a two-level 20 px pattern converges from
+STILL_SEARCH_PX = 6  # an edge search for what does not move in the images (the session's narrow one)
 WRIST_SENSOR = "ft"  # the force-torque sensor's frame
 
 
@@ -291,7 +292,7 @@ class Executor:
         hand = self._robot_names(spec)
         corners: dict[str, list[str]] = {}
         for f in needed_features(spec):
-            if isinstance(f, Meet) and f.name in hand | {x for x in (f.a, f.b) if x in hand}:
+            if isinstance(f, Meet) and (f.a in hand or f.b in hand):
                 for e in (f.a, f.b):
                     corners.setdefault(e, []).append(f.name)
         for e, meets in corners.items():
@@ -484,9 +485,13 @@ class Executor:
             oldest = history[0][spec.rig[0]].index if history else None
             held = f"the oldest held is {oldest}" if oldest is not None else "none are held"
             return f"frame {spec.frame_id} the features were picked on is no longer held ({held}): pick them again"
+        # a scene feature seen by a fixed rig does not move in its images: a narrow search does for it,
+        # and keeps clear of a neighbouring edge that a wide one would call ambiguous
+        fixed = not self.site.believed.kinematics.carried_by(spec.rig[0], self.joints)
+        still = {f.name: fixed and f.name not in self._robot_names(spec) for f in picked}
         for f in picked:
             for cam in spec.rig:
-                tracker, ok = self._initialise_picked(f, cam, history[0][cam].image)
+                tracker, ok = self._initialise_picked(f, cam, history[0][cam].image, still[f.name])
                 if not ok:
                     return f"on frame {spec.frame_id}: {ok.reason}"
                 self._trackers[(f.name, cam)] = tracker
@@ -499,15 +504,17 @@ class Executor:
         return ""
 
     @staticmethod
-    def _initialise_picked(f, cam: str, image: np.ndarray):
-        """The tracker of a feature picked at a click, initialised there, and its verdict."""
+    def _initialise_picked(f, cam: str, image: np.ndarray, still: bool = False):
+        """The tracker of a feature picked at a click, initialised there, and its verdict (``still``: a
+        scene feature of a fixed rig, which never moves in the images)."""
         click = f.click(cam)
         name = f"{f.name} in {cam}"
         if isinstance(f, CornerPoint):
             t = Corner(name=name)
             return t, t.initialise(image, np.asarray(click[:2], float))
         if isinstance(f, EdgeLine):
-            geometry = EdgeGeometry(search=f.search_px) if f.search_px else None
+            search = min(f.search_px or EdgeGeometry.search, STILL_SEARCH_PX if still else EdgeGeometry.search)
+            geometry = EdgeGeometry(search=search) if search != EdgeGeometry.search else None
             t = EdgeSegment(geometry, name=name)
             return t, t.initialise(image, np.asarray(click[:2], float), np.radians(click[2]))
         # two levels reach the few pixels a frame moves, and let a click sit 22 px from the border

@@ -28,7 +28,10 @@ MIN_PLANE_SINE = np.sin(np.radians(3.0))
 SATISFY_SLACK_FRACTION = 0.25
 SATISFY_SLACK_M = 0.01
 PARALLEL_SINE = np.sin(np.radians(3.0))
-SATISFY_MIN_CONDITIONING = np.sin(np.radians(10.0))
+# below this angle between a line's two back-projected planes its believed triangulation is not worth
+# judging by: the floppy's slot line, 25 degrees off the baseline, is seen at 10-12 and came out 360 mm
+# off on one seed's calibration
+SATISFY_MIN_CONDITIONING = np.sin(np.radians(15.0))
 
 
 def _line_distance(p1: np.ndarray, d1: np.ndarray, p2: np.ndarray, d2: np.ndarray) -> tuple[float, float]:

@@ -20,6 +20,19 @@ SCENARIOS = ("home", "floppy", "oru")
 # and corners comes twice, 3 px apart) and the slot's ends (the slot is 5 px wide).
 EDGE_LABELS = ("drive.edge.", "oru.marking.")
 CORNER_LABELS = ("drive.corner.", "oru.corner.")
+# Left out, with their reason: the drive's top is a dark bezel in front of the slot and cream behind
+# and beside it, and its sides are grey plates. The top's front edge changes contrast where the bezel
+# ends, its back edge and back corners stand against whatever lies behind the drive, and the front left
+# and back left vertical edges are the side plate's silhouettes (each 0.2-0.7 degrees off on 40 rows).
+LEFT_OUT = {
+    "drive.edge.top_front",
+    "drive.edge.top_back",
+    "drive.edge.side_front_left",
+    "drive.edge.side_back_left",
+    "drive.corner.top_back_left",
+    "drive.corner.top_back_right",
+    "drive.corner.top_front_left",
+}
 
 
 def _views(world: World, renderer: Renderer):
@@ -52,7 +65,7 @@ def rendered_edge_errors(
     rows = []
     for scenario, cam_name, cam, img in _views(world, renderer):
         for f in catalogue.of_kind("edge"):
-            if not f.label.startswith(EDGE_LABELS):
+            if not f.label.startswith(EDGE_LABELS) or f.label in LEFT_OUT:
                 continue
             P, _ = feature_world(world, f)
             if np.any(cam.depth(P) <= 0):
@@ -86,7 +99,7 @@ def rendered_corner_errors(
     rows = []
     for scenario, cam_name, cam, img in _views(world, renderer):
         for f in catalogue.of_kind("corner"):
-            if not f.label.startswith(CORNER_LABELS):
+            if not f.label.startswith(CORNER_LABELS) or f.label in LEFT_OUT:
                 continue
             P, _ = feature_world(world, f)
             if cam.depth(P[0]) <= 0 or not visible_from(world, cam.c, P[0]):

@@ -45,6 +45,11 @@ def _towards(angle: float, previous: float) -> float:
     return math.atan2(math.sin(angle), math.cos(angle))
 
 
+# How far an arm's edge may run from the direction the vertex's gradients voted for: the vote blurs over
+# the arm's short length (14 px), and a neighbouring edge leans it by up to 12 degrees on the drive's slot.
+ARM_TURN_DEG = 15.0
+
+
 class Corner:
     """Where two contrast edges meet: found near a click, tracked through its two edges."""
 
@@ -113,7 +118,7 @@ class Corner:
             )
         edges = []
         for k, theta in enumerate(arms):
-            e = EdgeSegment(self.geometry, name=f"{self.name} edge {k + 1}")
+            e = EdgeSegment(self.geometry, name=f"{self.name} edge {k + 1}", max_turn_deg=ARM_TURN_DEG)
             d = np.array([np.cos(theta), np.sin(theta)])
             v = e.initialise(grey, candidate + (self.gap + self.geometry.length / 2) * d, theta)
             if not v and k < 2:

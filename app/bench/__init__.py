@@ -46,6 +46,12 @@ def _ui() -> tuple[dict, list[tuple[str, str, str]]]:
     return bench_ui()
 
 
+def _demos(seeds: int | None = None) -> tuple[dict, list[tuple[str, str, str]]]:
+    from app.bench.demos import SEEDS, bench_demos
+
+    return bench_demos(seeds or SEEDS)
+
+
 SERVO_PLOT = "bench_servo.png"
 SECTIONS: dict[str, Callable[..., tuple[dict, list[tuple[str, str, str]]]]] = {
     "sim": _sim,
@@ -54,6 +60,7 @@ SECTIONS: dict[str, Callable[..., tuple[dict, list[tuple[str, str, str]]]]] = {
     "link": _link,
     "session": _session,
     "ui": _ui,
+    "demos": _demos,
 }
 
 

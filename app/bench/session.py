@@ -28,6 +28,7 @@ from sim.meters import feature_world, visible_from
 from sim.render import Renderer, mujoco_camera
 from sim.site import SiteIO
 from sim.world import World
+from tracking.stereo import fundamental_from_projections
 
 RIG = ("ext_left", "ext_right")
 PICK_KINDS = {"target": "target", "corner": "corner", "edge": "edge"}
@@ -90,8 +91,10 @@ def _trials(out: EpipolarTally, s: Session, fs: FrameSet, cams, world, cat, wher
             for c in RIG
         ):
             continue
-        s.begin("positioning", fs)
         left, right = (cams[c].project(X[None])[0] for c in RIG)
+        if f.kind == "edge" and _along_epipolar(cams, P):
+            continue  # an edge along the epipolar lines crosses them nowhere in particular: no proposal
+        s.begin("positioning", fs)
         t = time.perf_counter()
         r = s.pick(RIG[0], *(left + np.array([2.0, -2.0])), type=kind)
         out.pick_ms.append(1000 * (time.perf_counter() - t))
@@ -160,3 +163,13 @@ def bench_session(examples: bool = True) -> tuple[dict, list[tuple[str, str, str
             rows.append((f"example {path.stem}", f"{wall:.0f} s", "as expected" if code == 0 else f"exit {code}"))
         result["example_wall_s"] = walls
     return result, rows
+
+
+def _along_epipolar(cams, P: np.ndarray, min_deg: float = 15.0) -> bool:
+    """Whether an edge's image in the second camera runs within ``min_deg`` of the epipolar line through it."""
+    a, b = (cams[c].project(P) for c in RIG)
+    F = fundamental_from_projections(cams[RIG[0]].projection_matrix, cams[RIG[1]].projection_matrix)
+    e = F @ np.array([*a.mean(axis=0), 1.0])
+    d = b[1] - b[0]
+    sine = abs(e[0] * d[0] + e[1] * d[1]) / (np.hypot(e[0], e[1]) * np.linalg.norm(d))  # e's normal along d
+    return sine < np.sin(np.radians(min_deg))

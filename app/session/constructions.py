@@ -91,6 +91,11 @@ def evaluate(
             r = line_towards(v[2], vanishing_point([v[0], v[1]]))
         else:
             return f"unknown construction {kind!r}"
+        if kind in ("vanishing-point", "parallel-line") and _one_line(v[0].h, v[1].h):
+            return (
+                f"{kind}: the two edges are one line in the {cam.replace('_', ' ')} image (an edge picked twice?): "
+                "they give no vanishing point - pick two different edges parallel in the world"
+            )
         if not r.ok:
             return f"{kind} in the {cam.replace('_', ' ')} image: {r.reason}"
         out[cam] = r
@@ -162,3 +167,14 @@ def _stand_off(
     if isinstance(got, str):
         return f"stand-off: {got}"
     return Built({c: Value("point", np.array([*uv, 1.0])) for c, uv in zip(names, got, strict=True)})
+
+
+def _one_line(a: np.ndarray, b: np.ndarray, within_px: float = 2.0, max_deg: float = 1.5) -> bool:
+    """Whether two image lines are one (an edge picked twice): within ``max_deg`` of each other and within
+    ``within_px`` where the second passes nearest a 640 x 480 image's centre. Their meet is then anywhere."""
+    a, b = a / np.hypot(a[0], a[1]), b / np.hypot(b[0], b[1])
+    if abs(a[0] * b[1] - a[1] * b[0]) > np.sin(np.radians(max_deg)):
+        return False
+    centre = np.array([319.5, 239.5])
+    foot = centre - (b[:2] @ centre + b[2]) * b[:2]
+    return abs(a[:2] @ foot + a[2]) <= within_px

@@ -101,6 +101,11 @@ def snap(
         e = EdgeSegment(name=f"edge in {camera}")
         v = e.at_click(image, click, radius_px)
         search = None
+        if v:
+            # the remote starts its window at the edge's foot, not at the click: it must accept it there
+            foot = click - (e.state.line[:2] @ click + e.state.line[2]) * e.state.line[:2]
+            again = EdgeSegment(name=f"edge in {camera}").initialise(image, foot, e.state.angle)
+            v = v if again or "ambiguous" not in again.reason else again
         if not v and "ambiguous" in v.reason:
             e = EdgeSegment(EdgeGeometry(search=NARROW_SEARCH_PX), name=f"edge in {camera}")
             narrow = e.at_click(image, click, radius_px)

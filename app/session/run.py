@@ -125,7 +125,9 @@ class ScriptedSession:
         if not r.ok:
             raise PickFailedError(line, key, r.text)
 
-    def run_operation(self, op: ScriptOperation) -> OperationReport:
+    def run_operation(self, op: ScriptOperation, built: bool = False) -> OperationReport:
+        """Build the operation in the session from the script (or take it as ``built`` there already, as a
+        demo's operator does step by step), check, preview, dispatch, wait for the remote's result."""
         t0 = time.perf_counter()
         s = self.session
         if op.kind == "teach":
@@ -142,8 +144,8 @@ class ScriptedSession:
             return self._jog(op, t0)
         from app.session.operations import OPERATIONS
 
-        frames = self.frames(OPERATIONS[op.kind].cameras)
-        self.build(op, frames)
+        if not built:
+            self.build(op, self.frames(OPERATIONS[op.kind].cameras))
         options = dict(op.options)
         if op.operator_toward is not None:
             options["operator_toward"] = op.operator_toward

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from app.session.picking import Snapped
 from app.session.session import Feature, Session
 from sim.calibration import CalibrationError, CalibrationErrorMagnitudes, true_calibration
 from sim.catalogue import Catalogue
@@ -141,3 +142,63 @@ class TruthMeter:
         local = np.array([R.T @ (geo[k] - pos) for k in "PRS"])
         _, R_goal = pose_onto_lines((pos, R), local, [(lp, lv), (lp, lv), (mp, mv)])
         return 1000 * max(dP, dR, dS), float(np.degrees(np.linalg.norm(pin.log3(R @ R_goal.T)))), ""
+
+
+class OperatorEye:
+    """Where a person looking at the images sees a model feature: its true image, give or take the
+    steadiness of a hand on a mouse. It stands in for the operator of a headless demo, whose clicks
+    the session then snaps like any other (they are not handed to the trackers as coordinates)."""
+
+    def __init__(self, world: World, catalogue: Catalogue, seed: int, jitter_px: float = 1.5) -> None:
+        self.world, self.catalogue = world, catalogue
+        self.truth = true_calibration(world.model)
+        self.rng = np.random.default_rng(seed)
+        self.jitter = jitter_px
+
+    def _image(self, label: str, camera: str) -> np.ndarray:
+        names = self.truth.kinematics.joint_names
+        cam = self.truth.camera(camera, dict(zip(names, self.world.joint_positions(names).tolist(), strict=True)))
+        return cam.project(feature_world(self.world, self.catalogue[label])[0])
+
+    def click(self, label: str, camera: str, along: float = 0.5) -> tuple[float, float]:
+        """A click on ``label`` in ``camera``: a corner or point where it is, an edge ``along`` its length."""
+        uv = self._image(label, camera)
+        at = uv[0] + along * (uv[1] - uv[0]) if len(uv) > 1 else uv[0]
+        at = at + self.rng.uniform(-self.jitter, self.jitter, 2)
+        return float(at[0]), float(at[1])
+
+    def sees(self, label: str, camera: str, snapped: Snapped, tolerance_px: float = 1.5) -> bool:
+        """Whether what the page highlights for a pick is the feature the operator meant (a person looks;
+        a highlighted edge a few pixels off the one meant, or another corner, gets undone)."""
+        uv = self._image(label, camera)
+        if snapped.line is not None:
+            return max(abs(snapped.line[:2] @ p + snapped.line[2]) for p in uv) <= tolerance_px
+        return float(np.linalg.norm(snapped.uv - uv[0])) <= tolerance_px
+
+
+@dataclass
+class MouthError:
+    """The disk against the pose at the slot's mouth that its features define, in the drive's axes."""
+
+    across_mm: float  # off the insertion axis, across the slot (towards or away from the cameras)
+    along_slot_mm: float  # off the insertion axis, along the slot
+    stand_off_mm: float  # how high the leading edge stands above the slot's lip (asked: a few mm)
+    angle_deg: float  # the disk's rotation away from parallel to the slot and its axis
+
+    @property
+    def lateral_mm(self) -> float:
+        return float(np.hypot(self.across_mm, self.along_slot_mm))
+
+
+def mouth_error(world: World, catalogue: Catalogue, corner: str = "drive.slot.end_right") -> MouthError:
+    """The disk's true pose at the end of phase 1 against the one at the mouth: its face in the plane of
+    the slot's back lip, its side on the vertical through the lip's end (``corner``), its leading edge
+    above the lip, the disk parallel to the slot's plane and its axis (what eq. 4 on its features asks)."""
+    _, Rd = world.body_pose("drive")
+    X, _ = feature_world(world, catalogue[corner])
+    P, _ = feature_world(world, catalogue["disk.corner.lead_b"])
+    d = Rd.T @ (P[0] - X[0])
+    _, Rk = world.body_pose("disk")
+    goal = Rd @ np.column_stack([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])  # the disk's axes at the mouth
+    angle = float(np.degrees(np.linalg.norm(pin.log3(Rk @ goal.T))))
+    return MouthError(1000 * float(d[1]), 1000 * float(d[0]), 1000 * float(d[2]), angle)

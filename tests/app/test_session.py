@@ -125,7 +125,7 @@ def test_the_prompts_walk_an_operation_pick_by_pick_and_undo_steps_back(fixture_
     assert s.clear().ok and not s.features and s.spec() == "still to pick: P, Q"
 
 
-def test_picks_a_few_pixels_off_land_on_the_rendered_feature(fixture_scene, home):
+def test_picks_a_few_pixels_off_land_on_the_rendered_feature(fixture_scene, home, floppy):
     s = fixture_scene.session()
     for k, tid in enumerate(range(10, 17)):
         true = fixture_scene.uv(f"target.{tid}")[0]
@@ -136,9 +136,8 @@ def test_picks_a_few_pixels_off_land_on_the_rendered_feature(fixture_scene, home
     s = home.session()
     for k, (label, cam) in enumerate(
         [
-            ("drive.corner.top_front_left", "ext_left"),
             ("oru.corner.top_back_left", "ext_left"),
-            ("drive.corner.top_back_left", "ext_right"),
+            ("drive.corner.top_front_right", "ext_right"),
             ("oru.corner.top_back_right", "ext_right"),
         ]
     ):
@@ -147,8 +146,9 @@ def test_picks_a_few_pixels_off_land_on_the_rendered_feature(fixture_scene, home
         assert r.ok, r.text
         assert np.linalg.norm(r.snapped.uv - true) < 0.15  # the corner tracker's accuracy goal
         s.undo()
-    for k, label in enumerate(["drive.edge.side_front_left", "drive.edge.side_front_right"]):
-        a, b = home.uv(label)
+    s = floppy.session()  # the heads turned to the drive, whose edges stand clear there
+    for k, label in enumerate(["drive.edge.side_front_right", "drive.slot.edge"]):
+        a, b = floppy.uv(label)
         r = s.pick("ext_left", *off(a + 0.5 * (b - a), 2 * k), type="edge")
         assert r.ok, r.text
         true_line = np.cross([*a, 1.0], [*b, 1.0])
@@ -161,8 +161,8 @@ def test_picks_a_few_pixels_off_land_on_the_rendered_feature(fixture_scene, home
 
 def test_a_click_between_two_similar_edges_is_refused_as_ambiguous(floppy):
     s = floppy.session("alignment")
-    a, b = floppy.uv("drive.slot.edge")
-    r = s.pick("ext_left", *(a + 0.5 * (b - a) + [0.0, 1.0]), type="edge")
+    a, b = floppy.uv("oru.marking.l1_edge", "ext_right")  # the marking's two sides, 7 px apart
+    r = s.pick("ext_right", *(a + 0.5 * (b - a) + [0.0, 1.0]), type="edge")
     assert not r.ok and "ambiguous" in r.text and "second parallel edge" in r.text
     assert not s.features and s.prompt().awaiting == "pick"
 

@@ -75,7 +75,9 @@ def rendered_corners(world, renderer, catalogue):
 
 def test_rendered_corners_lie_on_their_true_projection(rendered_corners):
     errs = np.array([r[3] for r in rendered_corners if not isinstance(r[3], str)])
-    assert len(errs) >= 25 and len(errs) >= 0.4 * len(rendered_corners)
+    # 16 of the drive's and the ORU's corners (the drive's back corners and one front one are left out,
+    # sim/accuracy.py says why)
+    assert len(errs) >= 15 and len(errs) >= 0.4 * len(rendered_corners)
     assert np.median(errs) <= 0.08
     assert np.sqrt(np.mean(errs**2)) <= 0.1  # issue 3: 0.15 px
     assert errs.max() <= 0.2  # issue 2: every corner within 0.25 px
@@ -88,12 +90,14 @@ def test_every_rejected_corner_says_why(rendered_corners):
 
 
 def test_a_vertex_third_edge_joins_the_fit(world, renderer, catalogue):
-    """The ORU's top back right vertex in the left palm camera: two arms 45 degrees apart alone put the
+    """The ORU's top back right vertex in the left palm camera (the hand held above the drive, the ORU in
+    the palm camera's view): two arms 45 degrees apart alone put the
     corner 0.27 px off; with the third edge through the vertex it lies within 0.15 px."""
     from sim.meters import feature_world
     from sim.render import mujoco_camera
 
     world.reset("floppy")
+    world.place_arm(np.array([-1.249045, -0.117653, 1.525906, 0.0, 1.733339, 0.112312]))  # the hand above the ORU
     cam = mujoco_camera(world.model, world.data, "palm_left")
     img = renderer.render(world.data, "palm_left")
     f = next(f for f in catalogue.of_kind("corner") if f.label == "oru.corner.top_back_right")
@@ -109,7 +113,7 @@ def test_rendered_corner_holds_its_lock_under_a_panning_head_and_is_lost_after_a
     from sim.render import mujoco_camera
 
     world.reset("home")
-    f = next(f for f in catalogue.of_kind("corner") if f.label == "drive.corner.top_front_left")
+    f = next(f for f in catalogue.of_kind("corner") if f.label == "oru.corner.top_back_left")
 
     def truth():
         return mujoco_camera(world.model, world.data, "ext_left").project(feature_world(world, f)[0])[0]

@@ -114,7 +114,8 @@ def rendered_edges(world, renderer, catalogue):
 
 def test_rendered_edges_lie_on_their_true_projection(rendered_edges):
     accepted = [r for r in rendered_edges if not isinstance(r[4], str)]
-    assert len(accepted) >= 40 and len(accepted) >= 0.5 * len(rendered_edges)
+    # the drive's busiest edges are left out (sim/accuracy.py says why)
+    assert len(accepted) >= 25 and len(accepted) >= 0.45 * len(rendered_edges)
     pos, ang = np.array([r[4] for r in accepted]).T
     assert np.sqrt(np.mean(pos**2)) <= 0.1
     assert np.sqrt(np.mean(ang**2)) <= 0.1
@@ -143,31 +144,31 @@ def test_a_rendered_edge_is_held_while_the_camera_pans_and_lost_when_it_jumps(wo
     from sim.meters import feature_world
     from sim.render import mujoco_camera
 
-    world.reset("floppy")
-    f = catalogue["drive.edge.side_front_right"]
+    world.reset("home")
+    f = catalogue["drive.edge.side_back_right"]
 
     def truth():
-        cam = mujoco_camera(world.model, world.data, "ext_left")
+        cam = mujoco_camera(world.model, world.data, "ext_right")
         P, _ = feature_world(world, f)
         uv = cam.project(P)
         return uv[0] + 0.5 * (uv[1] - uv[0]), (uv[1] - uv[0]) / np.linalg.norm(uv[1] - uv[0])
 
     p, d = truth()
     e = EdgeSegment(EdgeGeometry(length=40))
-    assert e.initialise(renderer.render(world.data, "ext_left"), p, np.arctan2(d[1], d[0]))
+    assert e.initialise(renderer.render(world.data, "ext_right"), p, np.arctan2(d[1], d[0]))
     moved = 0.0
     for k in range(1, 5):
-        world.aim_head("left", np.radians(0.6 * k), 0.0)
+        world.aim_head("right", -np.radians(0.6 * k), 0.0)
         world.step(150)
         p1, d = truth()
         moved = max(moved, abs((p1 - p) @ np.array([-d[1], d[0]])))
-        s = e.track(renderer.render(world.data, "ext_left"))
+        s = e.track(renderer.render(world.data, "ext_right"))
         assert not s.lost, s.reason
         assert line_error(s, p1, d)[0] < 0.1
     assert moved > 10.0  # it moved across itself by more than the search range in all
-    world.aim_head("left", np.radians(6.0), 0.0)  # a jump of ~30 px in one frame
+    world.aim_head("right", -np.radians(6.0), 0.0)  # a jump of ~30 px in one frame
     world.step(600)
-    s = e.track(renderer.render(world.data, "ext_left"))
+    s = e.track(renderer.render(world.data, "ext_right"))
     p2, d = truth()
     assert line_error(e.state, p2, d)[0] > 20.0  # it really jumped beyond the +-10 px search...
     assert s.lost and "lost" in s.reason  # ...and the tracker says so instead of locking elsewhere

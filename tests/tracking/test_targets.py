@@ -58,8 +58,9 @@ def test_external_pair_sees_six_targets_in_common(detections):
             {r[2] for r in detections if r[0] == scenario and r[1] == cam and r[4] is not None}
             for cam in RIGS["external"]
         ]
-        # with their corners, six targets give 30 correspondences for the fundamental matrix (3.1)
-        assert len(seen[0] & seen[1]) >= 6, (scenario, seen)
+        # with their corners, six targets give 30 correspondences for the fundamental matrix (3.1); the
+        # floppy's heads turn to the drive and share four (20, still over the eight the matrix needs)
+        assert len(seen[0] & seen[1]) >= (4 if scenario == "floppy" else 6), (scenario, seen)
 
 
 def test_occluded_target_is_not_reported(world, renderer):
