@@ -86,21 +86,26 @@ def pick_steps(session: Session, frame: int, eye: OperatorEye) -> tuple[int, str
     for st in STEPS:
         why = ""
         for k in range(ATTEMPTS):
-            along = st.along + 0.04 * (k + 1) // 2 * (-1) ** k  # the next click a little along the edge
+            along = st.along + 0.04 * ((k + 1) // 2) * (-1) ** k  # the next click a little along the edge
             r = session.pick(a, *eye.click(st.label, a, along), frame=frame, type=_type(st), name=st.name)
             clicks += 1
             if not r.ok or not eye.sees(st.label, a, r.snapped):
-                why = f"{st.name}: {r.text}" if not r.ok else f"{st.name}: the pick highlighted is not the {st.label}"
+                why = _refusal(st, r)
                 if r.ok:
                     session.undo()
                 continue
             done = session.accept(0) if not st.both else None
             if done is not None and done.ok and eye.sees(st.label, b, session.features[st.name].picks[b]):
                 break
-            if done is not None and done.ok:
+            if done is not None and done.ok:  # the proposal taken was another feature: pick both by hand
                 session.undo()
                 r = session.pick(a, *eye.click(st.label, a, along), frame=frame, type=_type(st), name=st.name)
                 clicks += 1
+                if not r.ok or not eye.sees(st.label, a, r.snapped):
+                    why = _refusal(st, r)
+                    if r.ok:
+                        session.undo()
+                    continue
             r = session.pick(b, *eye.click(st.label, b, along), frame=frame)
             clicks += 1
             if r.ok and eye.sees(st.label, b, session.features[st.name].picks[b]):
@@ -110,6 +115,11 @@ def pick_steps(session: Session, frame: int, eye: OperatorEye) -> tuple[int, str
         else:
             return clicks, why
     return clicks, ""
+
+
+def _refusal(st: Step, r) -> str:
+    """Why a pick is undone: the session's refusal, or the operator's eye seeing another feature lit."""
+    return f"{st.name}: {r.text}" if not r.ok else f"{st.name}: the pick highlighted is not the {st.label}"
 
 
 def _type(st: Step) -> str:
