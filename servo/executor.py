@@ -38,7 +38,7 @@ from servo.site import TWIST_FRAME, Frame, Site
 from servo.tasks import Measurement, PointToPoint, Rig, Task, alignment_4dof, regulator_6dof
 from tracking import warm_up
 from tracking.corners import Corner
-from tracking.edges import EdgeGeometry, EdgeSegment
+from tracking.edges import NARROW_SEARCH_PX, EdgeGeometry, EdgeSegment
 from tracking.network import (
     EdgeAnchor,
     RigidGroup,
@@ -75,7 +75,6 @@ MAX_GROUP_RESIDUAL_PX = 0.3
 # Each cycle's predicted image motion stays within this fraction of the tightest tracker's search.
 STEP_FRACTION = 0.4
 SSD_REACH_PX = 10.0  # how far a two-level 20 px pattern converges from
-STILL_SEARCH_PX = 6  # an edge search for what does not move in the images (the session's narrow one)
 WRIST_SENSOR = "ft"  # the force-torque sensor's frame
 
 
@@ -135,6 +134,7 @@ class Executor:
         self.max_hidden_hand_s = 2.0
         self._on_hand: dict[str, tuple[np.ndarray, dict[str, float], tuple[np.ndarray, np.ndarray]]] = {}
         self._anchor: dict[tuple[str, str], EdgeAnchor] = {}  # hand edges' windows, by their corners
+        self._edge_corners: dict[str, list[str]] = {}  # each hand edge: the meets (corners) it is in
         self._F: np.ndarray | None = None  # first camera to second, from the targets (stand-offs)
         self.predicted = False
         self.operator_gain = 1.0  # 1/s
@@ -285,17 +285,21 @@ class Executor:
             return f"a stand-off needs the epipolar geometry from the targets: {e}"
         return ""
 
+    def _corners_of_edges(self, spec: OperationSpec) -> dict[str, list[str]]:
+        """The hand's edges that corners are built on, each with those corners (meets), in spec order."""
+        hand = self._robot_names(spec)
+        out: dict[str, list[str]] = {}
+        for f in needed_features(spec):
+            if isinstance(f, Meet) and (f.a in hand or f.b in hand):
+                for e in (f.a, f.b):
+                    out.setdefault(e, []).append(f.name)
+        return out
+
     def _down_link(self, spec: OperationSpec, values: dict[tuple[str, str], Value]) -> None:
         """Each hand edge picked for a corner (a meet of two edges) keeps its window's place along the
         edge, between its two corners or from its one (``EdgeAnchor``): otherwise the window stays put
         while the edge slides along itself, and runs off its end."""
-        hand = self._robot_names(spec)
-        corners: dict[str, list[str]] = {}
-        for f in needed_features(spec):
-            if isinstance(f, Meet) and (f.a in hand or f.b in hand):
-                for e in (f.a, f.b):
-                    corners.setdefault(e, []).append(f.name)
-        for e, meets in corners.items():
+        for e, meets in self._edge_corners.items():
             for cam in spec.rig:
                 t = self._trackers.get((e, cam))
                 at = [finite(values[(m, cam)].h) for m in meets[:2]]
@@ -434,6 +438,7 @@ class Executor:
         self._group_ref.clear()
         self._on_hand.clear()
         self._anchor.clear()
+        self._edge_corners = self._corners_of_edges(spec)
         self._approach = None
         why = self._fixed_point_problem(spec)
         if why:
@@ -513,7 +518,7 @@ class Executor:
             t = Corner(name=name)
             return t, t.initialise(image, np.asarray(click[:2], float))
         if isinstance(f, EdgeLine):
-            search = min(f.search_px or EdgeGeometry.search, STILL_SEARCH_PX if still else EdgeGeometry.search)
+            search = min(f.search_px or EdgeGeometry.search, NARROW_SEARCH_PX if still else EdgeGeometry.search)
             geometry = EdgeGeometry(search=search) if search != EdgeGeometry.search else None
             t = EdgeSegment(geometry, name=name)
             return t, t.initialise(image, np.asarray(click[:2], float), np.radians(click[2]))

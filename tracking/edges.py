@@ -25,6 +25,10 @@ import numpy as np
 from tracking.feature import Verdict
 from tracking.window import FAST_MATH, Window, inside_image, sample_into, sample_windows, to_grey, window_geometry
 
+# A narrower search across an edge: enough for a scene edge a fixed rig never sees move, and clear of a
+# neighbouring edge 7 px or more away that the default search would call ambiguous.
+NARROW_SEARCH_PX = 6
+
 
 @dataclass(frozen=True)
 class EdgeGeometry:

@@ -82,29 +82,23 @@ def pick_steps(session: Session, frame: int, eye: OperatorEye) -> tuple[int, str
     proposed match or click it, undo and click again when either is not the feature meant. Returns the
     clicks it took, and why it gave up (empty when every step is picked)."""
     clicks = 0
-    a, b = RIGS["external"]
+    b = RIGS["external"][1]
     for st in STEPS:
         why = ""
         for k in range(ATTEMPTS):
             along = st.along + 0.04 * ((k + 1) // 2) * (-1) ** k  # the next click a little along the edge
-            r = session.pick(a, *eye.click(st.label, a, along), frame=frame, type=_type(st), name=st.name)
+            why = _pick_first(session, frame, eye, st, along)
             clicks += 1
-            if not r.ok or not eye.sees(st.label, a, r.snapped):
-                why = _refusal(st, r)
-                if r.ok:
-                    session.undo()
+            if why:
                 continue
             done = session.accept(0) if not st.both else None
             if done is not None and done.ok and eye.sees(st.label, b, session.features[st.name].picks[b]):
                 break
             if done is not None and done.ok:  # the proposal taken was another feature: pick both by hand
                 session.undo()
-                r = session.pick(a, *eye.click(st.label, a, along), frame=frame, type=_type(st), name=st.name)
+                why = _pick_first(session, frame, eye, st, along)
                 clicks += 1
-                if not r.ok or not eye.sees(st.label, a, r.snapped):
-                    why = _refusal(st, r)
-                    if r.ok:
-                        session.undo()
+                if why:
                     continue
             r = session.pick(b, *eye.click(st.label, b, along), frame=frame)
             clicks += 1
@@ -117,8 +111,15 @@ def pick_steps(session: Session, frame: int, eye: OperatorEye) -> tuple[int, str
     return clicks, ""
 
 
-def _refusal(st: Step, r) -> str:
-    """Why a pick is undone: the session's refusal, or the operator's eye seeing another feature lit."""
+def _pick_first(session: Session, frame: int, eye: OperatorEye, st: Step, along: float) -> str:
+    """One click on the step's feature in the first camera; why it is undone (refused, or another
+    feature lit up), or nothing when it is the feature meant."""
+    a = RIGS["external"][0]
+    r = session.pick(a, *eye.click(st.label, a, along), frame=frame, type=_type(st), name=st.name)
+    if r.ok and eye.sees(st.label, a, r.snapped):
+        return ""
+    if r.ok:
+        session.undo()
     return f"{st.name}: {r.text}" if not r.ok else f"{st.name}: the pick highlighted is not the {st.label}"
 
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from tracking.corners import Corner
-from tracking.edges import EdgeGeometry, EdgeSegment
+from tracking.edges import NARROW_SEARCH_PX, EdgeGeometry, EdgeSegment
 from tracking.ssd import SSDPattern
 from tracking.targets import Target, TargetDetection, TargetDetector
 
@@ -21,9 +21,6 @@ PICK_TYPES: tuple[str, ...] = ("target", "corner", "edge", "pattern", "fixed")
 POINT_TYPES: tuple[str, ...] = ("target", "corner", "pattern", "fixed")
 LINE_TYPES: tuple[str, ...] = ("edge",)
 SNAP_RADIUS_PX = 12.0
-# An edge with a second one beside it is tried again with this narrower search: enough for a scene
-# edge, which a fixed rig never sees move, and clear of a neighbour standing 7 px or more away.
-NARROW_SEARCH_PX = 6
 
 
 @dataclass(frozen=True)
