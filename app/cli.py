@@ -54,12 +54,18 @@ def main(argv: list[str] | None = None) -> int:
     rp.add_argument("--images", type=Path, default=None, help="also write each image as it arrived")
     rp.add_argument("--telemetry", action="store_true", help="list every telemetry message too")
 
-    d = sub.add_parser("demo", help="a guided demo: the floppy insertion (phase 1, headless)")
+    d = sub.add_parser("demo", help="a guided demo: the floppy insertion (headless)")
     d.add_argument("demo", choices=("floppy",))
     d.add_argument("--headless", action="store_true", help="play the guided steps as a simulated operator")
     d.add_argument("--seed", type=int, default=1, help="the world's errors and the operator's hand")
     d.add_argument("--delay", type=float, default=3.0, help="link delay each way, s")
     d.add_argument("--report", type=Path, default=None)
+    d.add_argument(
+        "--phase1",
+        choices=("servo", "look-then-move"),
+        default="servo",
+        help="phase 1 by the stereo servo, or by its peer: triangulate once, move open loop",
+    )
 
     from app.bench import SECTIONS
 
@@ -122,7 +128,7 @@ def main(argv: list[str] | None = None) -> int:
 
         if args.delay < 0:
             p.error("--delay must be >= 0 s")
-        return demo(args.demo, args.headless, args.seed, args.delay, args.report)
+        return demo(args.demo, args.headless, args.seed, args.delay, args.report, args.phase1)
     elif args.command == "replay":
         from app.replay import replay
 

@@ -178,16 +178,18 @@
            the baseline would give the servo one constraint in place of two (both back-projected planes
            would be one plane) -->
       <body name="drive" pos="0.18 -0.03 0" euler="0 0 -25">
-        <geom name="drive_base" type="box" pos="0 0.02 0.04" size="0.065 0.045 0.04" material="drive"/>
-        <geom name="drive_front" type="box" pos="0 -0.0125 0.115" size="0.065 0.0125 0.035" material="drive"/>
-        <geom name="drive_back" type="box" pos="0 0.0355 0.115" size="0.065 0.0295 0.035" material="drive"/>
-        <geom name="drive_end_l" type="box" pos="-0.0565 0.003 0.115" size="0.0085 0.003 0.035" material="drive"/>
-        <geom name="drive_end_r" type="box" pos="0.0565 0.003 0.115" size="0.0085 0.003 0.035" material="drive"/>
+        <!-- the base is one box up to the slot's floor: a seam between two boxes at the floor let a disk
+             pressed on its edge slip in between them (soft contacts resolve each box on its own) -->
+        <geom name="drive_base" type="box" pos="0 0.02 0.045" size="0.065 0.045 0.045" material="drive"/>
+        <geom name="drive_front" type="box" pos="0 -0.0125 0.12" size="0.065 0.0125 0.03" material="drive"/>
+        <geom name="drive_back" type="box" pos="0 0.0355 0.12" size="0.065 0.0295 0.03" material="drive"/>
+        <geom name="drive_end_l" type="box" pos="-0.0565 0.003 0.12" size="0.0085 0.003 0.03" material="drive"/>
+        <geom name="drive_end_r" type="box" pos="0.0565 0.003 0.12" size="0.0085 0.003 0.03" material="drive"/>
         <geom name="drive_side_l" type="box" pos="-0.06505 0.02 0.075" size="0.00005 0.045 0.075" material="drive_side"/>
         <geom name="drive_side_r" type="box" pos="0.06505 0.02 0.075" size="0.00005 0.045 0.075" material="drive_side"/>
-        <geom name="slot_floor" type="box" pos="0 0.003 0.085" size="0.048 0.003 0.005" material="slot"/>
-        <geom name="slot_liner_f" class="marking" pos="0 0.00005 0.115" size="0.048 0.00005 0.0349" material="slot"/>
-        <geom name="slot_liner_b" class="marking" pos="0 0.00595 0.115" size="0.048 0.00005 0.0349" material="slot"/>
+        <geom name="slot_floor" class="marking" pos="0 0.003 0.09005" size="0.048 0.003 0.00005" material="slot"/>
+        <geom name="slot_liner_f" class="marking" pos="0 0.00005 0.12" size="0.048 0.00005 0.0299" material="slot"/>
+        <geom name="slot_liner_b" class="marking" pos="0 0.00595 0.12" size="0.048 0.00005 0.0299" material="slot"/>
         <geom name="bezel" class="marking" pos="0 -0.0125 0.15005" size="0.048 0.0125 0.00005" material="slot"/>
         <body name="target_6" pos="0 -0.025 0.045" euler="90 0 0">
           <geom name="target_6" class="target" pos="0 0 0.001" size="0.025 0.025 0.001" material="target_6"/>
@@ -315,7 +317,9 @@
          (+z is the shutter end that goes in first) -->
     <body name="disk" pos="0.3 0.14 0.052" gravcomp="1">
       <freejoint name="disk"/>
-      <geom name="disk" type="box" size="0.00025 0.045 0.047" material="disk" mass="0.02"/>
+      <!-- its contacts as stiff as the weld that holds it (2 timesteps): at the default a 20 g disk sank
+           0.3 mm into a wall for 0.3 N -->
+      <geom name="disk" type="box" size="0.00025 0.045 0.047" material="disk" mass="0.02" priority="1" solref="0.004 1"/>
       <!-- the front is plain but for a label in the middle: its edges stand 15 mm clear of the fingertips and
            of the disk's own edges (an edge window searches 10 px, about 12 mm); the shutter is on the back -->
       <geom name="shutter_back" class="marking" material="shutter" pos="0.0003 0 0.02" size="0.00005 0.012 0.01"/>

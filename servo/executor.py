@@ -16,6 +16,7 @@ import numpy as np
 from servo.approach import Approach
 from servo.control import Monitor, PIRegulator, twist_to_joints
 from servo.geometry import stand_off
+from servo.guarded import GuardedInsertion, InsertionAxis, InsertionPlan, insertion_axis
 from servo.operation import (
     CONSTRUCTIONS,
     ROLES,
@@ -66,6 +67,7 @@ class OperationResult:
     error_history: list[float] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
     joint_history: list[list[float]] = field(default_factory=list)
+    measured: dict = field(default_factory=dict)  # what a guarded insertion measured on its way (mm, N)
 
 
 MIN_CONDITIONING = 1e-3  # weakest over strongest singular value of J at the start
@@ -76,6 +78,7 @@ MAX_GROUP_RESIDUAL_PX = 0.3
 STEP_FRACTION = 0.4
 SSD_REACH_PX = 10.0  # how far a two-level 20 px pattern converges from
 WRIST_SENSOR = "ft"  # the force-torque sensor's frame
+GUARDED = "guarded-insertion"
 
 
 def needed_features(spec: OperationSpec) -> tuple:
@@ -149,6 +152,7 @@ class Executor:
         self.record_joints = False
         self.last_measurement: Measurement | None = None
         self._approach: Approach | None = None
+        self._guarded: GuardedInsertion | None = None
 
     # -- measurement --------------------------------------------------------------------------------
     def _measure(
@@ -455,7 +459,8 @@ class Executor:
             if why:
                 return OperationResult(spec.kind, "rejected", why)
         self._spec = spec
-        self._task = None if self._approach is not None else build_task(spec)
+        self._guarded = None
+        self._task = None if self._approach is not None or spec.kind == GUARDED else build_task(spec)
         self._monitor = Monitor(spec.tolerance_px, spec.settle_cycles, spec.timeout_s)
         self._t0 = self.site.time
         self._result = OperationResult(spec.kind, "failed", warnings=spec.invariance_warnings())
@@ -558,6 +563,10 @@ class Executor:
         enc = self.site.encoders()
         self.predicted = False
         first = self._result.cycles == 0
+        if spec.kind == GUARDED:
+            done = self._guarded_cycle(frames, enc)
+            self.timing = {"tracking": 0.0, "servo": time.perf_counter() - t0}
+            return done
         got = self._approach.measure(frames, enc) if self._approach is not None else self._stereo(frames, enc, first)
         t1 = time.perf_counter()
         if isinstance(got, str):
@@ -589,6 +598,49 @@ class Executor:
             gap = rig.point(m, spec.operator_toward) - rig.point(m, spec.roles["P"])
             operator = np.r_[self.operator_gain * gap, np.zeros(3)]
         return e, J, operator
+
+    def _guarded_cycle(self, frames: Mapping[str, Frame], enc: dict[str, float]) -> OperationResult | None:
+        """One cycle of the guarded insertion: on the first, its axis from the confirmed images; then the
+        palm's twist from its believed pose and the wrist force, no tracking (vision's part is done)."""
+        spec, result = self._spec, self._result
+        kin = self.site.believed.kinematics
+        p, R = kin.frame_pose(kin.q(enc), TWIST_FRAME)
+        if self._guarded is None:
+            got = self._insertion_axis(spec, frames, enc, p)
+            if isinstance(got, str):
+                return self._stop("rejected", got)
+            plan = InsertionPlan.from_extra(spec.extra)  # problems() has refused a plan that is a sentence
+            self._guarded = GuardedInsertion(plan, got, p, R)
+        f_env = -(self._wrist_force(enc) - self._force0)  # the sensor reads the hand's pull on the wrist
+        out = self._guarded.step(p, R, f_env)
+        result.cycles += 1
+        result.measured = self._guarded.summary()
+        if isinstance(out, tuple):
+            return self._stop(*out)
+        if self.site.time - self._t0 > spec.timeout_s:
+            travel = result.measured["travel_mm"]
+            return self._stop("failed", f"timed out after {spec.timeout_s:.0f} s, {travel:.1f} mm along the axis")
+        q_arm = np.array([enc[j] for j in self.joints])
+        J_arm = kin.jacobian(kin.q(enc), TWIST_FRAME, self.joints)
+        qdot, _held = twist_to_joints(J_arm, out, q_arm, *self._limits)
+        self.site.command_joint_velocity(qdot)
+        return None
+
+    def _insertion_axis(
+        self, spec: OperationSpec, frames: Mapping[str, Frame], enc: dict[str, float], hand: np.ndarray
+    ) -> InsertionAxis | str:
+        """L, Q and Q2 tracked on the confirmed frames and triangulated with the believed rig."""
+        rig = self._rig(spec, enc)
+        m = self._measure(spec, {c: frames[c].image for c in spec.rig}, True, enc, rig)
+        if isinstance(m, str):
+            return m
+        r = spec.roles
+        try:
+            a, b = rig.line_points(m, r["L"])
+        except ValueError as e:
+            return f"L: {e}"
+        cameras = (rig.cams[0].c + rig.cams[1].c) / 2
+        return insertion_axis(a, b - a, rig.point(m, r["Q"]), rig.point(m, r["Q2"]), hand, cameras)
 
     def _servo(
         self, e: np.ndarray, J: np.ndarray, operator: np.ndarray | None, enc: dict[str, float]

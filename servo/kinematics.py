@@ -115,6 +115,30 @@ class Kinematics:
         return Kinematics(model)
 
 
+def solve_ik(
+    kin: Kinematics,
+    q0: np.ndarray,
+    frame: str,
+    pos: np.ndarray,
+    R: np.ndarray,
+    joints: tuple[str, ...],
+    iters: int = 200,
+) -> np.ndarray | None:
+    """The ``joints`` putting ``frame`` at (pos, R), by damped least squares from q0; None if unreached."""
+    q = np.asarray(q0, float).copy()
+    cols = kin.columns(joints)
+    for _ in range(iters):
+        full = kin.q(dict(zip(joints, q, strict=True)))
+        p, Rc = kin.frame_pose(full, frame)
+        err = np.concatenate([pos - p, pin.log3(R @ Rc.T)])
+        if np.linalg.norm(err[:3]) < 1e-7 and np.linalg.norm(err[3:]) < 1e-7:
+            return q
+        J = kin.jacobian(full, frame, joints)
+        q = q + J.T @ np.linalg.solve(J @ J.T + 1e-6 * np.eye(6), err)
+        q = np.clip(q, kin.model.lowerPositionLimit[cols], kin.model.upperPositionLimit[cols])
+    return None
+
+
 def _revolute_axis(model: pin.Model, jid: int) -> np.ndarray:
     """The rotation axis of a revolute joint in its own frame."""
     j = model.joints[jid]

@@ -16,7 +16,9 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any, Literal
 
-OperationKind = Literal["positioning", "alignment", "insertion", "approach"]
+from servo.guarded import InsertionPlan
+
+OperationKind = Literal["positioning", "alignment", "insertion", "approach", "guarded-insertion"]
 
 # Which goal features each kind needs, after the manipulator's points.
 ROLES: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
@@ -26,6 +28,9 @@ ROLES: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     # eye-in-hand (paper fig. 5): targets seen by a hand camera brought onto their goal image
     # positions; its features are those that have a goal (in extra["goal"]), no roles
     "approach": ((), ()),
+    # after an insertion left the held object at the mouth: along the axis L into the slot between its
+    # ends Q (on L) and Q2, under position and force control (servo.guarded); the hand has no features
+    "guarded-insertion": ((), ("L", "Q", "Q2")),
 }
 
 
@@ -271,6 +276,10 @@ class OperationSpec:
                 out.append(f"{f.name} was clicked on an image, but the spec names no frame it was picked on")
         if self.kind == "approach":
             out += self._approach_problems()
+        elif self.kind == "guarded-insertion" and not out:
+            plan = InsertionPlan.from_extra(self.extra)
+            out += [plan] if isinstance(plan, str) else []
+            out += self._kind_problems()
         elif not out:
             out += self._kind_problems() + self._goal_on_hand_problems()
         if self.hand not in ("points", "lines"):

@@ -15,13 +15,13 @@ import pinocchio as pin
 
 from servo.calibration import Calibration
 from servo.executor import Executor, OperationResult
-from servo.geometry import triangulate
-from servo.kinematics import Kinematics
+from servo.geometry import pose_onto_lines, triangulate
+from servo.kinematics import solve_ik
 from servo.operation import LineThrough, Meet, OperationSpec, TargetPoint
 from sim.calibration import CalibrationError, CalibrationErrorMagnitudes, true_calibration
 from sim.catalogue import Catalogue, load_catalogue
 from sim.draws import random_unit
-from sim.meters import feature_world, point_line_distance, pose_onto_lines, targets_in_view
+from sim.meters import feature_world, point_line_distance, targets_in_view
 from sim.render import Renderer
 from sim.site import SiteIO
 from sim.world import ARM_JOINTS, World
@@ -113,24 +113,6 @@ def true_errors(world: World, catalogue: Catalogue, kind: str) -> tuple[float, f
 
 
 # -- placing the arm ---------------------------------------------------------------------------------
-def solve_ik(
-    kin: Kinematics, q0: np.ndarray, frame: str, pos: np.ndarray, R: np.ndarray, iters: int = 200
-) -> np.ndarray | None:
-    """Arm joints putting ``frame`` at (pos, R), by damped least squares from q0; None if unreached."""
-    q = q0.copy()
-    cols = kin.columns(ARM_JOINTS)
-    for _ in range(iters):
-        full = kin.q(dict(zip(ARM_JOINTS, q, strict=True)))
-        p, Rc = kin.frame_pose(full, frame)
-        err = np.concatenate([pos - p, pin.log3(R @ Rc.T)])
-        if np.linalg.norm(err[:3]) < 1e-7 and np.linalg.norm(err[3:]) < 1e-7:
-            return q
-        J = kin.jacobian(full, frame, ARM_JOINTS)
-        q = q + J.T @ np.linalg.solve(J @ J.T + 1e-6 * np.eye(6), err)
-        q = np.clip(q, kin.model.lowerPositionLimit[cols], kin.model.upperPositionLimit[cols])
-    return None
-
-
 def plate_points_in_palm(world: World, catalogue: Catalogue) -> np.ndarray:
     p, R = world.body_pose("palm")
     return np.array([R.T @ (_centre(world, catalogue, PLATE[k]) - p) for k in "PRS"])
@@ -171,7 +153,7 @@ class Experiment:
         self.true_kin = self.truth.kinematics
         self.reset()
         self.goal = goal_palm_pose(self.world, self.catalogue)
-        q_goal = solve_ik(self.true_kin, self.world.arm_q, "palm", *self.goal)
+        q_goal = solve_ik(self.true_kin, self.world.arm_q, "palm", *self.goal, ARM_JOINTS)
         if q_goal is None:
             raise RuntimeError("the fixture's goal pose is out of the arm's reach")
         self.q_goal = q_goal
@@ -194,7 +176,7 @@ class Experiment:
         for _ in range(1000):
             d = random_unit(rng, 3) * rng.uniform(0.10, 0.20)
             a = random_unit(rng, 3) * np.radians(rng.uniform(10, 20))
-            q = solve_ik(self.true_kin, self.q_goal, "palm", pos_g + d, pin.exp3(a) @ R_g)
+            q = solve_ik(self.true_kin, self.q_goal, "palm", pos_g + d, pin.exp3(a) @ R_g, ARM_JOINTS)
             if q is None:
                 continue
             self.reset(q)
@@ -242,7 +224,7 @@ class Experiment:
         P_local = R0.T @ (pts[10] - p0)
         q_arm = np.array([enc[j] for j in ARM_JOINTS])
         target_pos = Q - R0 @ P_local  # keep the hand's orientation, move it so P lands on Q
-        q_new = solve_ik(kin, q_arm, "palm", target_pos, R0)
+        q_new = solve_ik(kin, q_arm, "palm", target_pos, R0, ARM_JOINTS)
         if q_new is None:
             return float("nan")
         self.world.place_arm(q_new)

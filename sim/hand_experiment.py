@@ -19,15 +19,15 @@ import pinocchio as pin
 from servo.approach import EDGE_GEOMETRY
 from servo.calibration import Calibration
 from servo.executor import Executor, OperationResult
+from servo.kinematics import solve_ik
 from servo.operation import EdgeLine, FixedPoint, OperationSpec, TargetPoint
 from sim.calibration import CalibrationError, CalibrationErrorMagnitudes, true_calibration
 from sim.catalogue import load_catalogue
 from sim.draws import random_unit
-from sim.experiment import solve_ik
 from sim.meters import feature_world, targets_in_view
 from sim.render import Renderer, mujoco_camera
 from sim.site import SiteIO
-from sim.world import World
+from sim.world import ARM_JOINTS, World
 from tracking.edges import EdgeSegment
 from tracking.targets import TargetDetector
 
@@ -68,7 +68,7 @@ class HandExperiment:
         self.detector = TargetDetector()
         p0, R0 = self.world.body_pose("palm")
         self.goal = (p0 + 0.02 * R0[:, 2], R0)
-        q_goal = solve_ik(self.truth.kinematics, self.world.arm_q, "palm", *self.goal)
+        q_goal = solve_ik(self.truth.kinematics, self.world.arm_q, "palm", *self.goal, ARM_JOINTS)
         if q_goal is None:
             raise RuntimeError("the taught pose above the ORU is out of the arm's reach")
         self.q_goal = q_goal
@@ -134,7 +134,8 @@ class HandExperiment:
         gp, gR = self.goal
         axis = np.array([0.6, 0.0, 0.8]) if axis is None else np.asarray(axis, float)
         start = gp + gR[:, 0] * dx + gR[:, 1] * dy - gR[:, 2] * back
-        q = solve_ik(self.truth.kinematics, self.q_goal, "palm", start, pin.exp3(np.radians(deg) * axis) @ gR)
+        R = pin.exp3(np.radians(deg) * axis) @ gR
+        q = solve_ik(self.truth.kinematics, self.q_goal, "palm", start, R, ARM_JOINTS)
         if q is None:
             raise RuntimeError("that start is out of the arm's reach")
         self.world.place_arm(q)

@@ -7,7 +7,6 @@ cannot (see tests/sim/test_truth_boundary.py).
 from __future__ import annotations
 
 import numpy as np
-import pinocchio as pin
 
 from sim.catalogue import Feature
 from sim.mj import mujoco
@@ -86,24 +85,3 @@ def targets_in_view(world: World, renderer, catalogue, cameras, ids, detector) -
         if not ids <= {d.target_id for d in detector.detect(renderer.render(world.data, name))}:
             return False
     return True
-
-
-def pose_onto_lines(
-    start: tuple[np.ndarray, np.ndarray], local: np.ndarray, lines: list[tuple[np.ndarray, np.ndarray]]
-) -> tuple[np.ndarray, np.ndarray]:
-    """The pose (position, rotation) of a body that puts its points ``local`` (n, 3, in its frame) each
-    on its line (point, unit direction), nearest ``start``: Gauss-Newton on the points' distances."""
-    pos, R = np.asarray(start[0], float).copy(), np.asarray(start[1], float).copy()
-    for _ in range(50):
-        res, jac = [], []
-        for X_local, (lp, lv) in zip(local, lines, strict=True):
-            r = R @ X_local
-            perp = np.eye(3) - np.outer(lv, lv)
-            res.append(perp @ (pos + r - lp))
-            jac.append(perp @ np.hstack([np.eye(3), -pin.skew(r)]))
-        dx = -np.linalg.lstsq(np.vstack(jac), np.concatenate(res), rcond=None)[0]
-        pos = pos + dx[:3]
-        R = pin.exp3(dx[3:]) @ R
-        if np.linalg.norm(dx) < 1e-12:
-            break
-    return pos, R

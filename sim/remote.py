@@ -427,6 +427,7 @@ def _result_body(r: OperationResult) -> dict[str, Any]:
         "final_image_error_px": r.final_image_error_px,
         "error_history": r.error_history,
         "warnings": r.warnings,
+        "measured": r.measured,
     }
 
 

@@ -1,14 +1,17 @@
-"""`teleservo bench demos`: the floppy insertion's phase 1 over seeds, headless, through the link.
+"""`teleservo bench demos`: the floppy insertion over seeds, headless, through the link, with phase 1
+by the stereo servo and, as the peer, by look-then-move on the same picks.
 
 Each seed draws the world's errors the demo names (the disk slipped up to 5 mm and 5 degrees in the
 gripper, the drive up to 10 mm and 3 degrees off its model) and the believed calibration's default
 errors; a simulated operator clicks where the features are, as the guided steps ask, and looks at each
-highlighted pick. The mouth error is measured in the true world at the end of phase 1.
+highlighted pick. The mouth error is measured in the true world at the end of phase 1, the seat at the
+end of phase 2 (the guarded insertion, dispatched once phase 1 is confirmed on the final images).
 """
 
 from __future__ import annotations
 
 import statistics
+from collections.abc import Callable
 
 from app.demo.run import MOUTH_DEG, MOUTH_MM, run_floppy
 
@@ -16,40 +19,90 @@ SEEDS = 20
 DELAY_S = 3.0
 
 
-def bench_demos(seeds: int = SEEDS) -> tuple[dict, list[tuple[str, str, str]]]:
-    runs = [run_floppy(seed, DELAY_S, log=lambda _line: None) for seed in range(1, seeds + 1)]
+def _summary(runs: list[dict], key: str) -> dict:
+    """One phase-1 method's figures over its runs (medians over the runs that got that far)."""
     done = [r for r in runs if r.get("status") == "converged"]
-    lateral = [r["mouth"]["lateral_mm"] for r in done]
-    deg = [r["mouth"]["angle_deg"] for r in done]
-    times = [r["phase1_sim_time_s"] for r in done]
-    clicks = [r["clicks"] for r in runs if r.get("clicks") is not None]
-    failures = {r["seed"]: r.get("reason", "") for r in runs if r.get("status") != "converged"}
+    seated = [r for r in runs if r.get("seated")]
     med = statistics.median
-    values = {
-        "floppy_phase1_converged_rate": len(done) / len(runs),
-        "floppy_at_mouth_rate": sum(bool(r.get("at_mouth")) for r in runs) / len(runs),
-        "floppy_mouth_error_mm": med(lateral) if lateral else float("nan"),
-        "floppy_mouth_error_mm_max": max(lateral) if lateral else float("nan"),
-        "floppy_mouth_error_deg": med(deg) if deg else float("nan"),
-        "floppy_mouth_error_deg_max": max(deg) if deg else float("nan"),
-        "floppy_phase1_time_s": med(times) if times else float("nan"),
-        "floppy_clicks_median": med(clicks) if clicks else float("nan"),
-        "floppy_failures": failures,
+
+    def of(rs: list[dict], f: Callable[[dict], float], agg=med) -> float:
+        xs = [f(r) for r in rs]
+        return agg(xs) if xs else float("nan")
+
+    return {
+        f"{key}_success_rate": len(seated) / len(runs),
+        f"{key}_phase1_converged_rate": len(done) / len(runs),
+        f"{key}_at_mouth_rate": sum(bool(r.get("at_mouth")) for r in runs) / len(runs),
+        f"{key}_mouth_error_mm": of(done, lambda r: r["mouth"]["lateral_mm"]),
+        f"{key}_mouth_error_mm_max": of(done, lambda r: r["mouth"]["lateral_mm"], max),
+        f"{key}_mouth_error_deg": of(done, lambda r: r["mouth"]["angle_deg"]),
+        f"{key}_mouth_error_deg_max": of(done, lambda r: r["mouth"]["angle_deg"], max),
+        f"{key}_phase1_time_s": of(done, lambda r: r["phase1_sim_time_s"]),
+        f"{key}_phase2_time_s": of(seated, lambda r: r["phase2_sim_time_s"]),
+        f"{key}_time_s": of(seated, lambda r: r["time_s"]),
+        f"{key}_peak_force_n_max": of(
+            [r for r in runs if r.get("phase2_measured")], lambda r: r["phase2_measured"]["peak_force_n"], max
+        ),
+        f"{key}_failures": {
+            r["seed"]: r.get("reason") or r.get("phase2_reason", "") for r in runs if not r.get("seated")
+        },
     }
+
+
+def bench_demos(seeds: int = SEEDS) -> tuple[dict, list[tuple[str, str, str]]]:
+    quiet = lambda _line: None  # noqa: E731
+    servo = [run_floppy(seed, DELAY_S, log=quiet) for seed in range(1, seeds + 1)]
+    peer = [run_floppy(seed, DELAY_S, log=quiet, phase1="look-then-move") for seed in range(1, seeds + 1)]
+    values = _summary(servo, "floppy") | _summary(peer, "floppy_look_then_move")
+    clicks = [r["clicks"] for r in servo if r.get("clicks") is not None]
+    values["floppy_clicks_median"] = statistics.median(clicks) if clicks else float("nan")
+    v = values
     rows = [
-        ("floppy phase 1 converged", f"{len(done)}/{len(runs)} seeds", f"{DELAY_S:g} s each way, default errors"),
+        (
+            "floppy seated (success)",
+            f"{len(servo) * v['floppy_success_rate']:.0f}/{len(servo)} seeds",
+            f"{DELAY_S:g} s each way, default errors; goal 0.95",
+        ),
+        (
+            "  look-then-move phase 1 (peer)",
+            f"{len(peer) * v['floppy_look_then_move_success_rate']:.0f}/{len(peer)}",
+            "the same picks triangulated once, the arm sent open loop",
+        ),
+        ("floppy phase 1 converged", f"{len(servo) * v['floppy_phase1_converged_rate']:.0f}/{len(servo)} seeds", ""),
         (
             "floppy mouth error (median, max)",
-            f"{values['floppy_mouth_error_mm']:.2f}, {values['floppy_mouth_error_mm_max']:.2f} mm",
+            f"{v['floppy_mouth_error_mm']:.2f}, {v['floppy_mouth_error_mm_max']:.2f} mm",
             f"goal {MOUTH_MM} mm (off the insertion axis, true world)",
         ),
         (
+            "  look-then-move (peer)",
+            f"{v['floppy_look_then_move_mouth_error_mm']:.1f}, {v['floppy_look_then_move_mouth_error_mm_max']:.1f} mm",
+            f"{v['floppy_look_then_move_mouth_error_mm'] / v['floppy_mouth_error_mm']:.0f}x the servo's median",
+        ),
+        (
             "floppy angle from parallel",
-            f"{values['floppy_mouth_error_deg']:.2f}, {values['floppy_mouth_error_deg_max']:.2f} deg",
+            f"{v['floppy_mouth_error_deg']:.2f}, {v['floppy_mouth_error_deg_max']:.2f} deg",
             f"goal {MOUTH_DEG} deg",
         ),
-        ("floppy phase 1 time (median)", f"{values['floppy_phase1_time_s']:.1f} s", "sim time, dispatch to converged"),
-        ("floppy clicks (median)", f"{values['floppy_clicks_median']:.0f}", "goal <= 15 on the images"),
+        (
+            "  look-then-move (peer)",
+            f"{v['floppy_look_then_move_mouth_error_deg']:.1f}, "
+            f"{v['floppy_look_then_move_mouth_error_deg_max']:.1f} deg",
+            "",
+        ),
+        (
+            "floppy time, dispatch to seated (median)",
+            f"{v['floppy_time_s']:.1f} s",
+            f"sim time: phase 1 {v['floppy_phase1_time_s']:.1f} s, phase 2 {v['floppy_phase2_time_s']:.1f} s, "
+            "the link's delays and the confirmation between",
+        ),
+        (
+            "  look-then-move (peer)",
+            f"{v['floppy_look_then_move_time_s']:.1f} s",
+            f"phase 1 {v['floppy_look_then_move_phase1_time_s']:.1f} s of open-loop motion; seated runs only",
+        ),
+        ("floppy peak force in phase 2 (max)", f"{v['floppy_peak_force_n_max']:.1f} N", "limit 15 N"),
+        ("floppy clicks (median)", f"{v['floppy_clicks_median']:.0f}", "goal <= 15 on the images"),
     ]
-    rows += [(f"  seed {s} failed", "", reason[:90]) for s, reason in failures.items()]
+    rows += [(f"  seed {s} not seated", "", reason[:90]) for s, reason in v["floppy_failures"].items()]
     return values, rows

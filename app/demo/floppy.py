@@ -147,6 +147,42 @@ PHASE1 = ScriptOperation(
 )
 
 
+# Phase 2 from the drive's model and the disk's size (a 3.5 inch disk: 90 mm wide, 0.5 mm here): the
+# slot is 96 x 6 mm and 60 mm deep. Phase 1 put the disk's face in the plane of the slot's back lip and
+# its side over the lip's end; it is centred before it goes in: half the slot's width less half the
+# disk's thickness towards the cameras, half the spare width along the slot.
+SLOT_DEPTH_MM, SLOT_WIDTH_MM, SLOT_LENGTH_MM = 60.0, 6.0, 96.0
+DISK_WIDTH_MM, DISK_THICKNESS_MM = 90.0, 0.5
+PHASE2 = ScriptOperation(
+    "guarded insertion",
+    0,
+    preview=False,
+    options={"timeout_s": 30.0},
+)
+PHASE2_SETTINGS = {
+    "travel_mm": STAND_OFF_MM + SLOT_DEPTH_MM,
+    "centre_across_mm": (SLOT_WIDTH_MM - DISK_THICKNESS_MM) / 2,
+    "centre_along_mm": (SLOT_LENGTH_MM - DISK_WIDTH_MM) / 2,
+    "speed_mm_s": 10.0,
+    "seat_force_n": 3.0,
+    "force_limit_n": 15.0,
+}
+
+
+def build_phase2(session: Session, frames) -> str:
+    """Phase 2 on the images that show the disk at the mouth: the drive's features of phase 1 kept, L the
+    axis, the slot's right end Q on it and its left end Q2; why not, or nothing."""
+    for r in (
+        session.follow_on("guarded insertion", frames),
+        session.assign("Q", "x"),
+        session.assign("Q2", "x2"),
+        session.configure(**PHASE2_SETTINGS),
+    ):
+        if not r.ok:
+            return r.text
+    return ""
+
+
 def clicks(steps: tuple[Step, ...] = STEPS) -> int:
     """How many clicks on the images the steps take when none is refused (accepting is not one)."""
     return sum(2 if s.both else 1 for s in steps)

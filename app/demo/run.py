@@ -13,20 +13,30 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from app.demo import floppy
+from app.session.checks import held_measurement
 from app.session.operations import RIGS
-from app.session.run import ScriptedSession, _jsonable
+from app.session.run import OperationReport, ScriptedSession, _jsonable
 from app.session.script import Script
-from app.session.truth import OperatorEye, mouth_error
+from app.session.truth import OperatorEye, mouth_error, seat_error
+from servo.look_then_move import insertion_goal
+from servo.site import ARM_JOINTS
 
 # the issue's world: the disk slipped in the gripper, the drive off its modelled pose
 FLOPPY_WORLD = {"scene": "floppy", "object_mm": 10.0, "object_deg": 3.0, "grasp_mm": 5.0, "grasp_deg": 5.0}
 # phase 1 holds when the disk ends this close to the mouth (the slot leaves 2.25 mm each side)
 MOUTH_MM, MOUTH_DEG = 0.3, 0.1
+SETTLED_S = 1.0  # the arm at rest on the images the operator confirms phase 1 on
 
 
-def run_floppy(seed: int = 1, delay_s: float = 3.0, log: Callable[[str], None] = print) -> dict[str, Any]:
-    """Phase 1 of the floppy insertion, headless; the report (as JSON-ready data)."""
+def run_floppy(
+    seed: int = 1, delay_s: float = 3.0, log: Callable[[str], None] = print, phase1: str = "servo"
+) -> dict[str, Any]:
+    """The floppy insertion, headless: phase 1 to the mouth, then (confirmed) phase 2 into the slot; the
+    report (as JSON-ready data). ``phase1`` "look-then-move" is the peer: the same picks triangulated once
+    and the arm sent to the believed goal open loop."""
     script = Script(Path("<demo floppy>"), {**FLOPPY_WORLD, "seed": seed}, {"delay_s": delay_s}, [])
     runner = ScriptedSession(script, log)
     try:
@@ -39,16 +49,36 @@ def run_floppy(seed: int = 1, delay_s: float = 3.0, log: Callable[[str], None] =
             log(f"  not dispatched after {clicks} clicks: {why}")
             return {"seed": seed, "status": "rejected", "reason": why, "clicks": clicks, "at_mouth": False}
         log(f"  picked and built in {clicks} clicks")
-        rep = runner.run_operation(floppy.PHASE1, built=True)
+        t0 = runner.sites.clock.now()
+        if phase1 == "look-then-move":
+            rep = _look_then_move(runner, log)
+        else:
+            rep = runner.run_operation(floppy.PHASE1, built=True)
         err = mouth_error(runner.truth.world, runner.catalogue)
         ok = rep.status == "converged" and err.lateral_mm <= MOUTH_MM and err.angle_deg <= MOUTH_DEG
         log(
-            f"  phase 1 {rep.status}{': ' + rep.reason if rep.reason else ''}: the disk {err.lateral_mm:.2f} mm "
+            f"  phase 1 ({phase1}) {rep.status}{': ' + rep.reason if rep.reason else ''}: "
+            f"the disk {err.lateral_mm:.2f} mm "
             f"off the insertion axis ({err.across_mm:+.2f} across, {err.along_slot_mm:+.2f} along the slot), "
             f"{err.angle_deg:.3f} deg from parallel, {err.stand_off_mm:.1f} mm above the lip (asked "
             f"{floppy.STAND_OFF_MM:g})"
         )
-        out = runner.report([rep])
+        reps = [rep]
+        seat, elapsed = None, None
+        if rep.status == "converged":
+            rep2 = _phase2(runner, log)
+            reps.append(rep2)
+            seat = seat_error(runner.truth.world, runner.catalogue)
+            # the seat was reached on the remote when its result left, a downlink delay ago
+            elapsed = runner.sites.clock.now() - runner.link.downlink.delay_s - t0
+            peak = (rep2.remote.get("measured") or {}).get("peak_force_n", float("nan"))
+            log(
+                f"  phase 2 {rep2.status}{': ' + rep2.reason if rep2.reason else ''}: the disk "
+                f"{'seated' if seat.seated else 'not seated'}, its leading edge {seat.depth_mm:.1f} mm below the lip, "
+                f"{seat.floor_gap_mm:.1f} mm above the floor; peak force {peak:.1f} N"
+            )
+        out = runner.report(reps)
+        phase2 = reps[1] if len(reps) > 1 else None
         out.update(
             seed=seed,
             status=rep.status,
@@ -57,21 +87,70 @@ def run_floppy(seed: int = 1, delay_s: float = 3.0, log: Callable[[str], None] =
             at_mouth=ok,
             clicks=clicks,
             phase1_sim_time_s=rep.remote.get("sim_time_s"),
+            phase2_status=phase2.status if phase2 else "not run",
+            phase2_reason=phase2.reason if phase2 else "phase 1 did not converge",
+            phase2_sim_time_s=phase2.remote.get("sim_time_s") if phase2 else None,
+            phase2_measured=phase2.remote.get("measured") if phase2 else None,
+            seat=(asdict(seat) | {"seated": seat.seated}) if seat else None,
+            seated=bool(seat and seat.seated and phase2.status == "converged"),
+            phase1=phase1,
+            # dispatch to seated: both phases, the link's delays and the operator's confirmation between
+            time_s=elapsed if seat and seat.seated and phase2.status == "converged" else None,
         )
         return out
     finally:
         runner.close()
 
 
-def main(demo: str, headless: bool, seed: int, delay_s: float, report: Path | None, log=print) -> int:
+def _look_then_move(runner: ScriptedSession, log: Callable[[str], None]) -> OperationReport:
+    """Phase 1's peer: the session's picks triangulated once with the believed rig, the goal pose solved
+    there, and the arm sent to its joints open loop; waits until telemetry shows it there."""
+    s, g = runner.session, runner.sites.ground
+    m, rig, joints = held_measurement(s)
+    goal = insertion_goal(rig, m, s.roles, runner.believed.kinematics, ARM_JOINTS, joints)
+    if isinstance(goal, str):
+        return OperationReport("look-then-move", "rejected", goal)
+    start = np.array([joints[j] for j in ARM_JOINTS])
+    began: list[float] = []
+    g.joints(goal)
+
+    def there() -> bool:
+        t = g.telemetry
+        q = np.array([t["joints"][j] for j in ARM_JOINTS])
+        if not began and np.abs(q - start).max() > 1e-4:
+            began.append(t["sim_time_s"])
+        return bool(np.abs(q - goal).max() < 2e-4)
+
+    if not runner.sites.run_until(there, 60.0):
+        return OperationReport("look-then-move", "failed", "the arm did not reach the believed goal within 60 s")
+    moved = g.telemetry["sim_time_s"] - (began[0] if began else g.telemetry["sim_time_s"])
+    log(f"  look-then-move: at the believed goal after {moved:.1f} s of motion")
+    return OperationReport("look-then-move", "converged", remote={"sim_time_s": moved})
+
+
+def _phase2(runner: ScriptedSession, log: Callable[[str], None]):
+    """The operator confirms phase 1 on the images that came down after it converged (headless: the
+    session's checks pass on them), and the guarded insertion goes up."""
+    runner.sites.run_for(SETTLED_S)
+    frames = runner.frames(RIGS["external"])
+    why = floppy.build_phase2(runner.session, frames)
+    if why:
+        log(f"  phase 2 not dispatched: {why}")
+        return OperationReport("guarded insertion", "rejected", why)
+    return runner.run_operation(floppy.PHASE2, built=True)
+
+
+def main(
+    demo: str, headless: bool, seed: int, delay_s: float, report: Path | None, phase1: str = "servo", log=print
+) -> int:
     if demo != "floppy":
         log(f"teleservo demo: the {demo} demo is not built yet")
         return 2
     if not headless:
         log("teleservo demo: the guided page mode is not built yet: run it with --headless")
         return 2
-    out = run_floppy(seed, delay_s, log)
+    out = run_floppy(seed, delay_s, log, phase1)
     if report is not None:
         report.parent.mkdir(parents=True, exist_ok=True)
         report.write_text(json.dumps(out, indent=2, default=_jsonable) + "\n")
-    return 0 if out.get("at_mouth") else 1
+    return 0 if out.get("seated") else 1

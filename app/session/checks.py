@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from servo.executor import MIN_CONDITIONING, build_task
+from servo.guarded import InsertionPlan, insertion_axis
 from servo.operation import basics_under
 from servo.site import ARM_JOINTS, TWIST_FRAME
 from servo.tasks import Measurement, Rig
@@ -39,7 +40,7 @@ def check_operation(s: Session) -> list[Check]:
     out += _sides(s, spec)
     if any(c.level == "refuse" for c in out):
         return out
-    out += _geometry(s, spec)
+    out += _insertion_geometry(s, spec) if spec.kind == "guarded-insertion" else _geometry(s, spec)
     if not any(c.level == "refuse" for c in out):
         out.append(
             Check(
@@ -92,10 +93,8 @@ def _sides(s: Session, spec) -> list[Check]:
     return out
 
 
-def _geometry(s: Session, spec) -> list[Check]:
-    """The task's own checks on the held images (triangulation, satisfiability) and its conditioning."""
-    from app.session.session import Check
-
+def held_measurement(s: Session) -> tuple[Measurement, Rig, dict[str, float]]:
+    """The operation's features on the held images, and the believed rig at the frames' joints."""
     a, b = s.rig
     m = Measurement()
     for f in s.features.values():
@@ -109,7 +108,46 @@ def _geometry(s: Session, spec) -> list[Check]:
     joints = dict(s.frames.joints)
     cams = (s.believed.camera(a, joints), s.believed.camera(b, joints))
     kin = s.believed.kinematics
-    rig = Rig(cams, (a, b), kin.carried_by(a, ARM_JOINTS))
+    return m, Rig(cams, (a, b), kin.carried_by(a, ARM_JOINTS)), joints
+
+
+def _insertion_geometry(s: Session, spec) -> list[Check]:
+    """The guarded insertion's axis as the remote will find it: L, Q and Q2 triangulated on the held
+    images with the believed rig, the hand above Q along L."""
+    from app.session.session import Check
+
+    m, rig, joints = held_measurement(s)
+    kin = s.believed.kinematics
+    r = spec.roles
+    try:
+        a, b = rig.line_points(m, r["L"])
+    except ValueError as e:
+        return [Check("refuse", f"L: {e}")]
+    hand = kin.point(kin.q(joints), TWIST_FRAME)
+    got = insertion_axis(
+        a, b - a, rig.point(m, r["Q"]), rig.point(m, r["Q2"]), hand, (rig.cams[0].c + rig.cams[1].c) / 2
+    )
+    if isinstance(got, str):
+        return [Check("refuse", got)]
+    plan = InsertionPlan.from_extra(spec.extra)
+    tilt = float(np.degrees(np.arccos(min(1.0, abs(got.into[2])))))
+    return [
+        Check(
+            "ok",
+            f"the axis: {tilt:.1f} deg from the vertical as the believed cameras see it; the hand goes "
+            f"{1000 * plan.centre_across_m:.1f} mm towards the cameras and {1000 * plan.centre_along_m:.1f} mm "
+            f"towards {r['Q2']}, then {1000 * plan.travel_m:.0f} mm along L, stopping at "
+            f"{plan.seat_force_n:g} N against it or {plan.force_limit_n:g} N any way",
+        )
+    ]
+
+
+def _geometry(s: Session, spec) -> list[Check]:
+    """The task's own checks on the held images (triangulation, satisfiability) and its conditioning."""
+    from app.session.session import Check
+
+    m, rig, joints = held_measurement(s)
+    kin = s.believed.kinematics
     task = build_task(spec)
     why = task.check(m, rig)
     if why:

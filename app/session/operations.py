@@ -97,6 +97,18 @@ OPERATIONS: dict[str, Operation] = {
         "along it (paper 3.2: the operator picks only the goal)",
         "alignment",
     ),
+    "guarded insertion": Operation(
+        "guarded insertion",
+        "external",
+        (
+            Slot("L", "line", "scene", "the insertion axis"),
+            Slot("Q", "point", "scene", "the slot's end on the axis"),
+            Slot("Q2", "point", "scene", "the slot's other end"),
+        ),
+        "once an insertion has left the held object at the slot's mouth and the final images show it so: "
+        "centre it between the slot's ends Q and Q2, then along L into the slot under force control until seated",
+        "guarded-insertion",
+    ),
 }
 # The manipulator-aligned approach's hand features, from the model: the tool plate's targets P and R,
 # 70 mm apart along the hand's axis. Tracked in the images like any pick, so the task stays

@@ -25,21 +25,23 @@ def model_spec(s: Session, frames: FrameSet, **options) -> OperationSpec | str:
         if name in m.features:
             continue
         if f.picks:
-            if f.type == "fixed":
+            # by its model label where it has one (a fixed point kept from an earlier operation too: the
+            # model's images show it elsewhere); a fixed point of no model feature at its pixels
+            r = m.pick_label(f.label, name) if f.label is not None else None
+            if (r is None or not r.ok) and f.type == "fixed":
                 a, b = m.rig
                 r = m.pick(a, *f.picks[a].uv, type="fixed", name=name)
                 r = m.pick(b, *f.picks[b].uv, type="fixed") if r.ok else r
-            elif f.label is not None:
-                r = m.pick_label(f.label, name)
-            else:
+            elif r is None:
                 return f"{name} (a {f.type} with no model counterpart) cannot be found in the model's images"
         else:
-            r = m.construct(f.type, f.of, name)
+            r = m.construct(f.type, f.of, name, f.height_mm)
         if not r.ok:
             return f"in the model's images: {r.text}"
     for role, name in s.roles.items():
         if m.roles.get(role) != name:
             m.assign(role, name)
+    m.extra = dict(s.extra)
     return m.spec(**options)
 
 

@@ -95,9 +95,11 @@ class ScriptedSession:
     # -- one operation ----------------------------------------------------------------------------------
     def build(self, op: ScriptOperation, frames: FrameSet) -> None:
         s = self.session
-        got = s.begin(op.kind, frames, op.epipolar)
+        got = s.follow_on(op.kind, frames) if op.follow_on else s.begin(op.kind, frames, op.epipolar)
         if not got.ok:
-            raise PickFailedError(op.line, "kind", got.text)
+            raise PickFailedError(op.line, "follow_on" if op.follow_on else "kind", got.text)
+        if op.settings:
+            self._ok(s.configure(**op.settings), op.line, "settings")
         for label, name in op.uses:
             self._ok(s.use(label, name), op.line, f"use {label}")
         for p in op.picks:
@@ -212,6 +214,7 @@ class ScriptedSession:
             "note": note,
             "joints": res.get("joints"),
             "warnings": res.get("warnings", []),
+            "measured": res.get("measured", {}),
         }
         lr = self.local.last_result
         if lr is not None and self.local.last_joints is not None and res.get("joints"):

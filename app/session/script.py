@@ -58,7 +58,7 @@ SCENES = ("fixture", "home", "floppy", "oru")
 KINDS = (*OPERATIONS, "teach", "jog")
 STATUSES = ("converged", "rejected", "failed", "aborted")
 LABEL_KIND = {"target": "point", "corner": "point", "point": "point", "edge": "line", "line": "line"}
-ROLE_KIND = {"P": "point", "R": "point", "S": "point", "Q": "point", "L": "line", "M": "line"}
+ROLE_KIND = {"P": "point", "R": "point", "S": "point", "Q": "point", "Q2": "point", "L": "line", "M": "line"}
 
 
 class ScriptError(ValueError):
@@ -110,6 +110,9 @@ class ScriptOperation:
     expect: str = "converged"
     reason_contains: str = ""
     options: dict[str, Any] = field(default_factory=dict)  # tolerance_px, timeout_s, settle_cycles
+    follow_on: bool = False  # begun with the scene's features of the operation before it (Session.follow_on)
+    settings: dict[str, float] = field(default_factory=dict)  # what is not a feature (a guarded insertion's)
+    built: dict[str, str] = field(default_factory=dict)  # feature name -> point / line, as the script has them
 
 
 @dataclass
@@ -158,6 +161,8 @@ _OPERATION = {
     "tolerance_px": float,
     "timeout_s": float,
     "settle_cycles": int,
+    "follow_on": bool,
+    "settings": dict,
 }
 _PICK = {"name": str, "type": str, "label": str, "at": dict, "accept": int}
 _CONSTRUCT = {"name": str, "kind": str, "of": list, "height_mm": float}
@@ -260,18 +265,19 @@ def load_script(path: Path | str, catalogue: Catalogue) -> Script:
     ops = raw.get("operation", [])
     if not isinstance(ops, list):
         raise ScriptError(path, lines.table("operation"), "operation", "must be an array of tables: [[operation]]")
-    out = []
+    out: list[ScriptOperation] = []
     registered: dict[str, str] = {}  # label -> kind, across operations
     for n, op in enumerate(ops):
         start = lines.header("operation", n)
         end = lines.header("operation", n + 1) - 1 if n + 1 < len(ops) else None
-        out.append(_operation(path, lines, op, start, end, n, catalogue, registered))
+        before = out[-1].built if out else None
+        out.append(_operation(path, lines, op, start, end, n, catalogue, registered, before))
     if not out:
         raise ScriptError(path, 1, "operation", "the script has no [[operation]]: nothing to do")
     return Script(path, world, link, out)
 
 
-def _operation(path, lines, op, start, end, n, catalogue, registered) -> ScriptOperation:
+def _operation(path, lines, op, start, end, n, catalogue, registered, before=None) -> ScriptOperation:
     where = f"operation[{n + 1}]"
     t = _table(
         path,
@@ -297,7 +303,15 @@ def _operation(path, lines, op, start, end, n, catalogue, registered) -> ScriptO
     if o.expect not in STATUSES:
         raise ScriptError(path, lines.key("expect", start), f"{where}.expect", f"one of {', '.join(STATUSES)}")
     o.options = {k: t[k] for k in ("tolerance_px", "timeout_s", "settle_cycles") if k in t}
-    kinds: dict[str, str] = {}  # feature name -> point / line, as the script builds them
+    o.follow_on = t.get("follow_on", False)
+    if o.follow_on and before is None:
+        raise ScriptError(path, lines.key("follow_on", start), f"{where}.follow_on", "there is no operation before it")
+    for k, v in t.get("settings", {}).items():
+        o.settings[k] = _typed(path, lines.key(k, start), f"{where}.settings.{k}", v, float)
+    # feature name -> point / line, as the script builds them (a follow-on starts with those before it;
+    # the session keeps only the scene's, and says so for a role given one of the hand's)
+    kinds: dict[str, str] = dict(before) if o.follow_on else {}
+    o.built = kinds
     cams = OPERATIONS[kind].cameras if kind in OPERATIONS else ()
     for m, p in enumerate(_list(path, lines, op, "pick", start, where)):
         pl = lines.header("operation.pick", m, start - 1, end)

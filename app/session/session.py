@@ -47,6 +47,7 @@ from servo.operation import (
     Towards,
     Vanishing,
 )
+from servo.site import ARM_JOINTS
 from sim.catalogue import Catalogue
 from tracking.network import Value
 from tracking.targets import TargetDetection, TargetDetector
@@ -167,6 +168,7 @@ class Session:
     def _reset_operation(self) -> None:
         self.features: dict[str, Feature] = {}
         self.roles: dict[str, str] = {}
+        self.extra: dict[str, float] = {}  # the operation's settings that are not features (a guarded insertion's)
         self.warnings: list[str] = []
         self._pending: _Pending | None = None
         self._undo: list[tuple[str, ...]] = []
@@ -657,6 +659,55 @@ class Session:
             return Reply(False, f"{label} was picked in {' and '.join(old.picks)}, not this rig's cameras")
         if old.label is not None:
             return self.pick_label(old.label, name or label)
+        got = self._find_again(old, name or label, f"registered {label}", named=name is not None)
+        return got if got.ok else Reply(False, f"{label}: {got.text}")
+
+    def follow_on(self, kind: str, frames: FrameSet) -> Reply:
+        """Begin ``kind`` on newer frames with the scene's features of the operation built last, each found
+        again where it was (a fixed rig sees the scene stand still) and the constructions on them rebuilt:
+        the next step of a task starts from the images the operator has just checked, with no click."""
+        old_op, old = self.operation, self.features
+        if old_op is None or not old:
+            return Reply(False, "nothing was built before to follow on from: choose an operation and pick")
+        op = OPERATIONS.get(kind)
+        if op is None:
+            return Reply(False, f"unknown operation {kind!r}; this scene offers {', '.join(OPERATIONS)}")
+        if op.rig != old_op.rig or self.believed.kinematics.carried_by(op.cameras[0], ARM_JOINTS):
+            return Reply(False, f"{kind} follows on only on the same fixed cameras, where the scene stands still")
+        keep: set[str] = set()
+        for slot in old_op.slots:
+            if slot.side == "scene" and slot.role in self.roles:
+                keep |= _built_from(old, self.roles[slot.role])
+        r = self.begin(kind, frames, self.epipolar)
+        if not r.ok:
+            return r
+        for name, f in old.items():  # in the order they were made: what a construction is built on first
+            if name not in keep:
+                continue
+            if f.type in ("corner", "pattern"):
+                # a point's window may now hold the hand beside it (the disk over the slot's end): it
+                # stays where it was picked, as a fixed point, which a fixed rig sees the scene do
+                picks = {c: replace(p, type="fixed") for c, p in f.picks.items()}
+                got = self._add_basic(name, "fixed", picks, label=f.label, note=f"the {f.type} where it was picked")
+            elif f.picks:
+                got = self._find_again(f, name, "found again", label=f.label)
+            else:
+                got = self.construct(f.type, f.of, name, f.height_mm)
+            if not got.ok:
+                return Reply(False, f"{name} of the last operation is not found on frame {frames.index}: {got.text}")
+        kept = ", ".join(n for n in old if n in keep)
+        return Reply(True, f"{kind}: {kept} kept from the last operation. {self.prompt().text}")
+
+    def configure(self, **settings: float) -> Reply:
+        """The operation's settings that are not features (a guarded insertion's travel, centring, speed,
+        forces); the checks say what is wrong with them."""
+        if self.operation is None:
+            return Reply(False, "choose an operation first")
+        self.extra.update(settings)
+        return Reply(True, ", ".join(f"{k} {v:g}" for k, v in self.extra.items()))
+
+    def _find_again(self, old: Feature, name: str, note: str, label: str | None = None, named: bool = True) -> Reply:
+        """A scene feature snapped again where it was on the held frames (a target by its identity)."""
         picks = {}
         for cam, s in old.picks.items():
             if old.type == "target":
@@ -664,9 +715,9 @@ class Session:
             else:
                 got = snap(old.type, cam, self.frames.images[cam], s.uv)
             if isinstance(got, str):
-                return Reply(False, f"{label}: not found again in {cam}: {got}")
+                return Reply(False, f"not found again in {cam}: {got}")
             picks[cam] = got
-        return self._add_basic(name or label, old.type, picks, note=f"registered {label}", named=name is not None)
+        return self._add_basic(name, old.type, picks, label=label, note=note, named=named)
 
     # -- undo, clear --------------------------------------------------------------------------------------
     def undo(self) -> Reply:
@@ -725,7 +776,7 @@ class Session:
         feats = []
         for f in self.features.values():
             feats.extend(self._spec_features(f))
-        kw = {"tolerance_px": 0.12, "settle_cycles": 8}
+        kw = {"tolerance_px": 0.12, "settle_cycles": 8, "extra": dict(self.extra)}
         kw.update(options)
         return OperationSpec(
             op.spec_kind, tuple(feats), dict(self.roles), rig=self.rig, frame_id=self.frames.index, **kw
@@ -769,3 +820,11 @@ class Session:
         from app.session.checks import check_operation
 
         return check_operation(self)
+
+
+def _built_from(features: dict[str, Feature], name: str) -> set[str]:
+    """A feature and everything it is built on."""
+    f = features.get(name)
+    if f is None:
+        return set()
+    return {name}.union(*(_built_from(features, x) for x in f.of))

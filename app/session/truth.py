@@ -16,10 +16,11 @@ import pinocchio as pin
 
 from app.session.picking import Snapped
 from app.session.session import Feature, Session
+from servo.geometry import pose_onto_lines
 from sim.calibration import CalibrationError, CalibrationErrorMagnitudes, true_calibration
 from sim.catalogue import Catalogue
 from sim.experiment import crossing
-from sim.meters import feature_world, point_line_distance, pose_onto_lines
+from sim.meters import feature_world, point_line_distance
 from sim.render import Renderer
 from sim.world import World
 from sim.world_error import WorldError, WorldErrorMagnitudes
@@ -117,6 +118,8 @@ class TruthMeter:
             (gp, gR), (p, R) = self.taught_palm, self.world.body_pose("palm")
             deg = float(np.degrees(np.linalg.norm(pin.log3(R @ gR.T))))
             return 1000 * float(np.linalg.norm(p - gp)), deg, "the palm from where it was when the goal was taught"
+        if kind == "guarded-insertion":
+            return float("nan"), float("nan"), "a guarded insertion is judged by where the object seats, not by lines"
         geo = {}
         for role, name in s.roles.items():
             g = self._resolve(s, name)
@@ -202,3 +205,30 @@ def mouth_error(world: World, catalogue: Catalogue, corner: str = "drive.slot.en
     goal = Rd @ np.column_stack([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])  # the disk's axes at the mouth
     angle = float(np.degrees(np.linalg.norm(pin.log3(Rk @ goal.T))))
     return MouthError(1000 * float(d[1]), 1000 * float(d[0]), 1000 * float(d[2]), angle)
+
+
+@dataclass
+class SeatError:
+    """Where the disk's leading edge ended in the drive's slot (true world)."""
+
+    depth_mm: float  # the shallower leading corner below the slot's back lip
+    floor_gap_mm: float  # the deeper leading corner above the slot's floor (0 when it rests on it)
+    inside: bool  # both leading corners between the slot's walls and ends
+
+    @property
+    def seated(self) -> bool:
+        return self.inside and abs(self.floor_gap_mm) <= 1.0
+
+
+def seat_error(world: World, catalogue: Catalogue, lip: str = "drive.slot.end_right") -> SeatError:
+    """The disk against the seat: its leading corners in the drive's frame against the slot's floor (the
+    ``slot_floor`` geom's top) and walls, and below its back lip."""
+    pd, Rd = world.body_pose("drive")
+    floor = world.model.geom("slot_floor")
+    centre, half = np.asarray(floor.pos, float), np.asarray(floor.size, float)  # a thin plate on the floor
+    z_lip = (Rd.T @ (feature_world(world, catalogue[lip])[0][0] - pd))[2]
+    leading = ("disk.corner.lead_a", "disk.corner.lead_b")
+    corners = [Rd.T @ (feature_world(world, catalogue[c])[0][0] - pd) for c in leading]
+    inside = all(np.all(np.abs(c[:2] - centre[:2]) <= half[:2] + 1e-4) for c in corners)
+    z = [c[2] for c in corners]
+    return SeatError(1000 * float(z_lip - max(z)), 1000 * float(min(z) - (centre[2] + half[2])), bool(inside))

@@ -1,4 +1,5 @@
-"""The floppy insertion's phase 1, headless through a delayed link, measured in the true world."""
+"""The floppy insertion, headless through a delayed link, measured in the true world: phase 1 by the
+servo and by its look-then-move peer, phase 2 into the slot."""
 
 from pathlib import Path
 
@@ -10,7 +11,7 @@ from app.session.script import Script
 from app.session.truth import OperatorEye
 
 
-def test_phase1_puts_the_disk_at_the_mouth_on_its_own_edges_and_the_drives():
+def test_the_servo_puts_the_disk_at_the_mouth_and_the_guarded_insertion_seats_it():
     out = run_floppy(seed=3, delay_s=1.0, log=lambda _line: None)
     assert out["status"] == "converged", out["reason"]
     mouth = out["mouth"]
@@ -18,6 +19,22 @@ def test_phase1_puts_the_disk_at_the_mouth_on_its_own_edges_and_the_drives():
     assert mouth["lateral_mm"] <= 0.6 and mouth["angle_deg"] <= 1.0, mouth
     assert 3.0 <= mouth["stand_off_mm"] <= 9.0  # 6 mm asked: the believed rig's scale decides the rest
     assert out["clicks"] <= 15
+    # phase 2, confirmed on the final images: on the slot's floor in the true world, under the force limit
+    assert out["phase2_status"] == "converged", out["phase2_reason"]
+    seat = out["seat"]
+    assert seat["inside"] and abs(seat["floor_gap_mm"]) <= 1.0 and 59.0 <= seat["depth_mm"] <= 61.0, seat
+    assert out["phase2_measured"]["peak_force_n"] < floppy.PHASE2_SETTINGS["force_limit_n"]
+    assert out["seated"] and out["time_s"] > out["phase1_sim_time_s"] + out["phase2_sim_time_s"]
+
+
+def test_look_then_move_misses_the_mouth_by_the_calibration_and_phase_2_says_so():
+    """The peer on the same picks: triangulated once with the believed rig (default errors), the arm sent
+    open loop. It lands centimetres off, and the guarded insertion stops with its reason, the arm at rest."""
+    out = run_floppy(seed=3, delay_s=1.0, log=lambda _line: None, phase1="look-then-move")
+    assert out["status"] == "converged", out["reason"]  # it got where it believed the goal was
+    assert out["mouth"]["lateral_mm"] > 10.0 or out["mouth"]["angle_deg"] > 5.0, out["mouth"]
+    assert out["phase2_status"] in ("failed", "rejected") and not out["seated"]
+    assert out["phase2_reason"], "a failure without its sentence"
 
 
 def test_edges_that_are_one_line_give_no_vanishing_point():

@@ -74,6 +74,12 @@ label = "target.13"
         (("delay_s = 0.5", "delay_s = 0.5\nspeed = 3"), 7, "link.speed", "unknown key"),
         (("delay_s = 0.5", 'delay_s = "slow"'), 6, "link.delay_s", "must be a float"),
         (('kind = "positioning"', 'kind = "welding"'), 9, "operation[1].kind", "unknown operation 'welding'"),
+        (
+            ('kind = "positioning"', 'kind = "positioning"\nfollow_on = true'),
+            10,
+            "operation[1].follow_on",
+            "there is no operation before it",
+        ),
         (('label = "target.13"', 'label = "target.99"'), 15, "operation[1].pick[2].label", "no feature 'target.99'"),
         (
             (

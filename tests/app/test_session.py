@@ -316,3 +316,22 @@ def test_positioning_onto_a_stand_off_ends_on_the_true_line():
         assert 0.035 < (P - a) @ u < 0.065
     finally:
         scene.close()
+
+
+def test_a_guarded_insertion_follows_on_with_the_scenes_features_only(floppy):
+    s = Session(floppy.believed, floppy.catalogue, floppy.local)
+    r = s.follow_on("guarded insertion", floppy.frames)
+    assert not r.ok and "nothing was built" in r.text
+    assert s.begin("positioning", floppy.frames).ok
+    for cam in RIG:  # the hand's point, anywhere: it must not be kept
+        assert s.pick(cam, 320.0, 200.0, type="fixed", name="P", frame=floppy.frames.index).ok
+    assert s.pick_label("drive.slot.end_right", "Q").ok and s.roles == {"P": "P", "Q": "Q"}
+    refused = s.follow_on("approach", floppy.frames)
+    assert not refused.ok and "same fixed cameras" in refused.text
+    r = s.follow_on("guarded insertion", floppy.frames)
+    assert r.ok, r.text
+    q = s.features["Q"]
+    # the corner stays where it was picked, as a fixed point of the drive (the disk may now stand beside it)
+    assert set(s.features) == {"Q"} and q.type == "fixed" and q.label == "drive.slot.end_right"
+    assert np.allclose(q.picks["ext_left"].uv, floppy.uv("drive.slot.end_right")[0], atol=1.0)
+    assert s.roles == {"Q": "Q"} and "L" in s.prompt().text  # the axis is still to pick
