@@ -6,6 +6,12 @@ import argparse
 from pathlib import Path
 
 from sim.scenarios import SCENARIOS
+from sim.world_error import WorldErrorMagnitudes
+
+WORLD_ERROR_HELP = (
+    "the true world off its model, drawn from the seed: OBJECT_MM,OBJECT_DEG,GRASP_MM,GRASP_DEG "
+    "(objects displaced and turned, the disk slipped in the gripper)"
+)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -28,6 +34,7 @@ def main(argv: list[str] | None = None) -> int:
     s.add_argument(
         "--in-process", action="store_true", help="run the remote site in a thread of this process, not a child"
     )
+    s.add_argument("--world-error", default=None, help=WORLD_ERROR_HELP)
 
     c = sub.add_parser("cameras", help="write every camera's image with the feature catalogue drawn on top")
     c.add_argument("--out", type=Path, required=True)
@@ -43,6 +50,7 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--uplink-jitter", type=float, default=0.0)
     r.add_argument("--uplink-loss", type=float, default=0.0)
     r.add_argument("--rate", type=float, default=25.0, help="control cycles and stereo frames per second")
+    r.add_argument("--world-error", default=None, help=WORLD_ERROR_HELP)
 
     ru = sub.add_parser("run", help="a scripted headless session (TOML): exit 0 when every operation ends as expected")
     ru.add_argument("script", type=Path)
@@ -54,7 +62,7 @@ def main(argv: list[str] | None = None) -> int:
     rp.add_argument("--images", type=Path, default=None, help="also write each image as it arrived")
     rp.add_argument("--telemetry", action="store_true", help="list every telemetry message too")
 
-    d = sub.add_parser("demo", help="a guided demo: the floppy insertion (headless)")
+    d = sub.add_parser("demo", help="a guided demo: the floppy insertion, in the page or --headless")
     d.add_argument("demo", choices=("floppy",))
     d.add_argument("--headless", action="store_true", help="play the guided steps as a simulated operator")
     d.add_argument("--seed", type=int, default=1, help="the world's errors and the operator's hand")
@@ -66,6 +74,7 @@ def main(argv: list[str] | None = None) -> int:
         default="servo",
         help="phase 1 by the stereo servo, or by its peer: triangulate once, move open loop",
     )
+    d.add_argument("--port", type=int, default=8080, help="the page's port, without --headless")
 
     from app.bench import SECTIONS
 
@@ -98,6 +107,7 @@ def main(argv: list[str] | None = None) -> int:
                 jitter_s=args.jitter,
                 loss=args.loss,
                 in_process=args.in_process,
+                world_error=str(WorldErrorMagnitudes.parse(args.world_error)) if args.world_error else None,
             )
         except ValueError as e:
             p.error(str(e))
@@ -115,6 +125,7 @@ def main(argv: list[str] | None = None) -> int:
                 uplink=uplink,
                 key_file=args.key_file,
                 config=RemoteConfig(rate_hz=args.rate),
+                world_error=WorldErrorMagnitudes.parse(args.world_error) if args.world_error else None,
             )
             serve_remote(setup)
         except ValueError as e:
@@ -128,7 +139,7 @@ def main(argv: list[str] | None = None) -> int:
 
         if args.delay < 0:
             p.error("--delay must be >= 0 s")
-        return demo(args.demo, args.headless, args.seed, args.delay, args.report, args.phase1)
+        return demo(args.demo, args.headless, args.seed, args.delay, args.report, args.phase1, port=args.port)
     elif args.command == "replay":
         from app.replay import replay
 

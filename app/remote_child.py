@@ -38,7 +38,13 @@ class RemoteChild:
 
 
 def start_remote_child(
-    scene: str, seed: int, delay_s: float, jitter_s: float = 0.0, loss: float = 0.0, rate_hz: float = 25.0
+    scene: str,
+    seed: int,
+    delay_s: float,
+    jitter_s: float = 0.0,
+    loss: float = 0.0,
+    rate_hz: float = 25.0,
+    world_error: str | None = None,
 ) -> RemoteChild:
     """Start `teleservo remote` and wait until it listens; ValueError with its last words if it does not."""
     fd, name = tempfile.mkstemp(prefix="teleservo-key-")
@@ -66,6 +72,7 @@ def start_remote_child(
         str(loss),
         "--rate",
         str(rate_hz),
+        *(["--world-error", world_error] if world_error else []),
     ]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1)
     said = []

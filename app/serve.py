@@ -18,6 +18,7 @@ import viser
 from viser import uplot
 
 from app.page import overlays
+from app.page.guide import GuidePanel
 from app.page.lease import Lease
 from app.page.panel import SessionPanel
 from app.page.scene3d import Scene3D
@@ -36,7 +37,7 @@ JOG_AXES = {"x": 0, "y": 1, "z": 2, "about x": 3, "about y": 4, "about z": 5}  #
 
 
 class Workstation:
-    def __init__(self, host: str, port: int, config: StationConfig) -> None:
+    def __init__(self, host: str, port: int, config: StationConfig, guided: bool = False) -> None:
         self.station = Station(config)
         self.server = viser.ViserServer(host=host, port=port)
         self.server.gui.configure_theme(control_width="large")
@@ -63,10 +64,10 @@ class Workstation:
         self.server.on_client_disconnect(lambda client: self.lease.disconnect(client.client_id))
         self._stop = threading.Event()
         self._synced_controls = False
-        self._build_gui(config)
+        self._build_gui(config, guided)
 
     # --- GUI -------------------------------------------------------------------------------------
-    def _build_gui(self, config: StationConfig) -> None:
+    def _build_gui(self, config: StationConfig, guided: bool = False) -> None:
         gui = self.server.gui
         where = config.remote or "in this process"
         gui.add_markdown(
@@ -83,6 +84,7 @@ class Workstation:
         self.lease_md = gui.add_markdown(self.lease.describe())
         take = gui.add_button("take control")
         take.on_click(lambda e: self.lease.take(e.client_id))
+        self.guide = GuidePanel(self.server, self.station, self._guide_said, self._guard, open_=guided)
         self.panel = SessionPanel(self.server, self.station, self._overlays_changed, self._guard)
         with gui.add_folder("Operator (free DOF)"):
             gui.add_markdown(
@@ -168,9 +170,14 @@ class Workstation:
 
     def _clicked(self, c: Click) -> None:
         if self.lease.allows(c.client_id):
-            self.panel.click(c)
+            (self.guide if self.guide.wants_clicks else self.panel).click(c)
         else:
             self.panel.answer.content = "**refused**: " + self.lease.refusal()
+
+    def _guide_said(self, text: str) -> None:
+        self.panel.answer.content = text
+        self.panel.refresh()
+        self._overlays_changed()
 
     def _overlays_changed(self) -> None:
         self._overlays_dirty = True
@@ -324,6 +331,7 @@ class Workstation:
         st.ready.wait()
         next_image = next_scene = 0.0
         self.panel.refresh()
+        self.guide.refresh()
         while not self._stop.is_set():
             try:
                 next_image, next_scene = self._refresh_page(next_image, next_scene)
@@ -407,6 +415,8 @@ def serve(
     jitter_s: float = 0.0,
     loss: float = 0.0,
     in_process: bool = False,
+    world_error: str | None = None,
+    guided: bool = False,
 ) -> None:
     """The workstation. The remote site runs as a child process (its own interpreter, so the page and
     the station never hold up its control loop), or in a thread of this one with ``in_process``, or is
@@ -415,11 +425,13 @@ def serve(
     if remote is None and not in_process:
         from app.remote_child import start_remote_child
 
-        child = start_remote_child(scene, seed, delay_s, jitter_s, loss)
+        child = start_remote_child(scene, seed, delay_s, jitter_s, loss, world_error=world_error)
         remote, key_file = child.address, child.key_file
     where = "in this process" if remote is None else ("a child process at " if child else "") + remote
-    config = StationConfig(scene, seed, delay_s, remote, key_file, log_path, jitter_s=jitter_s, loss=loss)
-    ws = Workstation(host, port, config)
+    config = StationConfig(
+        scene, seed, delay_s, remote, key_file, log_path, jitter_s=jitter_s, loss=loss, world_error=world_error
+    )
+    ws = Workstation(host, port, config, guided=guided)
     print(
         f"teleservo workstation on http://{host}:{port}  (scene {scene}, delay {delay_s:.2f} s each way, "
         f"remote {where}; session log {log_path}; Ctrl-C to stop)",

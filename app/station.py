@@ -55,6 +55,9 @@ class StationConfig:
     rate_hz: float = 25.0
     jitter_s: float = 0.0  # each way, uniform in [0, jitter_s]
     loss: float = 0.0
+    # an in-process remote's world off its model, as the command line gives it (sim.world_error parses it:
+    # the station itself never holds the truth)
+    world_error: str | None = None
 
 
 @dataclass
@@ -81,7 +84,7 @@ class Station:
             link = LinkSettings.symmetric(config.delay_s, jitter_s=config.jitter_s, loss=config.loss)
             g, r = in_process(link, self.clock)
             self._remote_thread, self._remote = start_in_thread(
-                config.scene, config.seed, Endpoint(key, self.clock, r), self._stop
+                config.scene, config.seed, Endpoint(key, self.clock, r), self._stop, world_error=config.world_error
             )
             self._carrier = None
         else:

@@ -78,6 +78,10 @@ MAX_GROUP_RESIDUAL_PX = 0.3
 STEP_FRACTION = 0.4
 SSD_REACH_PX = 10.0  # how far a two-level 20 px pattern converges from
 WRIST_SENSOR = "ft"  # the force-torque sensor's frame
+# A spec's via_mm raises its stand-offs until the image error is this small: the large turns of the way in
+# happen clear of the goal's object, and the last step is a short move down the lines. Above 2 px the
+# via stage never counts as converged (the tolerances are under 1 px).
+VIA_SWITCH_PX = 2.0
 GUARDED = "guarded-insertion"
 
 
@@ -139,6 +143,7 @@ class Executor:
         self._anchor: dict[tuple[str, str], EdgeAnchor] = {}  # hand edges' windows, by their corners
         self._edge_corners: dict[str, list[str]] = {}  # each hand edge: the meets (corners) it is in
         self._F: np.ndarray | None = None  # first camera to second, from the targets (stand-offs)
+        self._via_m = 0.0  # how much higher the stand-offs stand for now (the spec's via_mm, until there)
         self.predicted = False
         self.operator_gain = 1.0  # 1/s
         # Contact: the wrist force in world axes (the sensor's frame turned by the believed kinematics,
@@ -274,7 +279,8 @@ class Executor:
         x = [finite(values[(f.b, c)].h) for c in (a, b)]
         if any(p is None for p in x):
             return f"{f.b} lies at infinity"
-        return stand_off(*rig.cams, self._F, (values[(f.a, a)].h, values[(f.a, b)].h), (x[0], x[1]), f.height_m)
+        height = f.height_m + self._via_m
+        return stand_off(*rig.cams, self._F, (values[(f.a, a)].h, values[(f.a, b)].h), (x[0], x[1]), height)
 
     def _epipolar_from_targets(self, spec: OperationSpec, history: Sequence[Mapping[str, Frame]]) -> str:
         """F from the targets both cameras of the rig see, for the stand-off points (weak calibration)."""
@@ -460,13 +466,14 @@ class Executor:
                 return OperationResult(spec.kind, "rejected", why)
         self._spec = spec
         self._guarded = None
+        self._via_m = float(spec.extra.get("via_mm", 0.0)) / 1000 if spec.kind != GUARDED else 0.0
         self._task = None if self._approach is not None or spec.kind == GUARDED else build_task(spec)
         self._monitor = Monitor(spec.tolerance_px, spec.settle_cycles, spec.timeout_s)
         self._t0 = self.site.time
         self._result = OperationResult(spec.kind, "failed", warnings=spec.invariance_warnings())
         self.operator_twist = None if spec.operator_twist is None else np.asarray(spec.operator_twist, float)
         self._sigma0 = None
-        self._force0 = self._wrist_force(self.site.encoders())
+        self._force0 = self.wrist_force(self.site.encoders())
         return None
 
     def _fixed_point_problem(self, spec: OperationSpec) -> str:
@@ -611,7 +618,7 @@ class Executor:
                 return self._stop("rejected", got)
             plan = InsertionPlan.from_extra(spec.extra)  # problems() has refused a plan that is a sentence
             self._guarded = GuardedInsertion(plan, got, p, R)
-        f_env = -(self._wrist_force(enc) - self._force0)  # the sensor reads the hand's pull on the wrist
+        f_env = -(self.wrist_force(enc) - self._force0)  # the sensor reads the hand's pull on the wrist
         out = self._guarded.step(p, R, f_env)
         result.cycles += 1
         result.measured = self._guarded.summary()
@@ -668,7 +675,7 @@ class Executor:
                 "failed",
                 "stopped near a visual singularity: the task's weakest direction lost 90% of its image gain on the way",
             )
-        push = float(np.linalg.norm(self._wrist_force(enc) - self._force0))
+        push = float(np.linalg.norm(self.wrist_force(enc) - self._force0))
         if push > self.contact_limit_n:
             return self._stop(
                 "failed",
@@ -679,6 +686,8 @@ class Executor:
         result.cycles += 1
         result.final_image_error_px = float(np.max(np.abs(e)))
         result.error_history.append(result.final_image_error_px)
+        if self._via_m and result.final_image_error_px < VIA_SWITCH_PX and not self.predicted:
+            self._via_m = 0.0  # at the via: the stand-offs go down to their own height from the next cycle
         # a cycle on predicted features never counts towards convergence
         status = self._monitor.update(e, self.site.time - self._t0, measured=not self.predicted)
         if status is not None:
@@ -693,7 +702,7 @@ class Executor:
             result.joint_history.append(q_arm.tolist())
         return None
 
-    def _wrist_force(self, enc: dict[str, float]) -> np.ndarray:
+    def wrist_force(self, enc: dict[str, float]) -> np.ndarray:
         """The wrist force in world axes: the sensor reads it in its own frame, which turns with the hand."""
         kin = self.site.believed.kinematics
         _, R = kin.frame_pose(kin.q(enc), WRIST_SENSOR)

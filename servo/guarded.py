@@ -31,8 +31,8 @@ SEAT_WINDOW_M = 0.008  # the stand-off's height comes from the calibration: 4-8 
 SLOW_LAST_M = 0.012  # the last stretch before the seat, at a third of the speed
 ADMITTANCE_M_S_PER_N = 0.002  # sideways give per newton of side force (2 mm/s per N)
 MAX_SIDE_M_S = 0.005
-# further sideways than this, the axis is off, not the walls: the believed axis came out up to 4.5 degrees
-# off (5.3 mm over the travel) on the floppy's 20 seeds, and the walls took it up
+# further sideways than this, the axis is off, not the walls: the believed axis came out up to 5 degrees
+# off (6.2 mm over the travel) on the floppy's 20 seeds, and the walls took it up
 MAX_SIDE_TRAVEL_M = 0.01
 CENTRE_TOLERANCE_M = 0.0001
 POSITION_GAIN = 3.0  # 1/s, the centring move and the held orientation

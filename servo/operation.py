@@ -288,6 +288,7 @@ class OperationSpec:
             out += self._hand_line_problems()
         if self.operator_toward is not None and self.operator_toward not in names:
             out.append(f"operator_toward names {self.operator_toward!r}, which is not among the features")
+        out += self._via_problems()
         for f in self.features:
             if isinstance(f, StandOff) and not 0.001 <= f.height_m <= 0.05:
                 out.append(f"{f.name}: a stand-off is 1 to 50 mm up its line, not {1000 * f.height_m:.1f} mm")
@@ -299,6 +300,17 @@ class OperationSpec:
                         out.append(f"{f.name} is built on {x!r}, which is not defined before it")
             defined.add(f.name)
         return out
+
+    def _via_problems(self) -> list[str]:
+        """``via_mm`` (extra): the stand-offs first that much higher, then down to their own height."""
+        if self.kind in ("approach", "guarded-insertion") or "via_mm" not in self.extra:
+            return []
+        via = self.extra["via_mm"]
+        if not isinstance(via, int | float) or not 0 <= via <= 50:
+            return [f"via_mm must be 0 to 50 mm, not {via!r}"]
+        if via and not any(isinstance(f, StandOff) for f in self.features):
+            return ["via_mm raises the stand-offs on the way in, and this operation has none"]
+        return []
 
     def invariance_warnings(self) -> list[str]:
         """Sentences for each feature whose construction is not projectively invariant."""

@@ -45,6 +45,9 @@ class RemoteConfig:
     silence_timeout_s: float = 5.0
     max_jog_speed: float = 0.05  # m/s and rad/s: operator velocities beyond this are clipped
     joint_jog_gain: float = 3.0  # 1/s: joint speed per radian still to go, for joint targets
+    # rad/s^2: how fast a joint target's speed builds up. A step to the full speed put 94 N of the hand's
+    # own inertia on the wrist sensor, which reads like a collision
+    joint_jog_accel: float = 1.5
 
     def summary(self) -> dict:
         return asdict(self)
@@ -94,6 +97,8 @@ class RemoteSite:
         self.notes: list[str] = []  # what the site said to the ground, in order
         self._jog: _Jog | None = None
         self._joint_target: np.ndarray | None = None
+        self._target_force0 = np.zeros(3)  # the wrist force (world axes) when the joint targets came
+        self._target_qdot = np.zeros(6)  # the joint speeds a joint-target move last commanded
         self._limits_reported_to = -1.0  # site time of the last limit event reported
         self._next_telemetry = self._next_heartbeat = self._next_image = 0.0
         self._image_tokens = self.config.image_budget_bytes_per_s  # a one-second burst
@@ -136,7 +141,7 @@ class RemoteSite:
             if done is not None:
                 self._finished(done)
         else:
-            self._apply_jog(now)
+            self._apply_jog(now, hold)
         t3 = time.perf_counter()
         self._report_limits()
         self._telemetry(now, frames, images_due)
@@ -190,6 +195,8 @@ class RemoteSite:
                 self._joint_target = None
                 if self.executor.running:
                     self._finished(self.executor.abort("aborted by the operator"))
+                else:
+                    self.site.stop()  # a joint-target move's last command must not carry on
             elif m.kind == "estop":
                 self._estop(now)
             elif m.kind == "reset":
@@ -289,19 +296,34 @@ class RemoteSite:
             raise ValueError(f"joint targets must be {len(self.site.arm_joints)} finite numbers")
         self._jog = None
         self._joint_target = q
+        self._target_force0 = self.executor.wrist_force(self.site.encoders())
+        self._target_qdot = np.zeros(len(q))  # from rest, building up at joint_jog_accel
         return None
 
-    def _apply_jog(self, now: float) -> None:
+    def _apply_jog(self, now: float, hold_s: float | None = None) -> None:
         if self._joint_target is not None and self._jog is None:
-            # joint targets go through the same speed and position limits as any controller's command
+            # joint targets go through the same speed and position limits as any controller's command,
+            # and stop as an operation does when the wrist force changes by the contact limit (so also,
+            # cautiously, when they pull the hand off something it was pressed against)
             enc = self.site.encoders()
+            push = float(np.linalg.norm(self.executor.wrist_force(enc) - self._target_force0))
+            if push > self.executor.contact_limit_n:
+                self._joint_target = None
+                self.site.stop()
+                return self._say(
+                    f"joint targets stopped: the hand met an obstacle (the wrist force rose by {push:.0f} N, over "
+                    f"the {self.executor.contact_limit_n:.0f} N contact limit)"
+                )
             q = np.array([enc[j] for j in self.site.arm_joints])
             gap = self._joint_target - q
             if np.abs(gap).max() < 1e-4:
                 self._joint_target = None
                 self.site.stop()
             else:
-                self.site.command_joint_velocity(self.config.joint_jog_gain * gap)
+                # speeding up is limited, slowing down is not (the speed falls with the gap, smoothly)
+                top = np.abs(self._target_qdot) + self.config.joint_jog_accel * (hold_s or self.dt)
+                want = np.clip(self.config.joint_jog_gain * gap, -top, top)
+                self._target_qdot = self.site.command_joint_velocity(want).applied
             return
         if self._jog is None or now > self._jog.until:
             if self._jog is not None:

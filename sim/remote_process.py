@@ -24,6 +24,7 @@ from sim.remote import RemoteConfig, RemoteSite, run_realtime
 from sim.render import Renderer
 from sim.site import SiteIO
 from sim.world import World
+from sim.world_error import WorldError, WorldErrorMagnitudes
 
 SCENES = ("fixture", "home", "floppy", "oru")
 
@@ -37,16 +38,17 @@ class RemoteSetup:
     uplink: DirectionSettings = field(default_factory=lambda: DirectionSettings(delay_s=0.0))
     config: RemoteConfig = field(default_factory=RemoteConfig)
     key_file: Path | None = None
+    world_error: WorldErrorMagnitudes | None = None  # the true world off its model (drawn from the seed)
 
 
-def build_world(scene: str, seed: int) -> tuple[World, Renderer]:
+def build_world(scene: str, seed: int, world_error: WorldErrorMagnitudes | None = None) -> tuple[World, Renderer]:
     if scene == "fixture":
         from sim.experiment import Experiment
 
         ex = Experiment()
         ex.start_pose(np.random.default_rng(seed))  # leaves the world at that start pose
         return ex.world, ex.renderer
-    world = World()
+    world = World(error=WorldError.sample(seed, world_error) if world_error is not None else None)
     world.reset(scene, seed=seed)
     return world, Renderer(world.model)
 
@@ -81,7 +83,7 @@ def scene_resetter(world: World, seed: int) -> Callable[[str], str]:
 
 def serve_remote(setup: RemoteSetup, stop: threading.Event | None = None) -> None:
     key = load_key(setup.key_file)
-    world, renderer = build_world(setup.scene, setup.seed)
+    world, renderer = build_world(setup.scene, setup.seed, setup.world_error)
     believed = believed_calibration(setup.seed, setup.calibration_scale)
     clock = WallClock()
     carrier = ZmqCarrier(setup.listen, True, setup.uplink, clock, setup.seed)
@@ -104,7 +106,12 @@ def serve_remote(setup: RemoteSetup, stop: threading.Event | None = None) -> Non
 
 
 def start_in_thread(
-    scene: str, seed: int, endpoint: Endpoint, stop: threading.Event, config: RemoteConfig | None = None
+    scene: str,
+    seed: int,
+    endpoint: Endpoint,
+    stop: threading.Event,
+    config: RemoteConfig | None = None,
+    world_error: str | None = None,
 ) -> tuple[threading.Thread, list[RemoteSite]]:
     """The remote site in a thread of this process (`teleservo serve` without --remote).
 
@@ -114,7 +121,8 @@ def start_in_thread(
     built: list[RemoteSite] = []
 
     def main() -> None:
-        world, renderer = build_world(scene, seed)
+        mags = WorldErrorMagnitudes.parse(world_error) if world_error else None
+        world, renderer = build_world(scene, seed, mags)
         remote = RemoteSite(
             SiteIO(world, renderer, believed_calibration(seed)), endpoint, config, scene_resetter(world, seed)
         )

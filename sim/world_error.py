@@ -25,6 +25,22 @@ class WorldErrorMagnitudes:
     grasp_mm: float = 0.0
     grasp_deg: float = 0.0
 
+    @classmethod
+    def parse(cls, text: str) -> WorldErrorMagnitudes:
+        """From "OBJECT_MM,OBJECT_DEG,GRASP_MM,GRASP_DEG" (the command line's form); ValueError says why not."""
+        try:
+            values = [float(x) for x in text.split(",")]
+        except ValueError:
+            values = []
+        if len(values) != 4 or min(values) < 0:
+            raise ValueError(
+                f"world errors are four numbers >= 0, OBJECT_MM,OBJECT_DEG,GRASP_MM,GRASP_DEG: not {text!r}"
+            )
+        return cls(*values)
+
+    def __str__(self) -> str:
+        return f"{self.object_mm:g},{self.object_deg:g},{self.grasp_mm:g},{self.grasp_deg:g}"
+
 
 @dataclass(frozen=True)
 class ObjectDisplacement:

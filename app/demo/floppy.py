@@ -1,5 +1,6 @@
-"""The floppy insertion (paper section 3.3.1, fig. 3), phase 1: the disk to the slot's mouth on the
-objects' own edges and corners.
+"""The floppy insertion (paper section 3.3.1, fig. 3): its steps, constructions and settings. Phase 1
+takes the disk to the slot's mouth on the objects' own edges and corners; phase 2, once the operator has
+looked at the mouth on the final images, pushes it into the slot under force control.
 
 The disk is not in the model: its points are the meets of its edges, each clicked away from the corner
 (a corner's own windows would straddle the fingers, the label and whatever stands behind a vertex):
@@ -9,19 +10,24 @@ registered: its two front vertical edges give the vanishing point V1 of the inse
 the line through the right end of the slot's back lip towards V1 (the parallel-line construction), and
 M is the slot's line raised by a stand-off: the line through the points a few millimetres up L and up
 its twin through the left end (``StandOff``: exactly on the lines, only their height from the
-calibration). Eq. 4 then puts P and R on L and S on M.
+calibration). Eq. 4 then puts P and R on L and S on M, coming in higher first (``VIA_MM``).
+
+``app.demo.guide`` walks these steps on the session, for the page and for the headless demo alike.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from app.session.operations import RIGS
 from app.session.script import Construct, ScriptOperation
 from app.session.session import Session
-from app.session.truth import OperatorEye
 
-STAND_OFF_MM = 6.0  # the leading edge above the lip at the end of phase 1
+# the leading edge above the lip at the end of phase 1, as the believed rig measures it: its scale made
+# 6 mm asked anything from 3.7 to 8 mm, and at 3.7 the disk's corner came over the slot's end and hid it
+STAND_OFF_MM = 10.0
+# The disk comes in this much above the stand-off first: its turn to parallel, the slot's weak
+# direction, happens clear of the drive (bench seed 17 turned 16 degrees on the way in and hit the lip).
+VIA_MM = 25.0
 TOLERANCE_PX = 0.4  # the edge meets jitter by about 0.1 px from frame to frame: 0.12 px never settles
 
 
@@ -74,76 +80,16 @@ CONSTRUCTS: tuple[Construct, ...] = (
 )
 
 
-ATTEMPTS = 5  # a pick refused or highlighted on the wrong feature is undone and clicked again
-
-
-def pick_steps(session: Session, frame: int, eye: OperatorEye) -> tuple[int, str]:
-    """The steps done as an operator does them: click, look at what the page highlights, accept the
-    proposed match or click it, undo and click again when either is not the feature meant. Returns the
-    clicks it took, and why it gave up (empty when every step is picked)."""
-    clicks = 0
-    b = RIGS["external"][1]
-    for st in STEPS:
-        why = ""
-        for k in range(ATTEMPTS):
-            along = st.along + 0.04 * ((k + 1) // 2) * (-1) ** k  # the next click a little along the edge
-            why = _pick_first(session, frame, eye, st, along)
-            clicks += 1
-            if why:
-                continue
-            done = session.accept(0) if not st.both else None
-            if done is not None and done.ok and eye.sees(st.label, b, session.features[st.name].picks[b]):
-                break
-            if done is not None and done.ok:  # the proposal taken was another feature: pick both by hand
-                session.undo()
-                why = _pick_first(session, frame, eye, st, along)
-                clicks += 1
-                if why:
-                    continue
-            r = session.pick(b, *eye.click(st.label, b, along), frame=frame)
-            clicks += 1
-            if r.ok and eye.sees(st.label, b, session.features[st.name].picks[b]):
-                break
-            why = r.text if not r.ok else f"{st.name}: the highlighted match is not the {st.label} meant"
-            session.undo()
-        else:
-            return clicks, why
-    return clicks, ""
-
-
-def _pick_first(session: Session, frame: int, eye: OperatorEye, st: Step, along: float) -> str:
-    """One click on the step's feature in the first camera; why it is undone (refused, or another
-    feature lit up), or nothing when it is the feature meant."""
-    a = RIGS["external"][0]
-    r = session.pick(a, *eye.click(st.label, a, along), frame=frame, type=_type(st), name=st.name)
-    if r.ok and eye.sees(st.label, a, r.snapped):
-        return ""
-    if r.ok:
-        session.undo()
-    return f"{st.name}: {r.text}" if not r.ok else f"{st.name}: the pick highlighted is not the {st.label}"
-
-
-def _type(st: Step) -> str:
+def pick_type(st: Step) -> str:
+    """What a step's click is picked as: the slot's ends are corners, everything else an edge."""
     return "corner" if ".corner." in st.label or ".slot.end" in st.label else "edge"
-
-
-def build_phase1(session: Session, frame: int, eye: OperatorEye) -> tuple[int, str]:
-    """Phase 1 built in the session as the guided steps ask: the picks, then the constructions."""
-    clicks, why = pick_steps(session, frame, eye)
-    if why:
-        return clicks, why
-    for c in CONSTRUCTS:
-        r = session.construct(c.kind, c.of, c.name, c.height_mm)
-        if not r.ok:
-            return clicks, r.text
-    return clicks, ""
 
 
 PHASE1 = ScriptOperation(
     "insertion",
     0,
     preview=False,  # the local model cannot find the disk's clicked edges again on its own images
-    options={"tolerance_px": TOLERANCE_PX, "settle_cycles": 8, "timeout_s": 40.0},
+    options={"tolerance_px": TOLERANCE_PX, "settle_cycles": 8, "timeout_s": 40.0, "extra": {"via_mm": VIA_MM}},
 )
 
 

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from app.demo import floppy
+from app.demo.guide import FloppyGuide, play_phase1
 from app.session.checks import held_measurement
 from app.session.operations import RIGS
 from app.session.run import OperationReport, ScriptedSession, _jsonable
@@ -26,7 +27,8 @@ from servo.site import ARM_JOINTS
 
 # the world: the disk slipped in the gripper, the drive off its modelled pose
 FLOPPY_WORLD = {"scene": "floppy", "object_mm": 10.0, "object_deg": 3.0, "grasp_mm": 5.0, "grasp_deg": 5.0}
-# phase 1 holds when the disk ends this close to the mouth (the slot leaves 2.25 mm each side)
+FLOPPY_WORLD_ERROR = ",".join(f"{FLOPPY_WORLD[k]:g}" for k in ("object_mm", "object_deg", "grasp_mm", "grasp_deg"))
+# the goal for the disk at the end of phase 1 (the slot leaves 2.75 mm across and 3 mm along)
 MOUTH_MM, MOUTH_DEG = 0.3, 0.1
 SETTLED_S = 1.0  # the arm at rest on the images the operator confirms phase 1 on
 
@@ -43,8 +45,9 @@ def run_floppy(
         eye = OperatorEye(runner.truth.world, runner.catalogue, seed)
         log(f"floppy insertion, seed {seed}, {delay_s:g} s each way: {floppy.clicks()} clicks when none is refused")
         frames = runner.frames(RIGS["external"])
-        runner.session.begin("insertion", frames, "targets")  # F from the targets: the tight epipolar band
-        clicks, why = floppy.build_phase1(runner.session, frames.index, eye)
+        guide = FloppyGuide()
+        started = guide.start(runner.session, frames)  # F from the targets: the tight epipolar band
+        clicks, why = play_phase1(guide, runner.session, frames.index, eye) if started.ok else (0, started.text)
         if why:
             log(f"  not dispatched after {clicks} clicks: {why}")
             return {"seed": seed, "status": "rejected", "reason": why, "clicks": clicks, "at_mouth": False}
@@ -112,17 +115,24 @@ def _look_then_move(runner: ScriptedSession, log: Callable[[str], None]) -> Oper
         return OperationReport("look-then-move", "rejected", goal)
     start = np.array([joints[j] for j in ARM_JOINTS])
     began: list[float] = []
+    heard = len(g.notes)
     g.joints(goal)
+
+    def stopped() -> str:
+        return next((t for _, t in g.notes[heard:] if t.startswith("joint targets")), "")
 
     def there() -> bool:
         t = g.telemetry
         q = np.array([t["joints"][j] for j in ARM_JOINTS])
         if not began and np.abs(q - start).max() > 1e-4:
             began.append(t["sim_time_s"])
-        return bool(np.abs(q - goal).max() < 2e-4)
+        return bool(np.abs(q - goal).max() < 2e-4) or bool(stopped())
 
-    if not runner.sites.run_until(there, 60.0):
-        return OperationReport("look-then-move", "failed", "the arm did not reach the believed goal within 60 s")
+    if not runner.sites.run_until(there, 60.0) or stopped():
+        g.abort()  # the arm to rest, whatever it was doing
+        runner.sites.run_for(runner.link.uplink.delay_s + 0.5)
+        why = stopped() or "the arm did not reach the believed goal within 60 s: stopped"
+        return OperationReport("look-then-move", "failed", why)
     moved = g.telemetry["sim_time_s"] - (began[0] if began else g.telemetry["sim_time_s"])
     log(f"  look-then-move: at the believed goal after {moved:.1f} s of motion")
     return OperationReport("look-then-move", "converged", remote={"sim_time_s": moved})
@@ -141,14 +151,33 @@ def _phase2(runner: ScriptedSession, log: Callable[[str], None]):
 
 
 def main(
-    demo: str, headless: bool, seed: int, delay_s: float, report: Path | None, phase1: str = "servo", log=print
+    demo: str,
+    headless: bool,
+    seed: int,
+    delay_s: float,
+    report: Path | None,
+    phase1: str = "servo",
+    log=print,
+    port: int = 8080,
 ) -> int:
     if demo != "floppy":
         log(f"teleservo demo: the {demo} demo is not built yet")
         return 2
     if not headless:
-        log("teleservo demo: the guided page mode is not built yet: run it with --headless")
-        return 2
+        import time
+
+        from app.serve import serve
+
+        serve(
+            port=port,
+            scene="floppy",
+            delay_s=delay_s,
+            seed=seed,
+            log_path=Path("sessions") / time.strftime("%Y%m%d-%H%M%S-floppy.log"),
+            world_error=FLOPPY_WORLD_ERROR,
+            guided=True,
+        )
+        return 0
     out = run_floppy(seed, delay_s, log, phase1)
     if report is not None:
         report.parent.mkdir(parents=True, exist_ok=True)

@@ -99,7 +99,10 @@ def test_the_workstation_commands_the_remote_over_the_link_and_shows_what_comes_
             return abs(np.degrees(q["j1"] - start[0]) - 10.0) < 0.2
 
         assert _wait(j1_there, 60)
-        assert _wait(lambda: "j4 at its upper position limit" in ws.notes_md.content, 30)
+        assert _wait(lambda: "j4 at its upper position limit" in ws.notes_md.content, 30), (
+            ws.notes_md.content,
+            st.link.notes,
+        )
         assert "link up" in ws.link_md.content and "downlink 0.3" in ws.link_md.content
         # the remote's images arrived on the page's screens
         assert _wait(lambda: ws._shown.get("ext_left", ("", -1))[0] == "live", 30)

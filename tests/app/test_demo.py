@@ -17,7 +17,8 @@ def test_the_servo_puts_the_disk_at_the_mouth_and_the_guarded_insertion_seats_it
     mouth = out["mouth"]
     # measured over 20 seeds by `teleservo bench demos`; the issue's 0.3 mm and 0.1 degrees are not met
     assert mouth["lateral_mm"] <= 0.6 and mouth["angle_deg"] <= 1.0, mouth
-    assert 3.0 <= mouth["stand_off_mm"] <= 9.0  # 6 mm asked: the believed rig's scale decides the rest
+    # 10 mm asked: the believed rig's scale decides the rest (6-13 mm over the bench's 20 seeds)
+    assert 5.0 <= mouth["stand_off_mm"] <= 15.0
     assert out["clicks"] <= 15
     # phase 2, confirmed on the final images: on the slot's floor in the true world, under the force limit
     assert out["phase2_status"] == "converged", out["phase2_reason"]
@@ -31,10 +32,12 @@ def test_look_then_move_misses_the_mouth_by_the_calibration_and_phase_2_says_so(
     """The peer on the same picks: triangulated once with the believed rig (default errors), the arm sent
     open loop. It lands centimetres off, and the guarded insertion stops with its reason, the arm at rest."""
     out = run_floppy(seed=3, delay_s=1.0, log=lambda _line: None, phase1="look-then-move")
-    assert out["status"] == "converged", out["reason"]  # it got where it believed the goal was
-    assert out["mouth"]["lateral_mm"] > 10.0 or out["mouth"]["angle_deg"] > 5.0, out["mouth"]
-    assert out["phase2_status"] in ("failed", "rejected") and not out["seated"]
-    assert out["phase2_reason"], "a failure without its sentence"
+    assert not out["seated"]
+    if out["status"] == "converged":  # it got where it believed the goal was: centimetres off
+        assert out["mouth"]["lateral_mm"] > 10.0 or out["mouth"]["angle_deg"] > 5.0, out["mouth"]
+        assert out["phase2_status"] in ("failed", "rejected") and out["phase2_reason"]
+    else:  # the believed goal pose is not one the arm can take, or the arm met the drive on the way
+        assert out["reason"].startswith(("the believed goal pose is out of the arm's reach", "joint targets stopped"))
 
 
 def test_edges_that_are_one_line_give_no_vanishing_point():

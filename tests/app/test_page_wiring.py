@@ -70,3 +70,32 @@ def test_the_lease_registered_features_and_the_scene_menu(free_port):
     finally:
         ws.close()
         thread.join(timeout=10)
+
+
+def test_the_guided_floppy_takes_the_clicks_while_it_asks_for_picks(free_port):
+    from app.demo import floppy
+    from app.session.truth import OperatorEye
+    from sim.catalogue import load_catalogue
+
+    ws = Workstation("127.0.0.1", free_port, StationConfig(scene="floppy", delay_s=0.3), guided=True)
+    thread = threading.Thread(target=ws.run, daemon=True)
+    thread.start()
+    st = ws.station
+    try:
+        assert wait(lambda: st.held_frames(("ext_left", "ext_right")) is not None and st._remote, 60)
+        ws.lease.connect(7)
+        assert not ws.guide.wants_clicks
+        ws.guide._start()
+        assert wait(lambda: ws.guide.wants_clicks, 10)
+        assert wait(lambda: "step 1 of 8" in ws.guide.prompt.content, 5)
+        s = st.session
+        eye = OperatorEye(st._remote[0].site._world, load_catalogue(), 0)  # a test may look at the truth
+        sb = floppy.STEPS[0]
+        ws._clicked(Click("ext_right", s.frames.index, *eye.click(sb.label, "ext_right"), client_id=7))
+        assert wait(lambda: "left image first" in ws.panel.answer.content, 10)
+        ws._clicked(Click("ext_left", s.frames.index, *eye.click(sb.label, "ext_left"), client_id=7))
+        assert wait(lambda: s.pending is not None, 10)  # the guide's pick: named, as an edge
+        assert s.pending_pick.type == "edge" and "now the same feature in the right image" in ws.guide.prompt.content
+    finally:
+        ws.close()
+        thread.join(timeout=10)

@@ -285,7 +285,7 @@ def test_a_stand_off_up_the_fixture_line_is_a_true_point_of_it(fixture_scene):
 def test_positioning_onto_a_stand_off_ends_on_the_true_line():
     """The remote's executor builds the stand-off on its own images (F from the targets it sees) and
     servoes the plate's target 10 onto it: it ends on the true fixture line, 50 mm up from target 14
-    give or take the believed rig's scale."""
+    give or take the believed rig's scale; asked to come in 30 mm higher first (via_mm), it does."""
     from servo.executor import Executor
 
     scene = Scene("fixture", seed=1)
@@ -299,19 +299,22 @@ def test_positioning_onto_a_stand_off_ends_on_the_true_line():
             assert s.pick_label(label, name).ok
         assert s.construct("line-through", ["A", "B"], "L").ok
         assert s.construct("stand-off", ["L", "A"], "Q", 50.0).ok
-        spec = s.spec()
+        spec = s.spec(extra={"via_mm": 30.0})
         assert not isinstance(spec, str), spec
+        a = feature_world(scene.world, scene.catalogue["target.14"])[0][0]
+        b = feature_world(scene.world, scene.catalogue["target.13"])[0][0]
+        u = (b - a) / np.linalg.norm(b - a)
         ex = Executor(site, rate_hz=12.5)
         res = ex.begin(spec, [frames])
+        highest = -1.0
         while res is None:
             res = ex.cycle()
+            highest = max(highest, (feature_world(scene.world, scene.catalogue["target.10"])[0][0] - a) @ u)
             if res is None:
                 site.advance(ex.dt)
         assert res.status == "converged", res.reason
         P = feature_world(scene.world, scene.catalogue["target.10"])[0][0]
-        a = feature_world(scene.world, scene.catalogue["target.14"])[0][0]
-        b = feature_world(scene.world, scene.catalogue["target.13"])[0][0]
-        u = (b - a) / np.linalg.norm(b - a)
+        assert highest > (P - a) @ u + 0.015  # up at the via (80 mm believed) before it came down to 50
         assert np.linalg.norm(np.cross(P - a, u)) < 3e-4  # on the line, as positioning on the line itself is
         assert 0.035 < (P - a) @ u < 0.065
     finally:

@@ -9,14 +9,13 @@ from __future__ import annotations
 
 import os
 import threading
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from screen import screen_xy, wait
 
 from app.page.browser import launch
-from app.page.screens import pixel_to_world, to_screen
 from app.serve import Workstation
 from app.station import StationConfig
 from sim.experiment import goal_lines
@@ -25,15 +24,6 @@ from sim.render import mujoco_camera
 playwright = pytest.importorskip("playwright.sync_api")
 
 SIZE = (1600, 1000)
-
-
-def wait(cond, timeout_s: float, what: str) -> None:
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if cond():
-            return
-        time.sleep(0.05)
-    raise AssertionError(f"timed out waiting for {what}")
 
 
 @pytest.fixture(scope="module")
@@ -78,14 +68,7 @@ def test_an_operator_builds_and_dispatches_a_positioning_with_mouse_clicks(stati
 
             def click(k: int, uv: np.ndarray) -> None:
                 n = len(clicks)
-                xy = to_screen(
-                    pixel_to_world(ws.screens.origins[k], np.asarray(uv)[None])[0],
-                    cam.position,
-                    cam.look_at,
-                    cam.fov,
-                    SIZE,
-                )
-                page.mouse.click(float(xy[0]), float(xy[1]))
+                page.mouse.click(*screen_xy(ws, cam, k, uv, SIZE))
                 wait(lambda: len(clicks) > n, 10, "the click to reach the session")
                 # the click's ray meets the screen at the pixel aimed at
                 got = np.array([clicks[-1].u, clicks[-1].v])
@@ -150,14 +133,7 @@ def test_an_operator_builds_and_dispatches_a_positioning_with_mouse_clicks(stati
             wait(lambda: len(ws.server.get_clients()) == 2, 30, "the second browser")
             second = next(c for c in ws.server.get_clients().values() if c.client_id != holder)
             n = len(s.features)
-            xy = to_screen(
-                pixel_to_world(ws.screens.origins[0], np.array([[320.0, 240.0]]))[0],
-                second.camera.position,
-                second.camera.look_at,
-                second.camera.fov,
-                SIZE,
-            )
-            other.mouse.click(float(xy[0]), float(xy[1]))
+            other.mouse.click(*screen_xy(ws, second.camera, 0, (320.0, 240.0), SIZE))
             wait(lambda: "holds the control lease" in ws.panel.answer.content, 10, "the refusal of the watcher")
             assert len(s.features) == n and ws.lease.holder == holder
             other.screenshot(path=str(shots / "5-watching.png"))

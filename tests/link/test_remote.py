@@ -251,3 +251,26 @@ def test_the_ground_puts_the_remote_in_another_scene_and_an_unknown_one_is_refus
         assert times == sorted(times)  # the site's clock ran on through the change
     finally:
         ex.reset(start)
+
+
+def test_joint_targets_stop_on_contact_and_on_an_abort(ex, believed, start):
+    """Joint targets are guarded like an operation: the hand meeting something stops them with a note,
+    and an abort stops a free move where it is (its last command must not carry on)."""
+    ls = linked(ex, believed, start, LinkSettings.symmetric(0.2))
+    try:
+        n = len(ls.ground.notes)
+        ls.ground.joints(start + np.array([0.0, 1.2, 0.0, 0.0, 0.0, 0.0]))  # the shoulder down: a finger on the ORU
+        assert ls.run_until(lambda: any("met an obstacle" in t for _, t in ls.ground.notes[n:]), 10.0)
+        ls.run_for(0.3)
+        assert np.abs(ex.world.arm_qdot).max() < 0.01
+        ex.reset(start)  # clear of the fixture (moving away from a contact trips the guard too: it is cautious)
+        ls.ground.joints(start + np.array([0.8, 0.0, 0.0, 0.0, 0.0, 0.0]))  # the base round: free
+        ls.run_for(1.0)
+        assert np.abs(ex.world.arm_qdot).max() > 0.05
+        ls.ground.abort()
+        ls.run_for(0.6)
+        at = ex.world.arm_q.copy()
+        ls.run_for(1.0)
+        assert np.abs(ex.world.arm_q - at).max() < 1e-3 and np.abs(ex.world.arm_qdot).max() < 0.01
+    finally:
+        ls.close()

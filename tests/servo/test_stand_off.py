@@ -81,3 +81,9 @@ def test_a_stand_off_crosses_the_link_and_its_height_is_checked():
     assert back.features == spec.features and back.features[0].search_px == 6
     low = OperationSpec("positioning", (*feats, StandOff("Q", "L", "X", 0.0002)), {"P": "X", "Q": "Q"}, frame_id=3)
     assert any("1 to 50 mm" in p for p in low.problems())
+    high = OperationSpec(
+        "positioning", (*feats, StandOff("Q", "L", "X", 0.008)), {"P": "X", "Q": "Q"}, frame_id=3, extra={"via_mm": 80}
+    )
+    assert any("via_mm must be 0 to 50 mm" in p for p in high.problems())
+    none = OperationSpec("positioning", feats, {"P": "X", "Q": "X"}, frame_id=3, extra={"via_mm": 20})
+    assert any("has none" in p for p in none.problems())

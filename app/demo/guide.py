@@ -1,0 +1,162 @@
+"""The floppy demo's guided mode: the steps of ``app.demo.floppy`` walked on the operator's session, for
+the page. It says what to click next and why, makes each click the pick its step asks for (named, and
+as an edge or a corner), builds the constructions once every feature is picked, and after phase 1 has
+converged and the operator has looked at the mouth on the final images, sets up phase 2. The headless
+demo makes the same calls (``play_phase1``), with a simulated operator's clicks.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from app.demo import floppy
+from app.session import FrameSet, Reply, Session
+from app.session.operations import RIGS
+
+if TYPE_CHECKING:  # the headless demo's simulated operator; in the page a person clicks
+    from app.session.truth import OperatorEye
+
+LEFT, RIGHT = RIGS["external"]
+
+
+class FloppyGuide:
+    """Where the operator is in the floppy insertion: picking, built, phase 1 sent, phase 2 set up."""
+
+    def __init__(self) -> None:
+        self.stage = "idle"  # idle, picking, built, phase 1, phase 2 (set up), inserting
+
+    def start(self, session: Session, frames: FrameSet | None) -> Reply:
+        """Begin the insertion on the held images (the targets give the epipolar geometry)."""
+        if session.scene != "floppy":
+            return Reply(
+                False, f"the floppy demo needs the floppy scene, not {session.scene}: choose it in the scene menu"
+            )
+        if frames is None:
+            return Reply(False, "no images of both external cameras of one instant have come down yet")
+        got = session.begin("insertion", frames, "targets")
+        self.stage = "picking" if got.ok else "idle"
+        return Reply(got.ok, self.prompt(session) if got.ok else got.text)
+
+    def step(self, session: Session) -> floppy.Step | None:
+        """The first step whose feature is not yet picked in both images."""
+        return next((st for st in floppy.STEPS if st.name not in session.features), None)
+
+    def prompt(self, session: Session | None) -> str:
+        if self.stage == "idle" or session is None:
+            return "press **start** on the held images: 8 features to click, the constructions are built for you"
+        if self.stage == "picking":
+            st = self.step(session)
+            if st is None:
+                return "every feature is picked: **build the constructions** (P, R, S, L and M, no clicks)"
+            n = floppy.STEPS.index(st) + 1
+            if session.pending is not None:
+                if st.both:
+                    how = "click it"
+                elif session.pending.best is None:
+                    how = "no match is proposed, click it"
+                else:
+                    how = "accept the proposal if it lights up the same feature, or click it"
+                return f"step {n} of {len(floppy.STEPS)}, {st.name}: now the same feature in the right image: {how}"
+            return f"step {n} of {len(floppy.STEPS)}, {st.name}: {st.prompt} (left image first)"
+        if self.stage == "built":
+            return "read the checks, then **dispatch** phase 1: the disk goes to the slot's mouth on its own"
+        if self.stage == "phase 1":
+            return (
+                "when phase 1 has converged, look at the final images: the disk above the slot, parallel to it; "
+                "then **confirm and insert**"
+            )
+        if self.stage == "phase 2":
+            return "phase 2 set up on the final images: **dispatch** it; it stops seated, or says why not"
+        return "phase 2 is running: the disk goes into the slot and stops seated, or the remote says why not"
+
+    def click(self, session: Session, camera: str, u: float, v: float, frame: int) -> Reply:
+        """A click on an image, as the current step's pick (or its match in the other image)."""
+        st = self.step(session) if self.stage == "picking" else None
+        if st is None:
+            return Reply(False, "no pick is asked for now: " + self.prompt(session))
+        if session.pending is not None:
+            return session.pick(camera, u, v, frame=frame)
+        if camera != LEFT:
+            return Reply(False, f"{st.name}: click it in the left image first, then its match in the right")
+        return session.pick(camera, u, v, frame=frame, type=floppy.pick_type(st), name=st.name)
+
+    def build(self, session: Session) -> Reply:
+        """The constructions, once every feature is picked."""
+        if self.stage != "picking" or self.step(session) is not None:
+            return Reply(False, "pick every feature first: " + self.prompt(session))
+        for c in floppy.CONSTRUCTS:
+            r = session.construct(c.kind, c.of, c.name, c.height_mm)
+            if not r.ok:
+                return Reply(False, f"{c.name}: {r.text}")
+        self.stage = "built"
+        return Reply(True, self.prompt(session))
+
+    def dispatched(self) -> None:
+        self.stage = {"built": "phase 1", "phase 2": "inserting"}.get(self.stage, self.stage)
+
+    def confirm(self, session: Session, frames: FrameSet | None) -> Reply:
+        """Phase 2 on the images the operator has looked at: the drive's features kept, the plan set."""
+        if self.stage != "phase 1":
+            return Reply(False, "dispatch phase 1 and let it converge first: " + self.prompt(session))
+        if frames is None:
+            return Reply(False, "no final images have come down yet")
+        why = floppy.build_phase2(session, frames)
+        if why:
+            return Reply(False, why)
+        self.stage = "phase 2"
+        return Reply(True, self.prompt(session))
+
+    @staticmethod
+    def options(stage: str) -> dict:
+        """The dispatch options of the phase being sent."""
+        return dict(floppy.PHASE1.options if stage == "built" else floppy.PHASE2.options)
+
+
+ATTEMPTS = 5  # a pick refused or highlighted on the wrong feature is undone and clicked again
+
+
+def play_phase1(guide: FloppyGuide, session: Session, frame: int, eye: OperatorEye) -> tuple[int, str]:
+    """The guide's steps done as an operator does them, and the constructions built: click, look at what
+    the page highlights, accept the proposed match or click it, undo and click again when either is not
+    the feature meant. Returns the clicks it took and why it gave up (empty when phase 1 is built)."""
+    clicks = 0
+    for st in floppy.STEPS:
+        why = ""
+        for k in range(ATTEMPTS):
+            along = st.along + 0.04 * ((k + 1) // 2) * (-1) ** k  # the next click a little along the edge
+            why = _pick_left(guide, session, frame, eye, st, along)
+            clicks += 1
+            if why:
+                continue
+            done = session.accept(0) if not st.both else None
+            if done is not None and done.ok and eye.sees(st.label, RIGHT, session.features[st.name].picks[RIGHT]):
+                break
+            if done is not None and done.ok:  # the proposal taken was another feature: pick both by hand
+                session.undo()
+                why = _pick_left(guide, session, frame, eye, st, along)
+                clicks += 1
+                if why:
+                    continue
+            r = guide.click(session, RIGHT, *eye.click(st.label, RIGHT, along), frame)
+            clicks += 1
+            if r.ok and eye.sees(st.label, RIGHT, session.features[st.name].picks[RIGHT]):
+                break
+            why = r.text if not r.ok else f"{st.name}: the highlighted match is not the {st.label} meant"
+            session.undo()
+        else:
+            return clicks, why
+    built = guide.build(session)
+    return clicks, "" if built.ok else built.text
+
+
+def _pick_left(
+    guide: FloppyGuide, session: Session, frame: int, eye: OperatorEye, st: floppy.Step, along: float
+) -> str:
+    """One click on the step's feature in the left image; why it is undone (refused, or another feature
+    lit up), or nothing when it is the feature meant."""
+    r = guide.click(session, LEFT, *eye.click(st.label, LEFT, along), frame)
+    if r.ok and eye.sees(st.label, LEFT, r.snapped):
+        return ""
+    if r.ok:
+        session.undo()
+    return f"{st.name}: {r.text}" if not r.ok else f"{st.name}: the pick highlighted is not the {st.label}"

@@ -1,0 +1,91 @@
+"""The guided floppy insertion on the page: the guide's prompt and its buttons, wired to the station.
+
+Nothing is decided here: each button hands one call of ``app.demo.guide.FloppyGuide`` to the station's
+loop (where the session lives) and shows its answer; while the guide asks for picks, clicks on the
+camera screens go to it instead of the free-form panel.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import viser
+
+from app.demo.guide import FloppyGuide
+from app.page.screens import Click
+from app.session import Reply
+from app.session.operations import RIGS
+from app.station import Station
+
+
+class GuidePanel:
+    def __init__(
+        self,
+        server: viser.ViserServer,
+        station: Station,
+        said: Callable[[str], None],
+        guard: Callable = lambda f: f,
+        open_: bool = False,
+    ) -> None:
+        self.station, self.said = station, said
+        self.guide = FloppyGuide()
+        gui = server.gui
+        with gui.add_folder("Guided demo: floppy insertion", expand_by_default=open_):
+            self.prompt = gui.add_markdown(self.guide.prompt(None))
+            for label, fn in (
+                ("start", self._start),
+                ("accept the match", lambda: self._session(lambda s: s.accept(0))),
+                ("undo the last pick", lambda: self._session(lambda s: s.undo())),
+                ("build the constructions", lambda: self._session(self.guide.build)),
+                ("dispatch", self._dispatch),
+                ("confirm and insert", self._confirm),
+            ):
+                b = gui.add_button(label)
+                b.on_click(guard(lambda _e, fn=fn: fn()))
+
+    @property
+    def wants_clicks(self) -> bool:
+        return self.guide.stage == "picking"
+
+    def click(self, c: Click) -> None:
+        self._session(lambda s: self.guide.click(s, c.camera, c.u, c.v, c.frame))
+
+    # -- actions, each one call in the station's loop ---------------------------------------------------
+    def _start(self) -> None:
+        self._session(lambda s: self.guide.start(s, self.station.held_frames(RIGS["external"])))
+
+    def _confirm(self) -> None:
+        self._session(lambda s: self.guide.confirm(s, self.station.held_frames(RIGS["external"])))
+
+    def _dispatch(self) -> None:
+        stage = self.guide.stage
+        if stage not in ("built", "phase 2"):
+            self._show(Reply(False, self.guide.prompt(self.station.session)))
+            return
+
+        def send() -> Reply:
+            text = self.station.dispatch_session(**FloppyGuide.options(stage))
+            ok = " dispatched as op " in text
+            if ok:
+                self.guide.dispatched()
+            return Reply(ok, text)
+
+        self._call(send)
+
+    def _session(self, fn: Callable) -> None:
+        self._call(lambda: fn(self.station.session))
+
+    def _call(self, fn: Callable[[], Reply]) -> None:
+        fut = self.station.call(fn)
+        fut.add_done_callback(
+            lambda f: self._show(f.result() if f.exception() is None else Reply(False, f"error: {f.exception()}"))
+        )
+
+    def _show(self, r: Reply) -> None:
+        self.said(("" if r.ok else "**refused**: ") + r.text)
+        self.refresh()
+
+    def refresh(self) -> None:
+        s = self.station.session
+        if s is not None:
+            self.prompt.content = f"**{self.guide.prompt(s)}**"
