@@ -16,7 +16,7 @@ import numpy as np
 from servo.approach import Approach
 from servo.control import Monitor, PIRegulator, twist_to_joints
 from servo.geometry import stand_off
-from servo.guarded import GuardedInsertion, InsertionAxis, InsertionPlan, insertion_axis
+from servo.guarded import GuardedInsertion, InsertionAxis, InsertionPlan, measured_axis
 from servo.operation import (
     CONSTRUCTIONS,
     ROLES,
@@ -641,13 +641,7 @@ class Executor:
         m = self._measure(spec, {c: frames[c].image for c in spec.rig}, True, enc, rig)
         if isinstance(m, str):
             return m
-        r = spec.roles
-        try:
-            a, b = rig.line_points(m, r["L"])
-        except ValueError as e:
-            return f"L: {e}"
-        cameras = (rig.cams[0].c + rig.cams[1].c) / 2
-        return insertion_axis(a, b - a, rig.point(m, r["Q"]), rig.point(m, r["Q2"]), hand, cameras)
+        return measured_axis(rig, m, spec.roles, hand)
 
     def _servo(
         self, e: np.ndarray, J: np.ndarray, operator: np.ndarray | None, enc: dict[str, float]

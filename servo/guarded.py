@@ -21,13 +21,16 @@ every distance from the encoders through the believed kinematics.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
-SEAT_WINDOW_M = 0.008  # the stand-off's height comes from the calibration: 4-8 mm were measured for 6
+from servo.tasks import Measurement, Rig
+
+SEAT_WINDOW_M = 0.008  # the stand-off's height comes from the calibration: 6-13 mm were measured for 10
 SLOW_LAST_M = 0.012  # the last stretch before the seat, at a third of the speed
 ADMITTANCE_M_S_PER_N = 0.002  # sideways give per newton of side force (2 mm/s per N)
 MAX_SIDE_M_S = 0.005
@@ -110,6 +113,17 @@ def insertion_axis(
     return InsertionAxis(d, n, s)
 
 
+def measured_axis(rig: Rig, m: Measurement, roles: Mapping[str, str], hand: np.ndarray) -> InsertionAxis | str:
+    """The axis as the believed rig triangulates the roles L, Q and Q2 of ``m`` (the remote on its confirmed
+    images, the session's checks on the held ones)."""
+    try:
+        a, b = rig.line_points(m, roles["L"])
+    except ValueError as e:
+        return f"L: {e}"
+    cameras = (rig.cams[0].c + rig.cams[1].c) / 2
+    return insertion_axis(a, b - a, rig.point(m, roles["Q"]), rig.point(m, roles["Q2"]), hand, cameras)
+
+
 @dataclass
 class InsertionState:
     """Where the insertion stands, for the report (mm, N)."""
@@ -139,11 +153,10 @@ class GuardedInsertion:
         force = float(np.linalg.norm(f_env))
         st.peak_force_n = max(st.peak_force_n, force)
         st.axial_force_n = float(-f_env @ ax.into)  # the resistance along L
-        where = f"{st.travel_mm:.1f} mm into its {1000 * plan.travel_m:.0f} mm travel"
         if force > plan.force_limit_n:
             return "failed", (
                 f"stopped: the force on the hand reached {force:.1f} N, over its {plan.force_limit_n:g} N limit, "
-                f"{where}"
+                f"{self._where()}"
             )
         omega = np.clip(POSITION_GAIN * pin.log3(self.R0 @ R.T), -MAX_ANGULAR_RAD_S, MAX_ANGULAR_RAD_S)
         if self.start is None:
@@ -157,13 +170,12 @@ class GuardedInsertion:
         s = float(moved @ ax.into)
         side = moved - s * ax.into
         st.travel_mm, st.side_mm = 1000 * s, 1000 * float(np.linalg.norm(side))
-        where = f"{st.travel_mm:.1f} mm into its {1000 * plan.travel_m:.0f} mm travel"
         if st.axial_force_n > plan.seat_force_n:
             if s >= plan.travel_m - SEAT_WINDOW_M:
                 st.phase = "seated"
                 return "converged", ""
             return "failed", (
-                f"jammed: {st.axial_force_n:.1f} N against the motion {where}, short of the seat: stopped; "
+                f"jammed: {st.axial_force_n:.1f} N against the motion {self._where()}, short of the seat: stopped; "
                 "check the mouth pose on the images and go again"
             )
         if s > plan.travel_m + SEAT_WINDOW_M:
@@ -173,7 +185,7 @@ class GuardedInsertion:
             )
         if np.linalg.norm(side) > MAX_SIDE_TRAVEL_M:
             return "failed", (
-                f"the walls pushed the hand {st.side_mm:.1f} mm sideways {where}: the axis is off, stopped"
+                f"the walls pushed the hand {st.side_mm:.1f} mm sideways {self._where()}: the axis is off, stopped"
             )
         speed = plan.speed_m_s if s < plan.travel_m - SLOW_LAST_M else plan.speed_m_s / 3
         f_side = f_env - (f_env @ ax.into) * ax.into
@@ -182,6 +194,9 @@ class GuardedInsertion:
         if n > MAX_SIDE_M_S:
             give *= MAX_SIDE_M_S / n
         return np.r_[speed * ax.into + give, omega]
+
+    def _where(self) -> str:
+        return f"{self.state.travel_mm:.1f} mm into its {1000 * self.plan.travel_m:.0f} mm travel"
 
     def summary(self) -> dict[str, float | str]:
         st = self.state

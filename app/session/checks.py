@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from servo.executor import MIN_CONDITIONING, build_task
-from servo.guarded import InsertionPlan, insertion_axis
+from servo.guarded import InsertionPlan, measured_axis
 from servo.operation import basics_under
 from servo.site import ARM_JOINTS, TWIST_FRAME
 from servo.tasks import Measurement, Rig
@@ -119,14 +119,7 @@ def _insertion_geometry(s: Session, spec) -> list[Check]:
     m, rig, joints = held_measurement(s)
     kin = s.believed.kinematics
     r = spec.roles
-    try:
-        a, b = rig.line_points(m, r["L"])
-    except ValueError as e:
-        return [Check("refuse", f"L: {e}")]
-    hand = kin.point(kin.q(joints), TWIST_FRAME)
-    got = insertion_axis(
-        a, b - a, rig.point(m, r["Q"]), rig.point(m, r["Q2"]), hand, (rig.cams[0].c + rig.cams[1].c) / 2
-    )
+    got = measured_axis(rig, m, r, kin.point(kin.q(joints), TWIST_FRAME))
     if isinstance(got, str):
         return [Check("refuse", got)]
     plan = InsertionPlan.from_extra(spec.extra)
