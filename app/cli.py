@@ -62,8 +62,8 @@ def main(argv: list[str] | None = None) -> int:
     rp.add_argument("--images", type=Path, default=None, help="also write each image as it arrived")
     rp.add_argument("--telemetry", action="store_true", help="list every telemetry message too")
 
-    d = sub.add_parser("demo", help="a guided demo: the floppy insertion, in the page or --headless")
-    d.add_argument("demo", choices=("floppy",))
+    d = sub.add_parser("demo", help="a demo: the floppy insertion (guided in the page) or the ORU grasp, or --headless")
+    d.add_argument("demo", choices=("floppy", "oru"))
     d.add_argument("--headless", action="store_true", help="play the guided steps as a simulated operator")
     d.add_argument("--seed", type=int, default=1, help="the world's errors and the operator's hand")
     d.add_argument("--delay", type=float, default=3.0, help="link delay each way, s")

@@ -12,7 +12,7 @@
 -->
 <mujoco model="teleservo_workcell">
   <compiler angle="degree" autolimits="true"/>
-  <option timestep="0.002" integrator="implicitfast"/>
+  <option timestep="0.002" integrator="implicitfast" noslip_iterations="3"/>
 
   <visual>
     <global offwidth="1280" offheight="960" azimuth="120" elevation="-25"/>
@@ -196,19 +196,6 @@
         </body>
       </body>
 
-      <!-- orbit replaceable unit with grasp handle and the line markings l1, l2 of the paper's fig. 5 -->
-      <body name="oru" pos="-0.14 -0.05 0">
-        <geom name="oru_box" type="box" pos="0 0 0.035" size="0.07 0.05 0.035" material="oru"/>
-        <geom name="handle_post_l" type="box" pos="-0.04 0 0.09" size="0.005 0.005 0.02" material="handle"/>
-        <geom name="handle_post_r" type="box" pos="0.04 0 0.09" size="0.005 0.005 0.02" material="handle"/>
-        <geom name="handle_bar" type="box" pos="0 0 0.11" size="0.045 0.005 0.005" material="handle"/>
-        <body name="target_7" pos="0 -0.05 0.035" euler="90 0 0">
-          <geom name="target_7" class="target" pos="0 0 0.001" size="0.025 0.025 0.001" material="target_7"/>
-        </body>
-        <geom name="marking_l1" class="marking" pos="0 0 0.0701" size="0.005 0.05 0.0001"/>
-        <geom name="marking_l2" class="marking" pos="0 -0.032 0.0701" size="0.07 0.005 0.0001"/>
-      </body>
-
       <!-- stowage rack for the disk -->
       <body name="rack" pos="0.3 0.14 0">
         <geom name="rack_l" type="box" pos="-0.006 0 0.015" size="0.004 0.055 0.015" material="rack"/>
@@ -294,14 +281,14 @@
                       <body name="finger_l" pos="-0.0015 0 0.03" gravcomp="1">
                         <joint name="finger_l" type="slide" axis="-1 0 0" range="0 0.04" damping="5"/>
                         <geom name="finger_l" type="box" pos="-0.006 0 0.035" size="0.006 0.012 0.035" material="finger"/>
-                        <site name="rf_l_front" pos="-0.006 -0.008 0.0705"/>
-                        <site name="rf_l_back" pos="-0.006 0.008 0.0705"/>
+                        <site name="rf_l_front" pos="-0.006 -0.008 0.0695"/>
+                        <site name="rf_l_back" pos="-0.006 0.008 0.0695"/>
                       </body>
                       <body name="finger_r" pos="0.0015 0 0.03" gravcomp="1">
                         <joint name="finger_r" type="slide" axis="1 0 0" range="0 0.04" damping="5"/>
                         <geom name="finger_r" type="box" pos="0.006 0 0.035" size="0.006 0.012 0.035" material="finger"/>
-                        <site name="rf_r_front" pos="0.006 -0.008 0.0705"/>
-                        <site name="rf_r_back" pos="0.006 0.008 0.0705"/>
+                        <site name="rf_r_front" pos="0.006 -0.008 0.0695"/>
+                        <site name="rf_r_back" pos="0.006 0.008 0.0695"/>
                       </body>
                     </body>
                   </body>
@@ -325,14 +312,36 @@
       <geom name="shutter_back" class="marking" material="shutter" pos="0.0003 0 0.02" size="0.00005 0.012 0.01"/>
       <geom name="disk_label" class="marking" material="label" pos="-0.0003 0 0.0075" size="0.00005 0.02 0.0125"/>
     </body>
+    <!-- orbit replaceable unit with grasp handle and the line markings l1, l2 of the paper's fig. 5; free, so
+         a grasp can lift it: 0.28 kg on a rubber-gripped bar, the gripper's 9 N squeeze holds it five times over.
+         The markings are where the fingertips land on a centred grasp, so that at touchdown, when the
+         fingertips and the markings lie in one plane, their images coincide whatever the calibration:
+         l1's edge under the fingertips' front edges (the horizon), l2's edge under the left finger's
+         inner face, P1 (their meet) under that fingertip's front inner corner, with the fingers open 28 mm
+         each as the oru scene has them (at 30 the left palm camera sees the finger's inner face as a
+         sliver beside its edge). -->
+    <body name="oru" pos="-0.14 -0.05 0">
+      <freejoint name="oru"/>
+      <geom name="oru_box" type="box" pos="0 0 0.035" size="0.07 0.05 0.035" material="oru" mass="0.25"/>
+      <geom name="handle_post_l" type="box" pos="-0.04 0 0.09" size="0.005 0.005 0.02" material="handle" mass="0.005"/>
+      <geom name="handle_post_r" type="box" pos="0.04 0 0.09" size="0.005 0.005 0.02" material="handle" mass="0.005"/>
+      <geom name="handle_bar" type="box" pos="0 0 0.11" size="0.045 0.005 0.005" material="handle" mass="0.01" friction="1.5 0.02 0.001"/>
+      <body name="target_7" pos="0 -0.05 0.035" euler="90 0 0">
+        <geom name="target_7" class="target" pos="0 0 0.001" size="0.025 0.025 0.001" material="target_7"/>
+      </body>
+      <geom name="marking_l1" class="marking" pos="-0.017 0 0.0701" size="0.005 0.05 0.0001"/>
+      <!-- l2 stops 10 mm short of the top's sides: at full length it came within the windows of the
+           top's front corners -->
+      <geom name="marking_l2" class="marking" pos="0 -0.0345 0.0701" size="0.06 0.005 0.0001"/>
+    </body>
   </worldbody>
 
   <!-- scenarios: arm joints from IK for the palm poses named in sim/scenarios.py; the disk's free
        joint is placed by World.reset from whichever weld the scenario activates -->
   <keyframe>
-    <key name="home" qpos="0 0 0 0 -1.570796 0.349066 1.22173 0.0 1.570796 0.0 0.03 0.03 0.3 0.14 0.052 1 0 0 0" ctrl="0 0 0 0 0 0 0.03 0 0 0 0"/>
-    <key name="floppy" qpos="-0.244346 0 -0.314159 0 -0.771503 0.058222 1.495234 0.0 1.588137 1.165813 0.0 0.0 0.3 0.14 0.052 1 0 0 0" ctrl="0 0 0 0 0 0 0.0 -0.244346 0 -0.314159 0"/>
-    <key name="oru" qpos="0 0 0 0 -2.11122 -0.066375 1.867432 0.0 1.340535 -0.68005 0.03 0.03 0.3 0.14 0.052 1 0 0 0" ctrl="0 0 0 0 0 0 0.03 0 0 0 0"/>
+    <key name="home" qpos="0 0 0 0 -1.570796 0.349066 1.22173 0.0 1.570796 0.0 0.03 0.03 0.3 0.14 0.052 1 0 0 0 -0.14 -0.05 0 1 0 0 0" ctrl="0 0 0 0 0 0 0.03 0 0 0 0"/>
+    <key name="floppy" qpos="-0.244346 0 -0.314159 0 -0.771503 0.058222 1.495234 0.0 1.588137 1.165813 0.0 0.0 0.3 0.14 0.052 1 0 0 0 -0.14 -0.05 0 1 0 0 0" ctrl="0 0 0 0 0 0 0.0 -0.244346 0 -0.314159 0"/>
+    <key name="oru" qpos="0 0 0 0 -2.11122 -0.066375 1.867432 0.0 1.340535 -0.68005 0.028 0.028 0.3 0.14 0.052 1 0 0 0 -0.14 -0.05 0 1 0 0 0" ctrl="0 0 0 0 0 0 0.028 0 0 0 0"/>
   </keyframe>
 
   <contact>
@@ -350,7 +359,7 @@
     <!-- exactly one of these is active: the disk is in the gripper or in its rack -->
     <weld name="disk_in_gripper" body1="palm" body2="disk" relpose="0 0 0.127 1 0 0 0" solref="0.004 1"/>
     <weld name="disk_in_rack" body1="rack" body2="disk" relpose="0 0 0.052 1 0 0 0" solref="0.004 1"/>
-    <joint name="fingers" joint1="finger_l" joint2="finger_r"/>
+    <joint name="fingers" joint1="finger_l" joint2="finger_r" solref="0.005 1"/>
   </equality>
 
   <actuator>
@@ -360,7 +369,7 @@
     <velocity name="j4" class="wrist" joint="j4" ctrlrange="-2.0 2.0"/>
     <velocity name="j5" class="wrist" joint="j5" ctrlrange="-2.0 2.0"/>
     <velocity name="j6" class="wrist" joint="j6" ctrlrange="-2.5 2.5"/>
-    <position name="gripper" joint="finger_l" kp="400" ctrlrange="0 0.04" forcerange="-40 40"/>
+    <position name="gripper" joint="finger_l" kp="400" ctrlrange="-0.02 0.04" forcerange="-40 40"/>
     <position name="head_l_pan" joint="head_l_pan" kp="8" ctrlrange="-1.0472 1.0472"/>
     <position name="head_l_tilt" joint="head_l_tilt" kp="8" ctrlrange="-0.7854 0.7854"/>
     <position name="head_r_pan" joint="head_r_pan" kp="8" ctrlrange="-1.0472 1.0472"/>

@@ -16,6 +16,7 @@ import numpy as np
 from servo.approach import Approach
 from servo.control import Monitor, PIRegulator, twist_to_joints
 from servo.geometry import stand_off
+from servo.grasp import GRASP, Grasp
 from servo.guarded import GuardedInsertion, InsertionAxis, InsertionPlan, measured_axis
 from servo.operation import (
     CONSTRUCTIONS,
@@ -158,6 +159,7 @@ class Executor:
         self.last_measurement: Measurement | None = None
         self._approach: Approach | None = None
         self._guarded: GuardedInsertion | None = None
+        self._grasp: Grasp | None = None
 
     # -- measurement --------------------------------------------------------------------------------
     def _measure(
@@ -453,7 +455,14 @@ class Executor:
         why = self._fixed_point_problem(spec)
         if why:
             return OperationResult(spec.kind, "rejected", why)
-        if spec.kind == "approach":
+        self._grasp = None
+        if spec.kind == GRASP:
+            grasp = Grasp(self.site, spec)
+            why = grasp.initialise(self.site.capture((grasp.camera,))[grasp.camera].image)
+            if why:
+                return OperationResult(spec.kind, "rejected", why)
+            self._grasp = grasp
+        elif spec.kind == "approach":
             approach = Approach(self.site, spec)
             why = approach.initialise()
             if why:
@@ -467,7 +476,7 @@ class Executor:
         self._spec = spec
         self._guarded = None
         self._via_m = float(spec.extra.get("via_mm", 0.0)) / 1000 if spec.kind != GUARDED else 0.0
-        self._task = None if self._approach is not None or spec.kind == GUARDED else build_task(spec)
+        self._task = None if self._approach is not None or spec.kind in (GUARDED, GRASP) else build_task(spec)
         self._monitor = Monitor(spec.tolerance_px, spec.settle_cycles, spec.timeout_s)
         self._t0 = self.site.time
         self._result = OperationResult(spec.kind, "failed", warnings=spec.invariance_warnings())
@@ -570,6 +579,10 @@ class Executor:
         enc = self.site.encoders()
         self.predicted = False
         first = self._result.cycles == 0
+        if spec.kind == GRASP:
+            done = self._grasp_cycle(frames, enc)
+            self.timing = {"tracking": 0.0, "servo": time.perf_counter() - t0}
+            return done
         if spec.kind == GUARDED:
             done = self._guarded_cycle(frames, enc)
             self.timing = {"tracking": 0.0, "servo": time.perf_counter() - t0}
@@ -627,6 +640,28 @@ class Executor:
         if self.site.time - self._t0 > spec.timeout_s:
             travel = result.measured["travel_mm"]
             return self._stop("failed", f"timed out after {spec.timeout_s:.0f} s, {travel:.1f} mm along the axis")
+        q_arm = np.array([enc[j] for j in self.joints])
+        J_arm = kin.jacobian(kin.q(enc), TWIST_FRAME, self.joints)
+        qdot, _held = twist_to_joints(J_arm, out, q_arm, *self._limits)
+        self.site.command_joint_velocity(qdot)
+        return None
+
+    def _grasp_cycle(self, frames: Mapping[str, Frame], enc: dict[str, float]) -> OperationResult | None:
+        """One cycle of the ORU grasp: its phase decides the palm's twist (servo.grasp)."""
+        spec, result = self._spec, self._result
+        f_env = -(self.wrist_force(enc) - self._force0)  # the sensor reads the hand's pull on the wrist
+        out = self._grasp.step(frames, enc, self.operator_twist, f_env, self.dt)
+        st = self._grasp.state
+        result.cycles += 1
+        result.measured = st.summary()
+        if np.isfinite(st.image_error_px):
+            result.final_image_error_px = st.image_error_px
+            result.error_history.append(st.image_error_px)
+        if isinstance(out, tuple):
+            return self._stop(*out)
+        if self.site.time - self._t0 > spec.timeout_s:
+            return self._stop("failed", f"timed out after {spec.timeout_s:.0f} s in the grasp's {st.phase} phase")
+        kin = self.site.believed.kinematics
         q_arm = np.array([enc[j] for j in self.joints])
         J_arm = kin.jacobian(kin.q(enc), TWIST_FRAME, self.joints)
         qdot, _held = twist_to_joints(J_arm, out, q_arm, *self._limits)

@@ -16,9 +16,10 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any, Literal
 
+from servo.grasp import GraspPlan
 from servo.guarded import InsertionPlan
 
-OperationKind = Literal["positioning", "alignment", "insertion", "approach", "guarded-insertion"]
+OperationKind = Literal["positioning", "alignment", "insertion", "approach", "guarded-insertion", "grasp"]
 
 # Which goal features each kind needs, after the manipulator's points.
 ROLES: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
@@ -31,7 +32,12 @@ ROLES: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     # after an insertion left the held object at the mouth: along the axis L into the slot between its
     # ends Q (on L) and Q2, under position and force control (servo.guarded); the hand has no features
     "guarded-insertion": ((), ("L", "Q", "Q2")),
+    # the ORU grasp (paper fig. 5, servo.grasp): one palm camera; the fingertips' horizon H and the gap's
+    # edge P on it (the hand's, standing still in the image), onto the marking l1 (L) and the point P1 (Q)
+    "grasp": (("H", "P"), ("L", "Q")),
 }
+# the kinds whose edges are clicked in the rig's first camera only, on the image the arm rests in
+ONE_CAMERA = ("approach", "grasp")
 
 
 class _Picked:
@@ -267,15 +273,17 @@ class OperationSpec:
                 out.append(f"{role} names {self.roles[role]!r}, which is not among the features")
         for f in self.features:
             if isinstance(f, PatternPoint | FixedPoint | CornerPoint) or (
-                isinstance(f, EdgeLine) and self.kind != "approach"
+                isinstance(f, EdgeLine) and self.kind not in ONE_CAMERA
             ):
                 missing = [c for c in self.rig if f.click(c) is None]
                 if missing:
                     out.append(f"{f.name} has no click in {', '.join(missing)}")
-            if isinstance(f, TRACKED_FROM_FRAME) and self.frame_id is None and self.kind != "approach":
+            if isinstance(f, TRACKED_FROM_FRAME) and self.frame_id is None and self.kind not in ONE_CAMERA:
                 out.append(f"{f.name} was clicked on an image, but the spec names no frame it was picked on")
         if self.kind == "approach":
             out += self._approach_problems()
+        elif self.kind == "grasp" and not out:
+            out += self._grasp_problems()
         elif self.kind == "guarded-insertion" and not out:
             plan = InsertionPlan.from_extra(self.extra)
             out += [plan] if isinstance(plan, str) else []
@@ -303,7 +311,7 @@ class OperationSpec:
 
     def _via_problems(self) -> list[str]:
         """``via_mm`` (extra): the stand-offs first that much higher, then down to their own height."""
-        if self.kind in ("approach", "guarded-insertion") or "via_mm" not in self.extra:
+        if self.kind in ("approach", "guarded-insertion", "grasp") or "via_mm" not in self.extra:
             return []
         via = self.extra["via_mm"]
         if not isinstance(via, int | float) or not 0 <= via <= 50:
@@ -396,6 +404,27 @@ class OperationSpec:
                 "give operator_twist"
             )
         return out
+
+    def _grasp_problems(self) -> list[str]:
+        """Edges clicked in the first camera and their meets only; H and L edges, P and Q the meets of
+        each with a second edge; the plan's settings in range."""
+        by_name = {f.name: f for f in self.features}
+        out = []
+        for f in self.features:
+            if not isinstance(f, EdgeLine | Meet):
+                out.append(f"{f.name}: a grasp is built of clicked edges and their meets only")
+            elif isinstance(f, EdgeLine) and f.click(self.rig[0]) is None:
+                out.append(f"{f.name} has no click in {self.rig[0]}")
+        for line, point in (("H", "P"), ("L", "Q")):
+            ln, p = self.roles[line], by_name.get(self.roles[point])
+            if not isinstance(by_name.get(ln), EdgeLine):
+                out.append(f"{line} must be a clicked edge, not {ln!r}")
+            if not isinstance(p, Meet) or ln not in (p.a, p.b):
+                out.append(f"{point} must be where {line} meets a second edge")
+            elif not all(isinstance(by_name.get(x), EdgeLine) for x in (p.a, p.b)):
+                out.append(f"{point} must be the meet of two clicked edges")
+        plan = GraspPlan.from_extra(self.extra)
+        return out + ([plan] if isinstance(plan, str) else [])
 
     def _approach_problems(self) -> list[str]:
         goal = self.extra.get("goal", {})

@@ -173,6 +173,7 @@ class RemoteSite:
     def _finished(self, result: OperationResult) -> None:
         op = self.operation_id
         self.operation_id = None
+        self._jog = None  # the operator's input steered that operation: it does not outlive it
         self._report(op, result)
 
     def _report(self, op: int, result: OperationResult) -> None:
@@ -278,6 +279,8 @@ class RemoteSite:
     def _velocity(self, b: dict, now: float) -> None:
         if self.estop or self.silent:
             return self._say("operator velocity ignored: motion is stopped (e-stop or lost link)")
+        if "op" in b and b["op"] != self.operation_id:
+            return self._say(f"operator velocity for operation {b['op']} ignored: it is not running")
         twist = np.asarray(b["twist"], float).reshape(6)
         if not np.all(np.isfinite(twist)):
             raise ValueError("the twist is not finite")

@@ -30,6 +30,11 @@ HEAD_JOINTS: tuple[str, ...] = tuple(j for pair in HEADS.values() for j in pair)
 FINGER_JOINTS: tuple[str, ...] = ("finger_l", "finger_r")
 RANGEFINDERS: tuple[str, ...] = ("rf_l_front", "rf_l_back", "rf_r_front", "rf_r_back")
 
+_HOLD_GAIN = 20.0  # 1/s: a held joint 1 mrad off is sent back at 20 mrad/s
+# a stopped arm this slow is at rest, and its brake holds it; one that a payload sags (the ORU's at 0.004
+# rad/s) is held where it is a moment after the stop
+_AT_REST_RAD_S = 1e-3
+_BRAKE_AFTER_S = 0.2
 # Approaching a position limit, the allowed speed toward it shrinks in proportion to the distance left,
 # so a joint brakes to rest at the limit instead of hitting the hard stop.
 _LIMIT_BRAKE_S = 0.05
@@ -81,6 +86,8 @@ class World:
         self._disk_qadr = m.jnt_qposadr[m.joint("disk").id]
         self._disk_dadr = m.jnt_dofadr[m.joint("disk").id]
         self.arm_command = np.zeros(len(ARM_JOINTS))
+        self._hold: np.ndarray | None = None  # joints a stop holds (None: the command runs)
+        self._braking: float | None = None  # when a stop came, while the arm is not yet held
         self.disk_holder: DiskHolder = "rack"
         self.events: deque[LimitEvent] = deque(maxlen=200)
         self._active_position_stops: set[str] = set()
@@ -97,6 +104,7 @@ class World:
             d.qpos[self._arm_qadr] += np.radians(rng.uniform(-jitter_deg, jitter_deg, len(ARM_JOINTS)))
         self.arm_command[:] = 0.0
         d.ctrl[self._arm_act] = 0.0
+        self._hold, self._braking = d.qpos[self._arm_qadr].copy(), None
         self.events.clear()
         self._active_position_stops.clear()
         self._hold_disk(sc.disk_holder)
@@ -129,6 +137,7 @@ class World:
         self.data.qpos[self._arm_qadr] = q
         self.data.qvel[self._arm_dadr] = 0.0
         self.arm_command[:] = 0.0
+        self._hold, self._braking = q.copy(), None
         self._hold_disk(self.disk_holder)
 
     def place_head(self, head: str, pan_rad: float, tilt_rad: float) -> None:
@@ -162,6 +171,8 @@ class World:
         d.ctrl[:] = s.ctrl
         d.eq_active[:] = s.eq_active
         self.arm_command[:] = s.arm_command
+        self._hold = None if np.any(s.arm_command) else d.qpos[self._arm_qadr].copy()
+        self._braking = None
         self.disk_holder = s.disk_holder
         mujoco.mj_forward(self.model, d)
 
@@ -182,11 +193,14 @@ class World:
         )
         self.events.extend(events)
         self.arm_command[:] = applied
+        self._hold, self._braking = None, None
         return CommandReport(req, applied, events)
 
     def stop(self) -> None:
-        """Zero joint velocity: the safe state."""
+        """Zero joint velocity, and hold the joints where the arm comes to rest: the safe state (a brake)."""
         self.arm_command[:] = 0.0
+        self._hold = None
+        self._braking = self.time
 
     def set_gripper(self, opening_m: float) -> None:
         """Per-finger opening in metres (0 = closed on a 3 mm disk, 0.04 = fully open)."""
@@ -208,7 +222,14 @@ class World:
             q = d.qpos[self._arm_qadr]
             up = np.maximum(0.0, (self._limits.upper - q) / _LIMIT_BRAKE_S)
             down = np.minimum(0.0, (self._limits.lower - q) / _LIMIT_BRAKE_S)
-            ctrl = np.clip(self.arm_command, down, up)
+            # a stopped arm holds its joints: a velocity servo alone sags under a load (2 mm/s with the
+            # ORU in the hand), so the hold commands the speed back to where it stopped
+            if self._braking is not None and (
+                np.abs(d.qvel[self._arm_dadr]).max() < _AT_REST_RAD_S or d.time - self._braking > _BRAKE_AFTER_S
+            ):
+                self._hold, self._braking = q.copy(), None
+            cmd = self.arm_command if self._hold is None else -_HOLD_GAIN * (q - self._hold)
+            ctrl = np.clip(cmd, down, up)
             self._note_position_stops(ctrl)
             d.ctrl[self._arm_act] = ctrl
             mujoco.mj_step(m, d)
@@ -271,7 +292,7 @@ class World:
 
     def arm_contacts(self) -> list[tuple[str, str]]:
         """Geom pairs in contact where one belongs to the arm (its base and everything it carries)
-        and the other does not, as the state stands now."""
+        and the other does not, as the state stands now: (the other's geom, the arm's)."""
         m, d = self.model, self.data
         mujoco.mj_forward(m, d)
         base = m.body("base").id
@@ -287,8 +308,9 @@ class World:
 
         out = []
         for c in d.contact[: d.ncon]:
-            if on_arm(m.geom_bodyid[c.geom1]) != on_arm(m.geom_bodyid[c.geom2]):
-                out.append((m.geom(c.geom1).name, m.geom(c.geom2).name))
+            g1, g2 = (c.geom1, c.geom2) if on_arm(m.geom_bodyid[c.geom2]) else (c.geom2, c.geom1)
+            if on_arm(m.geom_bodyid[g2]) and not on_arm(m.geom_bodyid[g1]):
+                out.append((m.geom(g1).name, m.geom(g2).name))  # (what it touches, the arm's)
         return out
 
     def moves_with_hand(self, name: str) -> bool:

@@ -75,6 +75,14 @@ class WorldError:
             b = model.body(name).id
             model.body_pos[b] += d.translation
             model.body_quat[b] = _quat_mul(_quat_z(d.yaw), model.body_quat[b])
+            j = model.body_jntadr[b]
+            if j >= 0 and model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE:
+                # a free body (the ORU, which a grasp can lift) is placed by its joint, not its body
+                # pose: move it in the default pose and in every keyframe the world resets to
+                a = model.jnt_qposadr[j]
+                for qpos in (model.qpos0, *model.key_qpos):
+                    qpos[a : a + 3] += d.translation
+                    qpos[a + 3 : a + 7] = _quat_mul(_quat_z(d.yaw), qpos[a + 3 : a + 7])
         eq = model.equality(GRASP_WELD).id
         model.eq_data[eq, 3:6] += self.grasp_translation
         model.eq_data[eq, 6:10] = _quat_mul(_quat_x(self.grasp_rotation), model.eq_data[eq, 6:10])

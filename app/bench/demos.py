@@ -13,6 +13,7 @@ from __future__ import annotations
 import statistics
 from collections.abc import Callable
 
+from app.demo.oru import GRASP_DEG, GRASP_MM, run_oru
 from app.demo.run import MOUTH_DEG, MOUTH_MM, run_floppy
 
 SEEDS = 20
@@ -105,4 +106,53 @@ def bench_demos(seeds: int = SEEDS) -> tuple[dict, list[tuple[str, str, str]]]:
         ("floppy clicks (median)", f"{v['floppy_clicks_median']:.0f}", "goal <= 15 on the images"),
     ]
     rows += [(f"  seed {s} not seated", "", reason[:90]) for s, reason in v["floppy_failures"].items()]
-    return values, rows
+    oru_values, oru_rows = bench_oru(seeds)
+    return values | oru_values, rows + oru_rows
+
+
+def bench_oru(seeds: int = SEEDS) -> tuple[dict, list[tuple[str, str, str]]]:
+    """The ORU grasp over seeds: held after the lift, and the grasp at touchdown in the true world."""
+    quiet = lambda _line: None  # noqa: E731
+    runs = [run_oru(seed, DELAY_S, log=quiet) for seed in range(1, seeds + 1)]
+    held = [r for r in runs if r.get("held")]
+    touched = [r for r in runs if r.get("grasp")]
+    med = statistics.median
+
+    def of(rs: list[dict], f: Callable[[dict], float], agg=med) -> float:
+        xs = [f(r) for r in rs]
+        return agg(xs) if xs else float("nan")
+
+    v = {
+        "oru_success_rate": len(held) / len(runs),
+        "oru_grasp_error_mm": of(touched, lambda r: r["grasp"]["mm"]),
+        "oru_grasp_error_mm_max": of(touched, lambda r: r["grasp"]["mm"], max),
+        "oru_grasp_error_deg": of(touched, lambda r: r["grasp"]["angle_deg"]),
+        "oru_grasp_error_deg_max": of(touched, lambda r: r["grasp"]["angle_deg"], max),
+        "oru_time_s": of(held, lambda r: r["time_s"]),
+        "oru_remote_time_s": of(held, lambda r: r["remote_sim_time_s"]),
+        "oru_peak_force_n_max": of(touched, lambda r: r["peak_force_n"], max),
+        "oru_clicks_median": of(runs, lambda r: r.get("clicks", 0)),
+        "oru_failures": {r["seed"]: r.get("reason") or "not held" for r in runs if not r.get("held")},
+    }
+    rows = [
+        (
+            "ORU held after the 5 cm lift (success)",
+            f"{len(held)}/{len(runs)} seeds",
+            f"{DELAY_S:g} s each way, the ORU 20 mm and 5 deg off its model, default errors; goal 0.95",
+        ),
+        (
+            "ORU grasp at touchdown (median, max)",
+            f"{v['oru_grasp_error_mm']:.2f}, {v['oru_grasp_error_mm_max']:.2f} mm; "
+            f"{v['oru_grasp_error_deg']:.2f}, {v['oru_grasp_error_deg_max']:.2f} deg",
+            f"goal {GRASP_MM:g} mm and {GRASP_DEG:g} deg from the handle's true centre and axis",
+        ),
+        (
+            "ORU time, dispatch to held (median)",
+            f"{v['oru_time_s']:.1f} s",
+            f"the remote's own {v['oru_remote_time_s']:.1f} s (sim time) and the downlink's delay",
+        ),
+        ("ORU peak force before the lift (max)", f"{v['oru_peak_force_n_max']:.1f} N", "limit 12 N"),
+        ("ORU clicks (median)", f"{v['oru_clicks_median']:.0f}", "goal <= 15, plus the approach input"),
+    ]
+    rows += [(f"  seed {s} not held", "", reason[:90]) for s, reason in v["oru_failures"].items()]
+    return v, rows

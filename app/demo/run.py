@@ -160,8 +160,10 @@ def main(
     log=print,
     port: int = 8080,
 ) -> int:
+    if demo == "oru":
+        return _oru(headless, seed, delay_s, report, log, port)
     if demo != "floppy":
-        log(f"teleservo demo: the {demo} demo is not built yet")
+        log(f"teleservo demo: there is no {demo} demo (floppy, oru)")
         return 2
     if not headless:
         import time
@@ -183,3 +185,28 @@ def main(
         report.parent.mkdir(parents=True, exist_ok=True)
         report.write_text(json.dumps(out, indent=2, default=_jsonable) + "\n")
     return 0 if out.get("seated") else 1
+
+
+def _oru(headless: bool, seed: int, delay_s: float, report: Path | None, log, port: int) -> int:
+    from app.demo.oru import ORU_WORLD_ERROR, run_oru
+
+    if not headless:
+        import time
+
+        from app.serve import serve
+
+        log("the ORU scene, its world errors on; the page's guided mode is the floppy's only (use --headless)")
+        serve(
+            port=port,
+            scene="oru",
+            delay_s=delay_s,
+            seed=seed,
+            log_path=Path("sessions") / time.strftime("%Y%m%d-%H%M%S-oru.log"),
+            world_error=ORU_WORLD_ERROR,
+        )
+        return 0
+    out = run_oru(seed, delay_s, log)
+    if report is not None:
+        report.parent.mkdir(parents=True, exist_ok=True)
+        report.write_text(json.dumps(out, indent=2, default=_jsonable) + "\n")
+    return 0 if out.get("held") else 1

@@ -232,3 +232,19 @@ def seat_error(world: World, catalogue: Catalogue, lip: str = "drive.slot.end_ri
     inside = all(np.all(np.abs(c[:2] - centre[:2]) <= half[:2] + 1e-4) for c in corners)
     z = [c[2] for c in corners]
     return SeatError(1000 * float(z_lip - max(z)), 1000 * float(min(z) - (centre[2] + half[2])), bool(inside))
+
+
+def oru_pose(world: World) -> tuple[np.ndarray, np.ndarray]:
+    """Where the ORU truly is (for the grasp's meter)."""
+    return world.body_pose("oru")
+
+
+def grasp_error(world: World, joints: dict[str, float] | None, oru: tuple[np.ndarray, np.ndarray]):
+    """The true palm at the joints the remote reported at touchdown against the true handle of an ORU
+    at ``oru`` (its pose before the grasp touched it); None without a touchdown."""
+    from sim.grasp_experiment import grasp_error as error
+    from sim.grasp_experiment import palm_at
+
+    if not joints:
+        return None
+    return error(palm_at(true_calibration(world.model).kinematics, joints), oru)

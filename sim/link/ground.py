@@ -108,8 +108,14 @@ class GroundLink:
     def reset(self) -> None:
         self._send("reset")
 
-    def velocity(self, twist: np.ndarray, duration_s: float = 0.5) -> None:
-        self._send("velocity", {"twist": np.asarray(twist, float).tolist(), "duration_s": float(duration_s)})
+    def velocity(self, twist: np.ndarray, duration_s: float = 0.5, op: int | None = None) -> None:
+        """An operator twist held for ``duration_s``; with ``op``, the shared-control input of that
+        operation only: the remote drops it when that operation is no longer running (one still in
+        flight when a grasp ends must not move the arm it left holding the ORU)."""
+        body = {"twist": np.asarray(twist, float).tolist(), "duration_s": float(duration_s)}
+        if op is not None:
+            body["op"] = int(op)
+        self._send("velocity", body)
 
     def joints(self, q: np.ndarray) -> None:
         """Arm joint targets (rad, in the arm's joint order), reached through the remote's limits."""

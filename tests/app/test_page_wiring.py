@@ -95,7 +95,9 @@ def test_the_guided_floppy_takes_the_clicks_while_it_asks_for_picks(free_port):
         assert wait(lambda: "left image first" in ws.panel.answer.content, 10)
         ws._clicked(Click("ext_left", s.frames.index, *eye.click(sb.label, "ext_left"), client_id=7))
         assert wait(lambda: s.pending is not None, 10)  # the guide's pick: named, as an edge
-        assert s.pending_pick.type == "edge" and "now the same feature in the right image" in ws.guide.prompt.content
+        assert s.pending_pick.type == "edge"
+        # the prompt follows on the page's own thread, a moment after the pick (it lagged once under load)
+        assert wait(lambda: "now the same feature in the right image" in ws.guide.prompt.content, 5)
     finally:
         ws.close()
         thread.join(timeout=10)

@@ -33,7 +33,7 @@ def test_positioning_with_the_cameras_on_the_hand_reaches_the_taught_point(hx, o
 def test_a_weakly_held_6dof_task_on_the_palm_pair_is_refused_before_it_moves(hx):
     """Lines through targets 30 cm away seen 6 cm apart: the regulator's weakest direction has 1/4500
     of the strongest one's image gain. Run, it drifted 17 cm before the divergence check stopped it."""
-    hx.place(-0.01, 0.0, 0.03, 3.0)
+    hx.place(-0.01, -0.01, 0.03, 3.0)  # where the left fingertip does not hide target 2 from palm_left
     q = hx.world.arm_q
     feats = (
         TargetPoint("A", 0),

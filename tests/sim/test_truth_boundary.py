@@ -28,6 +28,7 @@ MAY_TOUCH_TRUTH = {
     "sim/accuracy.py",
     "sim/experiment.py",
     "sim/hand_experiment.py",
+    "sim/grasp_experiment.py",
     "sim/render.py",
     "sim/mj.py",
     "sim/site.py",

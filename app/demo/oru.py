@@ -1,0 +1,207 @@
+"""`teleservo demo oru --headless`: the ORU grasp (paper 3.3.1, fig. 5) played by a simulated operator,
+through the link, both sites on one simulated clock as in `teleservo run`.
+
+The operator first sends the hand above where the model has the ORU (joint targets, solved with the
+believed kinematics on the nominal model); then clicks the four edges of the grasp in the left palm
+image that came down: the left fingertip's front edge (the horizon H) and its inner edge (their meet
+is P2), l1's edge (L) and l2's edge (their meet is P1). The grasp goes up the link; the operator holds
+the approach input down (a velocity command renewed every second, so it stops within two when he lets
+go); the remote servoes, takes the attitude from the rangefinders, touches down, closes and lifts on its
+own. The report's grasp error is the true palm at touchdown against the true handle.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from app.session.picking import snap
+from app.session.run import ScriptedSession
+from app.session.script import Script
+from app.session.truth import OperatorEye, grasp_error, oru_pose
+from servo.grasp import GraspPlan, grasp_spec
+from servo.kinematics import solve_ik
+from servo.site import ARM_JOINTS
+
+# the issue's world: the ORU off its modelled pose by 20 mm and 5 degrees (the drive too, out of view)
+ORU_WORLD = {"scene": "oru", "object_mm": 20.0, "object_deg": 5.0}
+ORU_WORLD_ERROR = "20,5,0,0"
+GRASP_MM, GRASP_DEG = 1.0, 1.0  # the issue's bound on the grasp at touchdown
+CAMERA = "palm_left"
+START_HEIGHT_M = 0.13  # the fingertips above the ORU's top, as the model has it
+APPROACH_M_S = 0.02  # the operator's approach input, held down
+# where a centred grasp puts the palm on the ORU's own axes: the gap centre on the top under the handle
+GRASP_POINT = np.array([0.0, 0.0, 0.0702])
+GAP_CENTRE = np.array([0.0, 0.0, 0.1])
+
+
+# What the guided mode asks for, in order: the pick's name, the model feature the simulated operator
+# looks for, and where along it he clicks first (further along if the page refuses the first place).
+STEPS: tuple[tuple[str, str, str, tuple[float, ...]], ...] = (
+    (
+        "h",
+        "gripper.finger_l.tip_edge",
+        "click the left fingertip's front edge near its inner corner: the fingertips' horizon H",
+        (0.45, 0.6),
+    ),
+    (
+        "f",
+        "gripper.finger_l.inner_edge",
+        "click the left finger's inner edge just below the tip: it meets H at the gap's edge P2",
+        (0.7, 0.5, 0.3, 0.85),
+    ),
+    (
+        "l1",
+        "oru.marking.l1_edge",
+        "click the lower edge of the marking l1 between the finger and the handle: it goes onto H",
+        (0.32, 0.28, 0.36),
+    ),
+    (
+        "l2",
+        "oru.marking.l2_edge",
+        "click the right edge of the marking l2 in front of the fingertips: it meets l1 at P1, which goes onto P2",
+        (0.2, 0.15, 0.25),
+    ),
+)
+
+
+def start_joints(runner: ScriptedSession, rng: np.random.Generator) -> np.ndarray | None:
+    """Where the operator sends the hand: START_HEIGHT_M above the ORU as the local model has it, up to
+    10 mm aside, turned up to 5 degrees and tilted 2-4 (solved with the believed kinematics)."""
+    model = runner.local.world  # the nominal world the ground believes in
+    po, Ro = model.body_pose("oru")
+    kin = runner.believed.kinematics
+    q0 = np.array([runner.sites.ground.telemetry["joints"][j] for j in ARM_JOINTS])
+    enc = dict(runner.sites.ground.telemetry["joints"])
+    _, R_now = kin.frame_pose(kin.q(enc), "palm")
+    R = np.column_stack([Ro[:, 1], Ro[:, 0], -Ro[:, 2]])
+    if R[:, 0] @ R_now[:, 0] < 0:
+        R = np.column_stack([-R[:, 0], -R[:, 1], R[:, 2]])
+    p = po + Ro @ GRASP_POINT - R @ GAP_CENTRE
+    off = np.r_[rng.uniform(-0.01, 0.01, 2), 0.0]
+    a = rng.uniform(0, 2 * np.pi)
+    tilt = np.radians(rng.uniform(2.0, 4.0)) * np.array([np.cos(a), np.sin(a), 0.0])
+    Rs = R @ pin.exp3(tilt + np.r_[0.0, 0.0, np.radians(rng.uniform(-5.0, 5.0))])
+    return solve_ik(kin, q0, "palm", p - START_HEIGHT_M * R[:, 2] + R @ off, Rs, ARM_JOINTS)
+
+
+def _move_to(runner: ScriptedSession, q: np.ndarray, timeout_s: float = 30.0) -> str:
+    """Joint targets up the link; waits until telemetry shows the arm there. A sentence if it is not."""
+    g = runner.sites.ground
+    heard = len(g.notes)
+    g.joints(q)
+
+    def stopped() -> str:
+        return next((t for _, t in g.notes[heard:] if t.startswith("joint targets")), "")
+
+    def there() -> bool:
+        t = g.telemetry
+        return bool(np.abs(np.array([t["joints"][j] for j in ARM_JOINTS]) - q).max() < 2e-4) or bool(stopped())
+
+    if not runner.sites.run_until(there, timeout_s) or stopped():
+        g.abort()
+        runner.sites.run_for(runner.link.uplink.delay_s + 0.5)
+        return stopped() or f"the arm did not reach the start above the ORU within {timeout_s:.0f} s"
+    return ""
+
+
+def pick_edges(runner: ScriptedSession, eye: OperatorEye) -> tuple[dict[str, tuple[float, float, float]], int] | str:
+    """The operator's clicks on the left palm image that came down, each snapped there as the page does
+    (refused: clicked again further along). The clicks and how many it took; or the last refusal."""
+    frames = runner.frames(("palm_left", "palm_right"))
+    image = frames.images[CAMERA]
+    out, n = {}, 0
+    for name, label, _, places in STEPS:
+        why = ""
+        for t in places:
+            n += 1
+            u, v = eye.click(label, CAMERA, along=t)
+            got = snap("edge", CAMERA, image, np.array([u, v]), radius_px=6.0)
+            if isinstance(got, str):
+                why = f"{name}: {got}"
+                continue
+            out[name] = (float(got.uv[0]), float(got.uv[1]), float(got.angle_deg))
+            break
+        else:
+            return why
+    return out, n
+
+
+def run_oru(seed: int = 1, delay_s: float = 3.0, log: Callable[[str], None] = print) -> dict[str, Any]:
+    """The ORU grasp, headless: the report (JSON-ready data)."""
+    script = Script(Path("<demo oru>"), {**ORU_WORLD, "seed": seed}, {"delay_s": delay_s}, [])
+    runner = ScriptedSession(script, log)
+    rng = np.random.default_rng(seed)
+    out: dict[str, Any] = {"seed": seed, "held": False}
+    try:
+        eye = OperatorEye(runner.truth.world, runner.catalogue, seed, jitter_px=1.0)
+        log(f"ORU grasp, seed {seed}, {delay_s:g} s each way")
+        runner.frames(("palm_left", "palm_right"))  # telemetry is in: where the arm is
+        starts = 0
+        for _ in range(5):
+            starts += 1
+            q = start_joints(runner, rng)
+            why = "the start above the ORU is out of the arm's reach" if q is None else _move_to(runner, q)
+            if why:
+                log(f"  start not reached: {why}")
+                continue
+            runner.sites.run_for(runner.link.downlink.delay_s + 1.0)  # images of the hand at rest come down
+            got = pick_edges(runner, eye)
+            if not isinstance(got, str):
+                break
+            log(f"  picks refused ({got}): the operator moves the hand and picks again")
+        else:
+            return out | {"status": "rejected", "reason": why or got, "clicks": 0}
+        clicks, n = got
+        log(f"  picked in {n} clicks (start {starts})")
+        oru0 = oru_pose(runner.truth.world)
+        spec = grasp_spec(clicks, CAMERA)
+        g = runner.sites.ground
+        opn = g.dispatch(spec)
+        t0 = runner.sites.clock.now()
+        last = [-1.0]
+
+        def done() -> bool:
+            now = runner.sites.clock.now()
+            if now - last[0] >= 1.0:  # the approach input held: renewed every second, good for two
+                last[0] = now
+                g.velocity(np.r_[0.0, 0.0, -APPROACH_M_S, 0.0, 0.0, 0.0], 2.0, op=opn)
+            return g.result(opn) is not None
+
+        timeout = spec.timeout_s + 2 * runner.link.round_trip_s + 10.0
+        if not runner.sites.run_until(done, timeout):
+            g.abort()
+            runner.sites.run_for(runner.link.round_trip_s + 1.0)
+            return out | {"status": "failed", "reason": f"no result within {timeout:.0f} s: aborted", "clicks": n}
+        res = g.result(opn)
+        measured = res.get("measured", {})
+        elapsed = runner.sites.clock.now() - runner.link.downlink.delay_s - t0
+        err = grasp_error(runner.truth.world, measured.get("touchdown_joints"), oru0)
+        lifted = 1000 * float(oru_pose(runner.truth.world)[0][2] - oru0[0][2])
+        held = res["status"] == "converged" and lifted > 0.8 * 1000 * GraspPlan().lift_m
+        log(
+            f"  {res['status']}{': ' + res['reason'] if res['reason'] else ''}; "
+            + (f"at touchdown {err.mm:.2f} mm and {err.angle_deg:.2f} deg off the handle; " if err else "")
+            + f"the ORU {lifted:.0f} mm up"
+        )
+        out.update(
+            status=res["status"],
+            reason=res["reason"],
+            clicks=n,
+            held=held,
+            grasp=(asdict(err) | {"mm": err.mm}) if err else None,
+            lifted_mm=lifted,
+            peak_force_n=measured.get("peak_force_n"),
+            take_over_range_mm=measured.get("take_over_range_mm"),
+            remote_sim_time_s=res["sim_time_s"],
+            time_s=elapsed if held else None,
+            world=runner.truth.error.summary(),
+        )
+        return out
+    finally:
+        runner.close()
