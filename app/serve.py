@@ -18,7 +18,7 @@ import viser
 from viser import uplot
 
 from app.page import overlays
-from app.page.guide import GuidePanel
+from app.page.guide import GuidePanel, OruGuidePanel
 from app.page.lease import Lease
 from app.page.panel import SessionPanel
 from app.page.scene3d import Scene3D
@@ -85,6 +85,9 @@ class Workstation:
         take = gui.add_button("take control")
         take.on_click(lambda e: self.lease.take(e.client_id))
         self.guide = GuidePanel(self.server, self.station, self._guide_said, self._guard, open_=guided)
+        self.oru_guide = OruGuidePanel(
+            self.server, self.station, self._guide_said, self._guard, open_=config.scene == "oru"
+        )
         self.panel = SessionPanel(self.server, self.station, self._overlays_changed, self._guard)
         with gui.add_folder("Operator (free DOF)"):
             gui.add_markdown(
@@ -113,8 +116,13 @@ class Workstation:
         self.scene_menu = gui.add_dropdown("scene", ("fixture", "floppy", "oru", "home"), initial_value=config.scene)
         self.scene_menu.on_update(self._guard(lambda _: self.station.scene(self.scene_menu.value)))
         with gui.add_folder("Cameras"):
-            self.rig = gui.add_dropdown("screens", tuple(RIGS), initial_value="external")
+            # the ORU is grasped on the palm cameras' images: its scene opens on them
+            self.rig = gui.add_dropdown(
+                "screens", tuple(RIGS), initial_value="palm" if config.scene == "oru" else "external"
+            )
             self.rig.on_update(lambda _: self._show_rig())
+            if config.scene == "oru":
+                self._show_rig()
             look = gui.add_button("view the images")
             look.on_click(lambda e: self.screens.view(e.client))
             cell = gui.add_button("view the cell")
@@ -170,7 +178,8 @@ class Workstation:
 
     def _clicked(self, c: Click) -> None:
         if self.lease.allows(c.client_id):
-            (self.guide if self.guide.wants_clicks else self.panel).click(c)
+            guide = next((g for g in (self.guide, self.oru_guide) if g.wants_clicks), None)
+            (guide or self.panel).click(c)
         else:
             self.panel.answer.content = "**refused**: " + self.lease.refusal()
 
@@ -332,6 +341,7 @@ class Workstation:
         next_image = next_scene = 0.0
         self.panel.refresh()
         self.guide.refresh()
+        self.oru_guide.refresh()
         while not self._stop.is_set():
             try:
                 next_image, next_scene = self._refresh_page(next_image, next_scene)

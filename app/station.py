@@ -204,10 +204,16 @@ class Station:
 
         self._actions.put(change)
 
-    def velocity(self, twist: np.ndarray, duration_s: float) -> None:
-        """An operator twist for the free DOF (or a jog when idle), held for ``duration_s`` at most."""
+    def velocity(self, twist: np.ndarray, duration_s: float, op: int | None = None) -> None:
+        """An operator twist for the free DOF (or a jog when idle), held for ``duration_s`` at most; with
+        ``op``, for that operation only (dropped by the remote once it has ended)."""
         t = np.asarray(twist, float).copy()
-        self._actions.put(lambda: self.link.velocity(t, duration_s))
+        self._actions.put(lambda: self.link.velocity(t, duration_s, op=op))
+
+    @property
+    def watching(self) -> int | None:
+        """The operation the page dispatched last (its id on the link), if any."""
+        return self._watching
 
     def joints(self, q: np.ndarray) -> None:
         q = np.asarray(q, float).copy()

@@ -40,9 +40,18 @@ if TYPE_CHECKING:  # the spec imports this module's plan
 
 GRASP = "grasp"
 RANGEFINDERS = ("rf_l_front", "rf_l_back", "rf_r_front", "rf_r_back")
-# the markings' edges are 10 mm stripes, 17-40 px wide from the start to touchdown: +-4 px across
-SCENE_EDGE = EdgeGeometry(length=20, search=4, mask=5)
-HAND_EDGE = EdgeGeometry(length=20, search=4, mask=5)
+# every edge of the grasp (the fingers', the markings'): the markings are 10 mm stripes, 17-40 px wide
+# from the start to touchdown, so +-4 px across
+GRASP_EDGE = EdgeGeometry(length=20, search=4, mask=5)
+
+
+def edge_problem(image: np.ndarray, uv: np.ndarray, angle_deg: float, name: str = "edge") -> str:
+    """Why the grasp's own window cannot take the edge at (uv, angle) in ``image`` ("" when it can): the
+    session asks before dispatch what the remote would answer on its first image."""
+    v = EdgeSegment(GRASP_EDGE, name=name).initialise(to_grey(image), np.asarray(uv, float), np.radians(angle_deg))
+    return "" if v else v.reason
+
+
 LEVER_PX = 30.0  # l1's distance from H is read this far either side of P2 along H
 GAIN = 2.0  # 1/s on the image error
 ATTITUDE_GAIN = 2.0  # 1/s on the palm's angle from the surface's normal
@@ -207,8 +216,8 @@ class Grasp:
         """The hand's setpoints measured and the scene's edges found; a sentence when one is not."""
         grey = to_grey(image)
         lines = {}
-        for name, geo in ((self.h_name, HAND_EDGE), (self.f_name, HAND_EDGE)):
-            e = EdgeSegment(geo, name=name)
+        for name in (self.h_name, self.f_name):
+            e = EdgeSegment(GRASP_EDGE, name=name)
             u, v, a = self.by_name[name].click(self.camera)
             v_ = e.initialise(grey, np.array([u, v]), np.radians(a))
             if not v_:
@@ -219,7 +228,7 @@ class Grasp:
         if self.P2 is None:
             return f"{self.h_name} and {self.f_name} are parallel in the image: they give no gap point P2"
         for name in (self.l_name, self.m_name):
-            e = EdgeSegment(SCENE_EDGE, name=name)
+            e = EdgeSegment(GRASP_EDGE, name=name)
             u, v, a = self.by_name[name].click(self.camera)
             v_ = e.initialise(grey, np.array([u, v]), np.radians(a))
             if not v_:

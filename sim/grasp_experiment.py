@@ -14,7 +14,7 @@ import pinocchio as pin
 
 from servo.calibration import Calibration
 from servo.executor import Executor, OperationResult
-from servo.grasp import HAND_EDGE, SCENE_EDGE, GraspPlan, grasp_spec
+from servo.grasp import GraspPlan, edge_problem, grasp_spec
 from servo.kinematics import Kinematics, solve_ik
 from servo.operation import OperationSpec
 from sim.calibration import CalibrationError, CalibrationErrorMagnitudes, true_calibration
@@ -25,7 +25,6 @@ from sim.render import Renderer, mujoco_camera
 from sim.site import SiteIO
 from sim.world import ARM_JOINTS, World
 from sim.world_error import WorldError, WorldErrorMagnitudes
-from tracking.edges import EdgeSegment
 from tracking.window import to_grey
 
 CAMERA = "palm_left"
@@ -101,12 +100,10 @@ def operator_clicks(
             clicks += 1
             p = uv[0] + t * d + rng.uniform(-1.0, 1.0) * n
             angle = float(np.degrees(np.arctan2(d[1], d[0])) + rng.uniform(-3, 3))
-            geo = HAND_EDGE if label.startswith("gripper.") else SCENE_EDGE
-            v = EdgeSegment(geo, name=name).initialise(grey, p, np.radians(angle))
-            if v:
+            why = edge_problem(grey, p, angle, name)
+            if not why:
                 out[name] = (float(p[0]), float(p[1]), angle)
                 break
-            why = v.reason
         else:
             return why
     return out, clicks

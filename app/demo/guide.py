@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from app.demo import floppy
+from app.demo import floppy, oru
 from app.session import FrameSet, Reply, Session
 from app.session.operations import RIGS
 
@@ -160,3 +160,72 @@ def _pick_left(
     if r.ok:
         session.undo()
     return f"{st.name}: {r.text}" if not r.ok else f"{st.name}: the pick highlighted is not the {st.label}"
+
+
+class OruGuide:
+    """Where the operator is in the ORU grasp (``app.demo.oru``): picking the four edges in the left palm
+    image, built (P2 and P1, the roles), grasping (the approach input to hold)."""
+
+    def __init__(self) -> None:
+        self.stage = "idle"  # idle, picking, built, grasping
+
+    def start(self, session: Session, frames: FrameSet | None) -> Reply:
+        if session.scene != "oru":
+            return Reply(False, f"the ORU grasp needs the oru scene, not {session.scene}: choose it in the scene menu")
+        if frames is None:
+            return Reply(False, "no images of the palm cameras have come down yet")
+        got = session.begin("grasp", frames)
+        self.stage = "picking" if got.ok else "idle"
+        return Reply(got.ok, self.prompt(session) if got.ok else got.text)
+
+    def step(self, session: Session) -> tuple[str, str, str, tuple[float, ...]] | None:
+        return next((st for st in oru.STEPS if st[0] not in session.features), None)
+
+    def prompt(self, session: Session | None) -> str:
+        if self.stage == "idle" or session is None:
+            return (
+                "put the hand 10-15 cm above the ORU, its markings in the left palm image, then press **start**: "
+                "4 edges to click there"
+            )
+        if self.stage == "picking":
+            st = self.step(session)
+            if st is None:
+                return "every edge is picked: **build P2 and P1** (the two meets, no clicks)"
+            n = [s[0] for s in oru.STEPS].index(st[0]) + 1
+            return f"step {n} of {len(oru.STEPS)}, {st[0]}: {st[2]} (left palm image)"
+        if self.stage == "built":
+            return "read the checks, then **dispatch**: vision holds l1 on H and P1 on P2 while you approach"
+        return (
+            "press **approach** again and again (each press is 2 s down, so the hand stops when you stop): the "
+            "rangefinders take the attitude near the surface; touchdown, close and lift are the remote's"
+        )
+
+    def click(self, session: Session, camera: str, u: float, v: float, frame: int) -> Reply:
+        st = self.step(session) if self.stage == "picking" else None
+        if st is None:
+            return Reply(False, "no pick is asked for now: " + self.prompt(session))
+        return session.pick(camera, u, v, frame=frame, type="edge", name=st[0])
+
+    def build(self, session: Session) -> Reply:
+        if self.stage != "picking" or self.step(session) is not None:
+            return Reply(False, "pick every edge first: " + self.prompt(session))
+        for r in (
+            session.construct("intersection", ["h", "f"], "P2"),
+            session.construct("intersection", ["l1", "l2"], "P1"),
+            session.assign("H", "h"),
+            session.assign("P", "P2"),
+            session.assign("L", "l1"),
+            session.assign("Q", "P1"),
+        ):
+            if not r.ok:
+                return Reply(False, r.text)
+        self.stage = "built"
+        return Reply(True, self.prompt(session))
+
+    def dispatched(self) -> None:
+        self.stage = "grasping" if self.stage == "built" else self.stage
+
+    @staticmethod
+    def options() -> dict:
+        """The grasp's dispatch options."""
+        return {"timeout_s": oru.TIMEOUT_S}

@@ -15,18 +15,20 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pinocchio as pin
 
-from app.session.picking import snap
 from app.session.run import ScriptedSession
-from app.session.script import Script
+from app.session.script import OperatorInput, Script, ScriptOperation
 from app.session.truth import OperatorEye, grasp_error, oru_pose
-from servo.grasp import GraspPlan, grasp_spec
-from servo.kinematics import solve_ik
+from servo.grasp import GraspPlan
+from servo.kinematics import Kinematics, solve_ik
 from servo.site import ARM_JOINTS
+
+if TYPE_CHECKING:
+    from sim.local import LocalModel
 
 # the issue's world: the ORU off its modelled pose by 20 mm and 5 degrees (the drive too, out of view)
 ORU_WORLD = {"scene": "oru", "object_mm": 20.0, "object_deg": 5.0}
@@ -35,6 +37,7 @@ GRASP_MM, GRASP_DEG = 1.0, 1.0  # the issue's bound on the grasp at touchdown
 CAMERA = "palm_left"
 START_HEIGHT_M = 0.13  # the fingertips above the ORU's top, as the model has it
 APPROACH_M_S = 0.02  # the operator's approach input, held down
+TIMEOUT_S = 60.0
 # where a centred grasp puts the palm on the ORU's own axes: the gap centre on the top under the handle
 GRASP_POINT = np.array([0.0, 0.0, 0.0702])
 GAP_CENTRE = np.array([0.0, 0.0, 0.1])
@@ -70,24 +73,26 @@ STEPS: tuple[tuple[str, str, str, tuple[float, ...]], ...] = (
 )
 
 
-def start_joints(runner: ScriptedSession, rng: np.random.Generator) -> np.ndarray | None:
-    """Where the operator sends the hand: START_HEIGHT_M above the ORU as the local model has it, up to
-    10 mm aside, turned up to 5 degrees and tilted 2-4 (solved with the believed kinematics)."""
-    model = runner.local.world  # the nominal world the ground believes in
-    po, Ro = model.body_pose("oru")
-    kin = runner.believed.kinematics
-    q0 = np.array([runner.sites.ground.telemetry["joints"][j] for j in ARM_JOINTS])
-    enc = dict(runner.sites.ground.telemetry["joints"])
-    _, R_now = kin.frame_pose(kin.q(enc), "palm")
+def start_joints(
+    local: LocalModel, kin: Kinematics, joints: dict[str, float], rng: np.random.Generator | None = None
+) -> np.ndarray | None:
+    """Where the operator sends the hand first: START_HEIGHT_M above the ORU as the ground's model has it
+    (the local model's nominal world, never the remote's), solved with the believed kinematics from the
+    arm's ``joints`` now; with ``rng``, up to 10 mm aside, turned up to 5 degrees and tilted 2-4 (a
+    start drawn per seed)."""
+    po, Ro = local.world.body_pose("oru")
+    q0 = np.array([joints[j] for j in ARM_JOINTS])
+    _, R_now = kin.frame_pose(kin.q(joints), "palm")
     R = np.column_stack([Ro[:, 1], Ro[:, 0], -Ro[:, 2]])
     if R[:, 0] @ R_now[:, 0] < 0:
         R = np.column_stack([-R[:, 0], -R[:, 1], R[:, 2]])
-    p = po + Ro @ GRASP_POINT - R @ GAP_CENTRE
-    off = np.r_[rng.uniform(-0.01, 0.01, 2), 0.0]
-    a = rng.uniform(0, 2 * np.pi)
-    tilt = np.radians(rng.uniform(2.0, 4.0)) * np.array([np.cos(a), np.sin(a), 0.0])
-    Rs = R @ pin.exp3(tilt + np.r_[0.0, 0.0, np.radians(rng.uniform(-5.0, 5.0))])
-    return solve_ik(kin, q0, "palm", p - START_HEIGHT_M * R[:, 2] + R @ off, Rs, ARM_JOINTS)
+    p = po + Ro @ GRASP_POINT - R @ GAP_CENTRE - START_HEIGHT_M * R[:, 2]
+    if rng is not None:
+        a = rng.uniform(0, 2 * np.pi)
+        tilt = np.radians(rng.uniform(2.0, 4.0)) * np.array([np.cos(a), np.sin(a), 0.0])
+        p = p + R @ np.r_[rng.uniform(-0.01, 0.01, 2), 0.0]
+        R = R @ pin.exp3(tilt + np.r_[0.0, 0.0, np.radians(rng.uniform(-5.0, 5.0))])
+    return solve_ik(kin, q0, "palm", p, R, ARM_JOINTS)
 
 
 def _move_to(runner: ScriptedSession, q: np.ndarray, timeout_s: float = 30.0) -> str:
@@ -110,26 +115,38 @@ def _move_to(runner: ScriptedSession, q: np.ndarray, timeout_s: float = 30.0) ->
     return ""
 
 
-def pick_edges(runner: ScriptedSession, eye: OperatorEye) -> tuple[dict[str, tuple[float, float, float]], int] | str:
-    """The operator's clicks on the left palm image that came down, each snapped there as the page does
-    (refused: clicked again further along). The clicks and how many it took; or the last refusal."""
+def pick(runner: ScriptedSession, eye: OperatorEye) -> int | str:
+    """The grasp built as the page's guide builds it (``app.demo.guide.OruGuide``), on the left palm image
+    that came down: each edge clicked (again further along when the session refuses it), then the two
+    meets and the roles. How many clicks it took; or the last refusal."""
+    from app.demo.guide import OruGuide  # the guide reads this module's steps
+
+    s, guide = runner.session, OruGuide()
     frames = runner.frames(("palm_left", "palm_right"))
-    image = frames.images[CAMERA]
-    out, n = {}, 0
-    for name, label, _, places in STEPS:
+    got = guide.start(s, frames)
+    if not got.ok:
+        return got.text
+    n = 0
+    while (st := guide.step(s)) is not None:
+        name, label, _, places = st
         why = ""
         for t in places:
             n += 1
-            u, v = eye.click(label, CAMERA, along=t)
-            got = snap("edge", CAMERA, image, np.array([u, v]), radius_px=6.0)
-            if isinstance(got, str):
-                why = f"{name}: {got}"
-                continue
-            out[name] = (float(got.uv[0]), float(got.uv[1]), float(got.angle_deg))
-            break
+            r = guide.click(s, CAMERA, *eye.click(label, CAMERA, along=t), frames.index)
+            if r.ok:
+                break
+            why = r.text
         else:
-            return why
-    return out, n
+            return f"{name}: {why}"
+    got = guide.build(s)
+    return n if got.ok else got.text
+
+
+def approach_input(seconds: float) -> list[OperatorInput]:
+    """The operator's approach input held down: a velocity renewed every second, good for two, so it
+    stops within two when he lets go (and the remote drops it when the grasp ends)."""
+    down = (0.0, 0.0, -APPROACH_M_S, 0.0, 0.0, 0.0)
+    return [OperatorInput(float(k), 2.0, down) for k in range(round(seconds))]
 
 
 def run_oru(seed: int = 1, delay_s: float = 3.0, log: Callable[[str], None] = print) -> dict[str, Any]:
@@ -145,60 +162,48 @@ def run_oru(seed: int = 1, delay_s: float = 3.0, log: Callable[[str], None] = pr
         starts = 0
         for _ in range(5):
             starts += 1
-            q = start_joints(runner, rng)
+            q = start_joints(runner.local, runner.believed.kinematics, runner.sites.ground.telemetry["joints"], rng)
             why = "the start above the ORU is out of the arm's reach" if q is None else _move_to(runner, q)
             if why:
                 log(f"  start not reached: {why}")
                 continue
             runner.sites.run_for(runner.link.downlink.delay_s + 1.0)  # images of the hand at rest come down
-            got = pick_edges(runner, eye)
+            got = pick(runner, eye)
             if not isinstance(got, str):
                 break
             log(f"  picks refused ({got}): the operator moves the hand and picks again")
         else:
             return out | {"status": "rejected", "reason": why or got, "clicks": 0}
-        clicks, n = got
+        n = got
         log(f"  picked in {n} clicks (start {starts})")
         oru0 = oru_pose(runner.truth.world)
-        spec = grasp_spec(clicks, CAMERA)
-        g = runner.sites.ground
-        opn = g.dispatch(spec)
         t0 = runner.sites.clock.now()
-        last = [-1.0]
-
-        def done() -> bool:
-            now = runner.sites.clock.now()
-            if now - last[0] >= 1.0:  # the approach input held: renewed every second, good for two
-                last[0] = now
-                g.velocity(np.r_[0.0, 0.0, -APPROACH_M_S, 0.0, 0.0, 0.0], 2.0, op=opn)
-            return g.result(opn) is not None
-
-        timeout = spec.timeout_s + 2 * runner.link.round_trip_s + 10.0
-        if not runner.sites.run_until(done, timeout):
-            g.abort()
-            runner.sites.run_for(runner.link.round_trip_s + 1.0)
-            return out | {"status": "failed", "reason": f"no result within {timeout:.0f} s: aborted", "clicks": n}
-        res = g.result(opn)
-        measured = res.get("measured", {})
+        op = ScriptOperation(
+            "grasp", 0, preview=False, options={"timeout_s": TIMEOUT_S}, operator=approach_input(TIMEOUT_S)
+        )
+        rep = runner.run_operation(op, built=True)
+        if rep.status == "rejected" and not rep.remote:
+            return out | {"status": "rejected", "reason": rep.reason, "clicks": n}
+        measured = rep.remote.get("measured", {})
         elapsed = runner.sites.clock.now() - runner.link.downlink.delay_s - t0
         err = grasp_error(runner.truth.world, measured.get("touchdown_joints"), oru0)
         lifted = 1000 * float(oru_pose(runner.truth.world)[0][2] - oru0[0][2])
-        held = res["status"] == "converged" and lifted > 0.8 * 1000 * GraspPlan().lift_m
+        held = rep.status == "converged" and lifted > 0.8 * 1000 * GraspPlan().lift_m
         log(
-            f"  {res['status']}{': ' + res['reason'] if res['reason'] else ''}; "
+            f"  {rep.status}{': ' + rep.reason if rep.reason else ''}; "
             + (f"at touchdown {err.mm:.2f} mm and {err.angle_deg:.2f} deg off the handle; " if err else "")
             + f"the ORU {lifted:.0f} mm up"
         )
         out.update(
-            status=res["status"],
-            reason=res["reason"],
+            status=rep.status,
+            reason=rep.reason,
             clicks=n,
             held=held,
             grasp=(asdict(err) | {"mm": err.mm}) if err else None,
             lifted_mm=lifted,
             peak_force_n=measured.get("peak_force_n"),
             take_over_range_mm=measured.get("take_over_range_mm"),
-            remote_sim_time_s=res["sim_time_s"],
+            remote_sim_time_s=rep.remote.get("sim_time_s"),
             time_s=elapsed if held else None,
             world=runner.truth.error.summary(),
         )

@@ -9,9 +9,11 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+import numpy as np
 import viser
 
-from app.demo.guide import FloppyGuide
+from app.demo.guide import FloppyGuide, OruGuide
+from app.demo.oru import start_joints
 from app.page.screens import Click
 from app.session import Reply
 from app.session.operations import RIGS
@@ -89,3 +91,75 @@ class GuidePanel:
         s = self.station.session
         if s is not None:
             self.prompt.content = f"**{self.guide.prompt(s)}**"
+
+
+class OruGuidePanel(GuidePanel):
+    """The guided ORU grasp: its prompt and buttons; the approach is a button each press of which holds the
+    approach input for 2 s (the page sees no releases, so the input stops by itself when the presses do)."""
+
+    APPROACH_M_S, HOLD_S = 0.02, 2.0
+
+    def __init__(
+        self,
+        server: viser.ViserServer,
+        station: Station,
+        said: Callable[[str], None],
+        guard: Callable = lambda f: f,
+        open_: bool = False,
+    ) -> None:
+        self.station, self.said = station, said
+        self.guide = OruGuide()
+        gui = server.gui
+        with gui.add_folder("Guided demo: ORU grasp", expand_by_default=open_):
+            self.prompt = gui.add_markdown(self.guide.prompt(None))
+            for label, fn in (
+                ("hand above the ORU (the model's)", self._above),
+                ("start the grasp", self._start),
+                ("undo the last edge", lambda: self._session(lambda s: s.undo())),
+                ("build P2 and P1", lambda: self._session(self.guide.build)),
+                ("dispatch the grasp", self._dispatch),
+                ("approach (2 s a press)", self._approach),
+            ):
+                b = gui.add_button(label)
+                b.on_click(guard(lambda _e, fn=fn: fn()))
+
+    def _start(self) -> None:
+        self._session(lambda s: self.guide.start(s, self.station.held_frames(RIGS["palm"])))
+
+    def _above(self) -> None:
+        """Joint targets to 13 cm above where the model has the ORU (believed kinematics): the start."""
+
+        def go() -> Reply:
+            st = self.station
+            t = st.link.telemetry
+            if t is None:
+                return Reply(False, "no telemetry yet: where the arm is is not known")
+            q = start_joints(st.local, st.believed.kinematics, t["joints"])
+            if q is None:
+                return Reply(False, "13 cm above the ORU is out of the arm's reach from here")
+            st.link.joints(q)
+            return Reply(True, "the hand goes above the ORU; press **start the grasp** once its images are in")
+
+        self._call(go)
+
+    def _dispatch(self) -> None:
+        if self.guide.stage != "built":
+            self._show(Reply(False, self.guide.prompt(self.station.session)))
+            return
+
+        def send() -> Reply:
+            text = self.station.dispatch_session(**OruGuide.options())
+            ok = " dispatched as op " in text
+            if ok:
+                self.guide.dispatched()
+            return Reply(ok, text)
+
+        self._call(send)
+
+    def _approach(self) -> None:
+        op = self.station.watching
+        if self.guide.stage != "grasping" or op is None:
+            self._show(Reply(False, "dispatch the grasp first: the approach input steers it"))
+            return
+        self.station.velocity(np.r_[0.0, 0.0, -self.APPROACH_M_S, 0.0, 0.0, 0.0], self.HOLD_S, op=op)
+        self._show(Reply(True, f"approaching at {1000 * self.APPROACH_M_S:.0f} mm/s for {self.HOLD_S:.0f} s"))

@@ -40,6 +40,8 @@ def check_operation(s: Session) -> list[Check]:
     out += _sides(s, spec)
     if any(c.level == "refuse" for c in out):
         return out
+    if spec.kind == "grasp":  # one camera: its conditioning is the remote's first cycle's to judge
+        return out + [Check("ok", f"ready: the grasp on {len(spec.features)} features in {spec.rig[0]}")]
     out += _insertion_geometry(s, spec) if spec.kind == "guarded-insertion" else _geometry(s, spec)
     if not any(c.level == "refuse" for c in out):
         out.append(

@@ -101,6 +101,8 @@ def evaluate(
         out[cam] = r
     names = list(cams)
     warning = ""
+    if len(names) < 2:  # one camera (the grasp's): nothing to check in space
+        return Built(out, "")
     if kind in ("intersection", "vanishing-point", "parallel-line"):
         lines = [_world_line(cams, names, x) for x in inputs[:2]]
         if any(L is None for L in lines):

@@ -49,6 +49,7 @@ class Operation:
     slots: tuple[Slot, ...]
     summary: str
     spec_kind: str  # the OperationSpec kind it becomes
+    one_camera: bool = False  # picked in the rig's first camera only, no match in the other (the grasp)
 
     @property
     def cameras(self) -> tuple[str, str]:
@@ -108,6 +109,21 @@ OPERATIONS: dict[str, Operation] = {
         "once an insertion has left the held object at the slot's mouth and the final images show it so: "
         "centre it between the slot's ends Q and Q2, then along L into the slot under force control until seated",
         "guarded-insertion",
+    ),
+    "grasp": Operation(
+        "grasp",
+        "palm",
+        (
+            Slot("H", "line", "hand", "the fingertips' horizon: the left fingertip's front edge"),
+            Slot("P", "point", "hand", "the gap's edge P2: where H meets the left finger's inner edge"),
+            Slot("L", "line", "scene", "the marking l1's edge, which goes onto H"),
+            Slot("Q", "point", "scene", "P1: where l1's edge meets l2's, which goes onto P2"),
+        ),
+        "the ORU grasp (paper fig. 5), in the left palm image: l1 onto the horizon and P1 onto P2 by "
+        "vision, the approach and attitude the operator's (the attitude the rangefinders' near the "
+        "surface), then touchdown, close and a 5 cm lift",
+        "grasp",
+        one_camera=True,
     ),
 }
 # The manipulator-aligned approach's hand features, from the model: the tool plate's targets P and R,

@@ -21,7 +21,7 @@ import numpy as np
 from app.session.preview import for_model, model_goal
 from app.session.script import Script, ScriptError, ScriptOperation, load_script
 from app.session.session import FrameSet, Reply, Session
-from app.session.truth import TruthMeter, believed_for, build_true_world
+from app.session.truth import TruthMeter, believed_for, build_true_world, grasp_error, oru_pose
 from sim.catalogue import load_catalogue
 from sim.link.channel import DirectionSettings, LinkSettings
 from sim.linked import LinkedSites
@@ -113,7 +113,7 @@ class ScriptedSession:
             )
             if len(cams) > 1:
                 self._ok(s.pick(cams[1], *p.at[cams[1]], frame=frames.index), p.line, f"pick {p.name} in {cams[1]}")
-            else:
+            elif not s.operation.one_camera:
                 self._ok(s.accept(p.accept), p.line, f"pick {p.name}: accept {p.accept}")
         for c in op.constructs:
             self._ok(s.construct(c.kind, c.of, c.name, c.height_mm), c.line, f"construct {c.name}")
@@ -173,6 +173,7 @@ class ScriptedSession:
         predicted = self._model_history(op, options)
         if predicted is not None:
             self.local.dispatch(*predicted)
+        oru0 = oru_pose(self.truth.world) if spec.kind == "grasp" else None  # the meter's, before it is touched
         opn = self.sites.ground.dispatch(spec)
         start = self.sites.clock.now()
         pending = sorted(op.operator, key=lambda u: u.at_s)
@@ -181,7 +182,8 @@ class ScriptedSession:
         def done() -> bool:
             while pending and self.sites.clock.now() - start >= pending[0].at_s:
                 u = pending.pop(0)
-                self.sites.ground.velocity(np.array(u.twist), u.for_s)
+                # the operation's own input: the remote drops it once the operation has ended
+                self.sites.ground.velocity(np.array(u.twist), u.for_s, op=opn)
             return self.sites.ground.result(opn) is not None
 
         last = [0.0]
@@ -203,6 +205,10 @@ class ScriptedSession:
             return self._end(rep, op, t0)
         res = self.sites.ground.result(opn)
         mm, deg, note = self.meter.task_error(s)
+        if oru0 is not None:  # the grasp: the true palm at the remote's touchdown against the true handle
+            g = grasp_error(self.truth.world, res.get("measured", {}).get("touchdown_joints"), oru0)
+            mm, deg = (g.mm, g.angle_deg) if g is not None else (float("nan"), float("nan"))
+            note = "the palm at touchdown from the handle's centre and axis" if g is not None else "no touchdown"
         rep.status, rep.reason = res["status"], res["reason"]
         rep.remote = {
             "sim_time_s": res["sim_time_s"],

@@ -58,7 +58,16 @@ SCENES = ("fixture", "home", "floppy", "oru")
 KINDS = (*OPERATIONS, "teach", "jog")
 STATUSES = ("converged", "rejected", "failed", "aborted")
 LABEL_KIND = {"target": "point", "corner": "point", "point": "point", "edge": "line", "line": "line"}
-ROLE_KIND = {"P": "point", "R": "point", "S": "point", "Q": "point", "Q2": "point", "L": "line", "M": "line"}
+ROLE_KIND = {
+    "P": "point",
+    "R": "point",
+    "S": "point",
+    "Q": "point",
+    "Q2": "point",
+    "L": "line",
+    "M": "line",
+    "H": "line",
+}
 
 
 class ScriptError(ValueError):

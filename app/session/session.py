@@ -36,6 +36,7 @@ from app.session.proposals import (
 )
 from servo.calibration import Calibration
 from servo.geometry import triangulate
+from servo.grasp import edge_problem
 from servo.operation import (
     CornerPoint,
     EdgeLine,
@@ -264,7 +265,9 @@ class Session:
         return self._detections[camera]
 
     def _cameras(self):
-        return {c: self.believed.camera(c, dict(self.frames.joints)) for c in self.rig}
+        """The believed cameras of the rig at the frames' joints (the first only, for a one-camera operation)."""
+        one = self.operation is not None and self.operation.one_camera
+        return {c: self.believed.camera(c, dict(self.frames.joints)) for c in self.rig[: 1 if one else 2]}
 
     def _fundamental(self, first: str, second: str) -> tuple[np.ndarray, float, str] | str:
         key = (first, second)
@@ -326,6 +329,9 @@ class Session:
             return self._match(got, chosen=True)
         if self._pending is not None:
             self._pending = None  # a new pick in the first camera replaces the one awaiting its match
+        one = self.operation is not None and self.operation.one_camera
+        if one and camera != self.rig[0]:
+            return Reply(False, f"a {self.operation.kind} is picked in the {self.rig[0].replace('_', ' ')} image only")
         slot = self._slot()
         # unasked, a click is a target or a corner (or an edge for a line): a pattern or a fixed point
         # must be asked for, or a click off every feature would become one
@@ -344,6 +350,12 @@ class Session:
         name = name or (self._helper_name(got.kind) if helper else self._next_name(got.kind))
         if name in self.features:
             return Reply(False, f"{name} is already a feature of this operation: undo it, or give another name")
+        if one:
+            if self.operation.spec_kind == "grasp" and got.type == "edge":
+                why = edge_problem(image, got.uv, got.angle_deg, name)  # what the remote's window will say
+                if why:
+                    return Reply(False, why)
+            return self._add_basic(name, got.type, {camera: got}, named=named)
         other = self.rig[1] if camera == self.rig[0] else self.rig[0]
         F = self._fundamental(camera, other)
         if isinstance(F, str):
@@ -457,7 +469,7 @@ class Session:
         f = Feature(name, type, kind, values, picks, label=label, note=note)
         cams = self._cameras()
         a, b = self.rig
-        if kind == "point":
+        if kind == "point" and a in picks and b in picks:
             f.point3d = triangulate(cams[a], cams[b], picks[a].uv, picks[b].uv)
         self._identify(f)
         self.features[name] = f
@@ -467,7 +479,8 @@ class Session:
         where = f" ({f.label} on {f.body})" if f.label else ""
         return Reply(
             True,
-            f"{name}: {type}{where} in both images"
+            f"{name}: {type}{where} in "
+            + ("both images" if len(picks) > 1 else f"the {a.replace('_', ' ')} image")
             + (f"; it is {filled}" if filled else "")
             + (f"; {note}" if note else ""),
             feature=f,
@@ -790,10 +803,9 @@ class Session:
             at = tuple((c, float(f.picks[c].uv[0]), float(f.picks[c].uv[1])) for c in (a, b))
             return [{"corner": CornerPoint, "pattern": PatternPoint, "fixed": FixedPoint}[f.type](f.name, at)]
         if f.type == "edge":
-            at = tuple(
-                (c, float(f.picks[c].uv[0]), float(f.picks[c].uv[1]), float(f.picks[c].angle_deg)) for c in (a, b)
-            )
-            narrow = [f.picks[c].search_px for c in (a, b) if f.picks[c].search_px]
+            cams = [c for c in (a, b) if c in f.picks]  # a one-camera operation's edges have one pick
+            at = tuple((c, float(f.picks[c].uv[0]), float(f.picks[c].uv[1]), float(f.picks[c].angle_deg)) for c in cams)
+            narrow = [f.picks[c].search_px for c in cams if f.picks[c].search_px]
             return [EdgeLine(f.name, at, min(narrow) if narrow else None)]
         if f.type == "stand-off":
             return [StandOff(f.name, f.of[0], f.of[1], f.height_mm / 1000)]

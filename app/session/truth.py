@@ -20,6 +20,8 @@ from servo.geometry import pose_onto_lines
 from sim.calibration import CalibrationError, CalibrationErrorMagnitudes, true_calibration
 from sim.catalogue import Catalogue
 from sim.experiment import crossing
+from sim.grasp_experiment import GraspError, palm_at
+from sim.grasp_experiment import grasp_error as measure_grasp
 from sim.meters import feature_world, point_line_distance
 from sim.render import Renderer
 from sim.world import World
@@ -120,6 +122,8 @@ class TruthMeter:
             return 1000 * float(np.linalg.norm(p - gp)), deg, "the palm from where it was when the goal was taught"
         if kind == "guarded-insertion":
             return float("nan"), float("nan"), "a guarded insertion is judged by where the object seats, not by lines"
+        if kind == "grasp":
+            return float("nan"), float("nan"), "a grasp is judged at its touchdown (grasp_error)"
         geo = {}
         for role, name in s.roles.items():
             g = self._resolve(s, name)
@@ -239,12 +243,9 @@ def oru_pose(world: World) -> tuple[np.ndarray, np.ndarray]:
     return world.body_pose("oru")
 
 
-def grasp_error(world: World, joints: dict[str, float] | None, oru: tuple[np.ndarray, np.ndarray]):
+def grasp_error(world: World, joints: dict[str, float] | None, oru: tuple[np.ndarray, np.ndarray]) -> GraspError | None:
     """The true palm at the joints the remote reported at touchdown against the true handle of an ORU
     at ``oru`` (its pose before the grasp touched it); None without a touchdown."""
-    from sim.grasp_experiment import grasp_error as error
-    from sim.grasp_experiment import palm_at
-
     if not joints:
         return None
-    return error(palm_at(true_calibration(world.model).kinematics, joints), oru)
+    return measure_grasp(palm_at(true_calibration(world.model).kinematics, joints), oru)
