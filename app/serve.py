@@ -366,6 +366,7 @@ class Workstation:
             ):
                 if md.content != text:
                     md.content = text
+            self.oru_guide.poll()
         t = st.link.telemetry
         if t is not None and not self._synced_controls:
             self._sync_controls(t["joints"])

@@ -167,7 +167,8 @@ class OruGuide:
     image, built (P2 and P1, the roles), grasping (the approach input to hold)."""
 
     def __init__(self) -> None:
-        self.stage = "idle"  # idle, picking, built, grasping
+        self.stage = "idle"  # idle, picking, built, grasping, done
+        self.outcome = ""
 
     def start(self, session: Session, frames: FrameSet | None) -> Reply:
         if session.scene != "oru":
@@ -195,6 +196,8 @@ class OruGuide:
             return f"step {n} of {len(oru.STEPS)}, {st[0]}: {st[2]} (left palm image)"
         if self.stage == "built":
             return "read the checks, then **dispatch**: vision holds l1 on H and P1 on P2 while you approach"
+        if self.stage == "done":
+            return f"{self.outcome}; **start the grasp** again on new images for another"
         return (
             "press **approach** again and again (each press is 2 s down, so the hand stops when you stop): the "
             "rangefinders take the attitude near the surface; touchdown, close and lift are the remote's"
@@ -224,6 +227,17 @@ class OruGuide:
 
     def dispatched(self) -> None:
         self.stage = "grasping" if self.stage == "built" else self.stage
+
+    def ended(self, status: str, reason: str) -> None:
+        """The grasp's result came down: what the operator reads last."""
+        self.stage, self.outcome = (
+            "done",
+            (
+                "the grasp converged: the ORU is in the hand, 5 cm up"
+                if status == "converged"
+                else f"{status}: {reason}"
+            ),
+        )
 
     @staticmethod
     def options() -> dict:

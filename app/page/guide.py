@@ -126,6 +126,16 @@ class OruGuidePanel(GuidePanel):
     def _start(self) -> None:
         self._session(lambda s: self.guide.start(s, self.station.held_frames(RIGS["palm"])))
 
+    def poll(self) -> None:
+        """While the grasp runs, its result when it comes down (the page's loop asks twice a second)."""
+        op = self.station.watching
+        if self.guide.stage != "grasping" or op is None:
+            return
+        d = self.station.link.operations.get(op)
+        if d is not None and d.result:
+            self.guide.ended(d.result["status"], d.result.get("reason", ""))
+            self.refresh()
+
     def _above(self) -> None:
         """Joint targets to 13 cm above where the model has the ORU (believed kinematics): the start."""
 

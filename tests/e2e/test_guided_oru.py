@@ -103,7 +103,8 @@ def test_a_new_operator_is_guided_through_the_oru_grasp(free_port, tmp_path):
                         shot = True
                 result = next(d.result for d in st.link.operations.values() if d.result)
                 assert result["kind"] == "grasp" and result["status"] == "converged", result
-                time.sleep(2.0)
+                page.get_by_text("the grasp converged: the ORU is in the hand").first.wait_for(timeout=10000)
+                time.sleep(1.0)
                 lifted = 1000 * (oru_pose(world)[0][2] - oru0[0][2])
                 assert lifted > 40.0, lifted  # the ORU itself came up with the hand, and stays up
                 page.screenshot(path=str(shots / "oru-4-lifted.png"))
