@@ -116,6 +116,7 @@ def bench_oru(seeds: int = SEEDS) -> tuple[dict, list[tuple[str, str, str]]]:
     runs = [run_oru(seed, DELAY_S, log=quiet) for seed in range(1, seeds + 1)]
     held = [r for r in runs if r.get("held")]
     touched = [r for r in runs if r.get("grasp")]
+    peers = [r for r in runs if r.get("look_then_move_grasp")]
     med = statistics.median
 
     def of(rs: list[dict], f: Callable[[dict], float], agg=med) -> float:
@@ -128,6 +129,9 @@ def bench_oru(seeds: int = SEEDS) -> tuple[dict, list[tuple[str, str, str]]]:
         "oru_grasp_error_mm_max": of(touched, lambda r: r["grasp"]["mm"], max),
         "oru_grasp_error_deg": of(touched, lambda r: r["grasp"]["angle_deg"]),
         "oru_grasp_error_deg_max": of(touched, lambda r: r["grasp"]["angle_deg"], max),
+        # the peer: the hand sent open loop to the grasp where the model has the handle
+        "oru_look_then_move_grasp_error_mm": of(peers, lambda r: r["look_then_move_grasp"]["mm"]),
+        "oru_look_then_move_grasp_error_deg": of(peers, lambda r: r["look_then_move_grasp"]["angle_deg"]),
         "oru_time_s": of(held, lambda r: r["time_s"]),
         "oru_remote_time_s": of(held, lambda r: r["remote_sim_time_s"]),
         "oru_peak_force_n_max": of(touched, lambda r: r["peak_force_n"], max),
@@ -145,6 +149,11 @@ def bench_oru(seeds: int = SEEDS) -> tuple[dict, list[tuple[str, str, str]]]:
             f"{v['oru_grasp_error_mm']:.2f}, {v['oru_grasp_error_mm_max']:.2f} mm; "
             f"{v['oru_grasp_error_deg']:.2f}, {v['oru_grasp_error_deg_max']:.2f} deg",
             f"goal {GRASP_MM:g} mm and {GRASP_DEG:g} deg from the handle's true centre and axis",
+        ),
+        (
+            "  look-then-move (peer, median)",
+            f"{v['oru_look_then_move_grasp_error_mm']:.1f} mm, {v['oru_look_then_move_grasp_error_deg']:.1f} deg",
+            "the hand sent open loop to the grasp where the model has the handle",
         ),
         (
             "ORU time, dispatch to held (median)",

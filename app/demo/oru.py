@@ -74,19 +74,23 @@ STEPS: tuple[tuple[str, str, str, tuple[float, ...]], ...] = (
 
 
 def start_joints(
-    local: LocalModel, kin: Kinematics, joints: dict[str, float], rng: np.random.Generator | None = None
+    local: LocalModel,
+    kin: Kinematics,
+    joints: dict[str, float],
+    rng: np.random.Generator | None = None,
+    height_m: float = START_HEIGHT_M,
 ) -> np.ndarray | None:
     """Where the operator sends the hand first: START_HEIGHT_M above the ORU as the ground's model has it
     (the local model's nominal world, never the remote's), solved with the believed kinematics from the
     arm's ``joints`` now; with ``rng``, up to 10 mm aside, turned up to 5 degrees and tilted 2-4 (a
-    start drawn per seed)."""
+    start drawn per seed). At ``height_m`` 0 it is the grasp itself as the model has it: the peer's goal."""
     po, Ro = local.world.body_pose("oru")
     q0 = np.array([joints[j] for j in ARM_JOINTS])
     _, R_now = kin.frame_pose(kin.q(joints), "palm")
     R = np.column_stack([Ro[:, 1], Ro[:, 0], -Ro[:, 2]])
     if R[:, 0] @ R_now[:, 0] < 0:
         R = np.column_stack([-R[:, 0], -R[:, 1], R[:, 2]])
-    p = po + Ro @ GRASP_POINT - R @ GAP_CENTRE - START_HEIGHT_M * R[:, 2]
+    p = po + Ro @ GRASP_POINT - R @ GAP_CENTRE - height_m * R[:, 2]
     if rng is not None:
         a = rng.uniform(0, 2 * np.pi)
         tilt = np.radians(rng.uniform(2.0, 4.0)) * np.array([np.cos(a), np.sin(a), 0.0])
@@ -177,6 +181,12 @@ def run_oru(seed: int = 1, delay_s: float = 3.0, log: Callable[[str], None] = pr
         n = got
         log(f"  picked in {n} clicks (start {starts})")
         oru0 = oru_pose(runner.truth.world)
+        # the peer, look-then-move: the hand sent open loop to the grasp where the model has the handle
+        # (believed kinematics, nominal ORU), measured where it would truly touch down
+        joints = dict(runner.sites.ground.telemetry["joints"])
+        q_peer = start_joints(runner.local, runner.believed.kinematics, joints, height_m=0.0)
+        at = None if q_peer is None else joints | dict(zip(ARM_JOINTS, q_peer.tolist(), strict=True))
+        peer = None if at is None else grasp_error(runner.truth.world, at, oru0)
         t0 = runner.sites.clock.now()
         op = ScriptOperation(
             "grasp", 0, preview=False, options={"timeout_s": TIMEOUT_S}, operator=approach_input(TIMEOUT_S)
@@ -204,6 +214,7 @@ def run_oru(seed: int = 1, delay_s: float = 3.0, log: Callable[[str], None] = pr
             peak_force_n=measured.get("peak_force_n"),
             take_over_range_mm=measured.get("take_over_range_mm"),
             remote_sim_time_s=rep.remote.get("sim_time_s"),
+            look_then_move_grasp=(asdict(peer) | {"mm": peer.mm}) if peer else None,
             time_s=elapsed if held else None,
             world=runner.truth.error.summary(),
         )

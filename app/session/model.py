@@ -119,6 +119,10 @@ class ModelImages:
                 pr = self.project(f.label, camera)
             except (KeyError, ValueError):
                 continue
+            if not pr.corrected:
+                # no targets in view to correct it: 30-200 px off at the default errors, so near a pick by
+                # chance (a finger's edge, projected by the palm camera's believed pose, once sat on l1's)
+                continue
             edge = f.kind == "edge"
             if edge and angle_deg is not None:
                 run = np.degrees(np.arctan2(*(pr.uv[1] - pr.uv[0])[::-1]))

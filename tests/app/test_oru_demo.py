@@ -18,5 +18,8 @@ def test_the_oru_is_grasped_within_a_millimetre_and_a_degree_and_lifted(tmp_path
     assert out["clicks"] <= 15
     assert out["peak_force_n"] < 12.0
     assert out["world"]["magnitudes"]["object_mm"] == 20.0
+    # the peer: sent open loop to the grasp where the model has the handle, it would touch down centimetres
+    # off (the ORU's 20 mm and the believed kinematics'), a finger on the handle
+    assert out["look_then_move_grasp"]["mm"] > 5.0, out["look_then_move_grasp"]
     # the operator's approach input, still in flight when the grasp ended, did not move the arm
     assert out["time_s"] > out["remote_sim_time_s"]
