@@ -84,10 +84,10 @@ class Workstation:
         self.lease_md = gui.add_markdown(self.lease.describe())
         take = gui.add_button("take control")
         take.on_click(lambda e: self.lease.take(e.client_id))
-        self.guide = GuidePanel(self.server, self.station, self._guide_said, self._guard, open_=guided)
-        self.oru_guide = OruGuidePanel(
-            self.server, self.station, self._guide_said, self._guard, open_=config.scene == "oru"
-        )
+        # the guided demo's folder open: the ORU's in its scene, the floppy's elsewhere
+        oru = config.scene == "oru"
+        self.guide = GuidePanel(self.server, self.station, self._guide_said, self._guard, open_=guided and not oru)
+        self.oru_guide = OruGuidePanel(self.server, self.station, self._guide_said, self._guard, open_=oru)
         self.panel = SessionPanel(self.server, self.station, self._overlays_changed, self._guard)
         with gui.add_folder("Operator (free DOF)"):
             gui.add_markdown(

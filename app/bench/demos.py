@@ -20,15 +20,17 @@ SEEDS = 20
 DELAY_S = 3.0
 
 
+def _of(runs: list[dict], f: Callable[[dict], float], agg: Callable = statistics.median) -> float:
+    """A figure over the runs that have it (nan when none has)."""
+    xs = [f(r) for r in runs]
+    return agg(xs) if xs else float("nan")
+
+
 def _summary(runs: list[dict], key: str) -> dict:
     """One phase-1 method's figures over its runs (medians over the runs that got that far)."""
     done = [r for r in runs if r.get("status") == "converged"]
     seated = [r for r in runs if r.get("seated")]
-    med = statistics.median
-
-    def of(rs: list[dict], f: Callable[[dict], float], agg=med) -> float:
-        xs = [f(r) for r in rs]
-        return agg(xs) if xs else float("nan")
+    of = _of
 
     return {
         f"{key}_success_rate": len(seated) / len(runs),
@@ -117,12 +119,7 @@ def bench_oru(seeds: int = SEEDS) -> tuple[dict, list[tuple[str, str, str]]]:
     held = [r for r in runs if r.get("held")]
     touched = [r for r in runs if r.get("grasp")]
     peers = [r for r in runs if r.get("look_then_move_grasp")]
-    med = statistics.median
-
-    def of(rs: list[dict], f: Callable[[dict], float], agg=med) -> float:
-        xs = [f(r) for r in rs]
-        return agg(xs) if xs else float("nan")
-
+    of = _of
     v = {
         "oru_success_rate": len(held) / len(runs),
         "oru_grasp_error_mm": of(touched, lambda r: r["grasp"]["mm"]),

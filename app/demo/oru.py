@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pinocchio as pin
 
+from app.session import Reply
 from app.session.run import ScriptedSession
 from app.session.script import OperatorInput, Script, ScriptOperation
 from app.session.truth import OperatorEye, grasp_error, oru_pose
@@ -137,8 +138,11 @@ def pick(runner: ScriptedSession, eye: OperatorEye) -> int | str:
         for t in places:
             n += 1
             r = guide.click(s, CAMERA, *eye.click(label, CAMERA, along=t), frames.index)
-            if r.ok:
+            if r.ok and eye.sees(label, CAMERA, s.features[name].picks[CAMERA]):
                 break
+            if r.ok:  # the page highlights another edge than the one meant: undone, clicked again
+                s.undo()
+                r = Reply(False, f"{name} snapped to another edge than the one meant")
             why = r.text
         else:
             return f"{name}: {why}"

@@ -160,9 +160,11 @@ def main(
     log=print,
     port: int = 8080,
 ) -> int:
-    if demo == "oru":
-        return _oru(headless, seed, delay_s, report, log, port)
-    if demo != "floppy":
+    """A guided demo in the page (its scene and world errors, the guide's folder open), or headless with
+    its report: exit 0 when it ended as it should (the disk seated, the ORU held)."""
+    from app.demo.oru import ORU_WORLD_ERROR, run_oru
+
+    if demo not in ("floppy", "oru"):
         log(f"teleservo demo: there is no {demo} demo (floppy, oru)")
         return 2
     if not headless:
@@ -172,41 +174,16 @@ def main(
 
         serve(
             port=port,
-            scene="floppy",
+            scene=demo,
             delay_s=delay_s,
             seed=seed,
-            log_path=Path("sessions") / time.strftime("%Y%m%d-%H%M%S-floppy.log"),
-            world_error=FLOPPY_WORLD_ERROR,
+            log_path=Path("sessions") / time.strftime(f"%Y%m%d-%H%M%S-{demo}.log"),
+            world_error=FLOPPY_WORLD_ERROR if demo == "floppy" else ORU_WORLD_ERROR,
             guided=True,
         )
         return 0
-    out = run_floppy(seed, delay_s, log, phase1)
+    out = run_floppy(seed, delay_s, log, phase1) if demo == "floppy" else run_oru(seed, delay_s, log)
     if report is not None:
         report.parent.mkdir(parents=True, exist_ok=True)
         report.write_text(json.dumps(out, indent=2, default=_jsonable) + "\n")
-    return 0 if out.get("seated") else 1
-
-
-def _oru(headless: bool, seed: int, delay_s: float, report: Path | None, log, port: int) -> int:
-    from app.demo.oru import ORU_WORLD_ERROR, run_oru
-
-    if not headless:
-        import time
-
-        from app.serve import serve
-
-        log("the ORU scene, its world errors on; the page's guided mode is the floppy's only (use --headless)")
-        serve(
-            port=port,
-            scene="oru",
-            delay_s=delay_s,
-            seed=seed,
-            log_path=Path("sessions") / time.strftime("%Y%m%d-%H%M%S-oru.log"),
-            world_error=ORU_WORLD_ERROR,
-        )
-        return 0
-    out = run_oru(seed, delay_s, log)
-    if report is not None:
-        report.parent.mkdir(parents=True, exist_ok=True)
-        report.write_text(json.dumps(out, indent=2, default=_jsonable) + "\n")
-    return 0 if out.get("held") else 1
+    return 0 if out.get("seated" if demo == "floppy" else "held") else 1

@@ -1,6 +1,7 @@
-"""The guided floppy insertion on the page: the guide's prompt and its buttons, wired to the station.
+"""The guided demos on the page (the floppy insertion, the ORU grasp): each guide's prompt and buttons,
+wired to the station.
 
-Nothing is decided here: each button hands one call of ``app.demo.guide.FloppyGuide`` to the station's
+Nothing is decided here: each button hands one call of the guide (``app.demo.guide``) to the station's
 loop (where the session lives) and shows its answer; while the guide asks for picks, clicks on the
 camera screens go to it instead of the free-form panel.
 """
@@ -21,6 +22,10 @@ from app.station import Station
 
 
 class GuidePanel:
+    """The guided floppy insertion: its prompt and buttons."""
+
+    TITLE = "Guided demo: floppy insertion"
+
     def __init__(
         self,
         server: viser.ViserServer,
@@ -30,20 +35,26 @@ class GuidePanel:
         open_: bool = False,
     ) -> None:
         self.station, self.said = station, said
-        self.guide = FloppyGuide()
-        gui = server.gui
-        with gui.add_folder("Guided demo: floppy insertion", expand_by_default=open_):
-            self.prompt = gui.add_markdown(self.guide.prompt(None))
-            for label, fn in (
-                ("start", self._start),
-                ("accept the match", lambda: self._session(lambda s: s.accept(0))),
-                ("undo the last pick", lambda: self._session(lambda s: s.undo())),
-                ("build the constructions", lambda: self._session(self.guide.build)),
-                ("dispatch", self._dispatch),
-                ("confirm and insert", self._confirm),
-            ):
-                b = gui.add_button(label)
+        self.guide = self._guide()
+        with server.gui.add_folder(self.TITLE, expand_by_default=open_):
+            self.prompt = server.gui.add_markdown(self.guide.prompt(None))
+            for label, fn in self._buttons():
+                b = server.gui.add_button(label)
                 b.on_click(guard(lambda _e, fn=fn: fn()))
+
+    @staticmethod
+    def _guide() -> FloppyGuide:
+        return FloppyGuide()
+
+    def _buttons(self) -> tuple[tuple[str, Callable[[], None]], ...]:
+        return (
+            ("start", self._start),
+            ("accept the match", lambda: self._session(lambda s: s.accept(0))),
+            ("undo the last pick", lambda: self._session(lambda s: s.undo())),
+            ("build the constructions", lambda: self._session(self.guide.build)),
+            ("dispatch", self._dispatch),
+            ("confirm and insert", self._confirm),
+        )
 
     @property
     def wants_clicks(self) -> bool:
@@ -97,31 +108,22 @@ class OruGuidePanel(GuidePanel):
     """The guided ORU grasp: its prompt and buttons; the approach is a button each press of which holds the
     approach input for 2 s (the page sees no releases, so the input stops by itself when the presses do)."""
 
+    TITLE = "Guided demo: ORU grasp"
     APPROACH_M_S, HOLD_S = 0.02, 2.0
 
-    def __init__(
-        self,
-        server: viser.ViserServer,
-        station: Station,
-        said: Callable[[str], None],
-        guard: Callable = lambda f: f,
-        open_: bool = False,
-    ) -> None:
-        self.station, self.said = station, said
-        self.guide = OruGuide()
-        gui = server.gui
-        with gui.add_folder("Guided demo: ORU grasp", expand_by_default=open_):
-            self.prompt = gui.add_markdown(self.guide.prompt(None))
-            for label, fn in (
-                ("hand above the ORU (the model's)", self._above),
-                ("start the grasp", self._start),
-                ("undo the last edge", lambda: self._session(lambda s: s.undo())),
-                ("build P2 and P1", lambda: self._session(self.guide.build)),
-                ("dispatch the grasp", self._dispatch),
-                ("approach (2 s a press)", self._approach),
-            ):
-                b = gui.add_button(label)
-                b.on_click(guard(lambda _e, fn=fn: fn()))
+    @staticmethod
+    def _guide() -> OruGuide:
+        return OruGuide()
+
+    def _buttons(self) -> tuple[tuple[str, Callable[[], None]], ...]:
+        return (
+            ("hand above the ORU (the model's)", self._above),
+            ("start the grasp", self._start),
+            ("undo the last edge", lambda: self._session(lambda s: s.undo())),
+            ("build P2 and P1", lambda: self._session(self.guide.build)),
+            ("dispatch the grasp", self._dispatch),
+            ("approach (2 s a press)", self._approach),
+        )
 
     def _start(self) -> None:
         self._session(lambda s: self.guide.start(s, self.station.held_frames(RIGS["palm"])))

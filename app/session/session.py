@@ -471,7 +471,10 @@ class Session:
         a, b = self.rig
         if kind == "point" and a in picks and b in picks:
             f.point3d = triangulate(cams[a], cams[b], picks[a].uv, picks[b].uv)
-        self._identify(f)
+        if len(picks) > 1 or type == "target":
+            # one image cannot tell a finger's edge from a marking's a few pixels beside it (the model's
+            # projection is ~7 px off at best): a one-camera pick has no label, its side is the operator's
+            self._identify(f)
         self.features[name] = f
         if record:
             self._undo.append(("feature", name))

@@ -122,3 +122,50 @@ def test_each_failure_ends_in_its_sentence_with_the_arm_at_rest(site_type, says)
     assert t.status == "failed" and says in t.reason, t.reason
     assert t.at_rest
     assert not t.held
+
+
+def test_asking_the_palm_pair_for_depth_along_the_horizon_is_refused_before_anything_moves():
+    """The paper's warning: l1, like the horizon, runs along the palm pair's baseline, so its depth is
+    not in the images. A stereo alignment onto it (the fingertips' centres on l1) asks vision for that:
+    the conditioning check refuses it. The grasp never asks (vision holds only what one camera sees)."""
+    from servo.executor import Executor
+    from servo.operation import FixedPoint, OperationSpec
+    from sim.calibration import CalibrationError
+    from sim.catalogue import load_catalogue
+    from sim.hand_experiment import PALM, HandExperiment
+    from sim.meters import feature_world
+    from sim.render import mujoco_camera
+
+    hx = HandExperiment()
+    try:
+        cat = load_catalogue()
+        site = hx.site(CalibrationError.sample(0).believed(hx.truth))
+        frames = site.capture(PALM)
+        cams = {c: mujoco_camera(hx.world.model, hx.world.data, c) for c in PALM}
+
+        def seen(label: str, c: str) -> np.ndarray:
+            return cams[c].project(feature_world(hx.world, cat[label])[0])
+
+        tips = [
+            FixedPoint(n, tuple((c, *map(float, seen(lb, c)[0])) for c in PALM))
+            for n, lb in (("P", "gripper.fingertip_l"), ("R", "gripper.fingertip_r"))
+        ]
+        at = []
+        for c in PALM:
+            a, b = seen("oru.marking.l1_edge", c)
+            p = a + 0.32 * (b - a)
+            at.append((c, float(p[0]), float(p[1]), float(np.degrees(np.arctan2(*(b - a)[::-1])))))
+        spec = OperationSpec(
+            "alignment",
+            (*tips, EdgeLine("L", tuple(at))),
+            {"P": "P", "R": "R", "L": "L"},
+            rig=PALM,
+            frame_id=frames[PALM[0]].index,
+        )
+        q = hx.world.arm_q
+        ex = Executor(site)
+        r = ex.begin(spec, [frames]) or ex.cycle()
+        assert r.status == "rejected" and "hold one direction of the hand only weakly" in r.reason, r.reason
+        assert np.abs(hx.world.arm_q - q).max() < 1e-9
+    finally:
+        hx.close()
