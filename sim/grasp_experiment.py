@@ -143,7 +143,8 @@ class GraspRun:
         while done is None:
             ex.operator_twist = np.r_[0.0, 0.0, -approach_m_s, 0.0, 0.0, 0.0]  # held: straight down
             done = ex.cycle()
-            if self.palm_at_touchdown is None and ex._grasp is not None and ex._grasp.state.touchdown_joints:
+            so_far = ex.progress
+            if self.palm_at_touchdown is None and so_far is not None and so_far.measured.get("touchdown_joints"):
                 self.palm_at_touchdown = self.world.body_pose("palm")
             if done is None:
                 self.site.advance(ex.dt)
