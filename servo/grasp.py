@@ -26,7 +26,7 @@ Phases, each ending in a sentence when it fails: approach -> attitude (rangefind
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -163,7 +163,6 @@ class GraspState:
     phase: str = "approach"
     cycles: int = 0
     image_error_px: float = float("nan")
-    range_m: dict[str, float] = field(default_factory=dict)
     take_over_range_mm: float | None = None
     touchdown_joints: dict[str, float] | None = None
     touchdown_force_n: float | None = None
@@ -265,7 +264,6 @@ class Grasp:
         p, R = kin.frame_pose(q, TWIST_FRAME)
         z = R[:, 2]
         ranges = self.site.sensors().ranges
-        st.range_m = dict(ranges)
         force = float(np.linalg.norm(f_env))
         st.peak_force_n = max(st.peak_force_n, force)
         axial = float(-f_env @ z)  # the surface pushing the fingertips back along the approach

@@ -101,23 +101,9 @@ def start_joints(
 
 
 def _move_to(runner: ScriptedSession, q: np.ndarray, timeout_s: float = 30.0) -> str:
-    """Joint targets up the link; waits until telemetry shows the arm there. A sentence if it is not."""
-    g = runner.sites.ground
-    heard = len(g.notes)
-    g.joints(q)
-
-    def stopped() -> str:
-        return next((t for _, t in g.notes[heard:] if t.startswith("joint targets")), "")
-
-    def there() -> bool:
-        t = g.telemetry
-        return bool(np.abs(np.array([t["joints"][j] for j in ARM_JOINTS]) - q).max() < 2e-4) or bool(stopped())
-
-    if not runner.sites.run_until(there, timeout_s) or stopped():
-        g.abort()
-        runner.sites.run_for(runner.link.uplink.delay_s + 0.5)
-        return stopped() or f"the arm did not reach the start above the ORU within {timeout_s:.0f} s"
-    return ""
+    """Joint targets up the link to the start; a sentence if the arm did not get there."""
+    there, note, _ = runner.move_joints(q, timeout_s)
+    return "" if there else note or f"the arm did not reach the start above the ORU within {timeout_s:.0f} s"
 
 
 def pick(runner: ScriptedSession, eye: OperatorEye) -> int | str:

@@ -13,8 +13,6 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from app.demo import floppy
 from app.demo.guide import FloppyGuide, play_phase1
 from app.session.checks import held_measurement
@@ -108,32 +106,15 @@ def run_floppy(
 def _look_then_move(runner: ScriptedSession, log: Callable[[str], None]) -> OperationReport:
     """Phase 1's peer: the session's picks triangulated once with the believed rig, the goal pose solved
     there, and the arm sent to its joints open loop; waits until telemetry shows it there."""
-    s, g = runner.session, runner.sites.ground
+    s = runner.session
     m, rig, joints = held_measurement(s)
     goal = insertion_goal(rig, m, s.roles, runner.believed.kinematics, ARM_JOINTS, joints)
     if isinstance(goal, str):
         return OperationReport("look-then-move", "rejected", goal)
-    start = np.array([joints[j] for j in ARM_JOINTS])
-    began: list[float] = []
-    heard = len(g.notes)
-    g.joints(goal)
-
-    def stopped() -> str:
-        return next((t for _, t in g.notes[heard:] if t.startswith("joint targets")), "")
-
-    def there() -> bool:
-        t = g.telemetry
-        q = np.array([t["joints"][j] for j in ARM_JOINTS])
-        if not began and np.abs(q - start).max() > 1e-4:
-            began.append(t["sim_time_s"])
-        return bool(np.abs(q - goal).max() < 2e-4) or bool(stopped())
-
-    if not runner.sites.run_until(there, 60.0) or stopped():
-        g.abort()  # the arm to rest, whatever it was doing
-        runner.sites.run_for(runner.link.uplink.delay_s + 0.5)
-        why = stopped() or "the arm did not reach the believed goal within 60 s: stopped"
+    there, note, moved = runner.move_joints(goal, 60.0)
+    if not there:
+        why = note or "the arm did not reach the believed goal within 60 s: stopped"
         return OperationReport("look-then-move", "failed", why)
-    moved = g.telemetry["sim_time_s"] - (began[0] if began else g.telemetry["sim_time_s"])
     log(f"  look-then-move: at the believed goal after {moved:.1f} s of motion")
     return OperationReport("look-then-move", "converged", remote={"sim_time_s": moved})
 

@@ -92,6 +92,35 @@ class ScriptedSession:
             raise PickFailedError(0, "link", f"no images of {' and '.join(cameras)} came down within {timeout_s:.0f} s")
         return FrameSet.came_down(images, cameras)
 
+    def move_joints(self, q: np.ndarray, timeout_s: float) -> tuple[bool, str, float]:
+        """Arm joint targets (ARM_JOINTS order) up the link, waiting until telemetry shows the arm there:
+        (there, the remote's note if its contact guard stopped them, seconds of motion telemetry saw).
+        Not there, the arm is aborted to rest and the abort given time to arrive."""
+        from servo.site import ARM_JOINTS
+
+        g = self.sites.ground
+        heard = len(g.notes)
+        start = np.array([g.telemetry["joints"][j] for j in ARM_JOINTS])
+        began: list[float] = []
+        g.joints(q)
+
+        def stopped() -> str:
+            return next((t for _, t in g.notes[heard:] if t.startswith("joint targets")), "")
+
+        def there() -> bool:
+            t = g.telemetry
+            now = np.array([t["joints"][j] for j in ARM_JOINTS])
+            if not began and np.abs(now - start).max() > 1e-4:
+                began.append(t["sim_time_s"])
+            return bool(np.abs(now - q).max() < 2e-4) or bool(stopped())
+
+        if not self.sites.run_until(there, timeout_s) or stopped():
+            g.abort()  # the arm to rest, whatever it was doing
+            self.sites.run_for(self.link.uplink.delay_s + 0.5)
+            return False, stopped(), 0.0
+        t = g.telemetry["sim_time_s"]
+        return True, "", t - (began[0] if began else t)
+
     # -- one operation ----------------------------------------------------------------------------------
     def build(self, op: ScriptOperation, frames: FrameSet) -> None:
         s = self.session
