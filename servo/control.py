@@ -122,14 +122,21 @@ def twist_to_joints(
 
 @dataclass
 class Monitor:
-    """Convergence, divergence, stall and timeout of a servo, judged on the image error (pixels)."""
+    """Convergence, divergence, stall and timeout of a servo, judged on the image error (pixels).
+
+    With ``mean_tolerance_px`` it converges when every component of every sample in the settle window
+    is under ``tolerance_px`` and the window's mean of each component is under ``mean_tolerance_px``:
+    edge meets jitter from frame to frame (0.1 px, several tenths beside a parallel edge), and the pose
+    follows the mean, not the worst sample. Stall is then judged on that mean too.
+    """
 
     tolerance_px: float = 0.3
     settle_cycles: int = 10
     timeout_s: float = 30.0
     stall_s: float = 4.0
     divergence_factor: float = 3.0
-    _inside: int = 0
+    mean_tolerance_px: float | None = None
+    _window: list[np.ndarray] = field(default_factory=list)
     _initial: float | None = None
     _best: float = np.inf
     _best_t: float = 0.0
@@ -140,21 +147,30 @@ class Monitor:
         ``measured=False``: some feature was predicted this cycle, not seen, so the cycle cannot
         count towards convergence (only the timeout still runs).
         """
+        e = np.asarray(e, float)
         err = float(np.max(np.abs(e))) if len(e) else 0.0
         if self._initial is None:
             self._initial, self._best, self._best_t = err, err, t
         if not measured:
-            self._inside = 0
+            self._window.clear()
             return f"timed out after {self.timeout_s:.0f} s" if t > self.timeout_s else None
-        self._inside = self._inside + 1 if err < self.tolerance_px else 0
-        if self._inside >= self.settle_cycles:
+        if self._window and self._window[-1].shape != e.shape:
+            self._window.clear()  # the task changed its error (a phase of a composite operation)
+        self._window = [*self._window[-(self.settle_cycles - 1) :], e] if self.settle_cycles > 1 else [e]
+        level = err
+        if self.mean_tolerance_px is not None:
+            level = float(np.max(np.abs(np.mean(self._window, axis=0)))) if len(e) else 0.0
+        full = len(self._window) >= self.settle_cycles
+        quiet = full and all(float(np.max(np.abs(w), initial=0.0)) < self.tolerance_px for w in self._window)
+        if quiet and (self.mean_tolerance_px is None or level < self.mean_tolerance_px):
             return "converged"
         if err > self.divergence_factor * max(self._initial, self.tolerance_px * 10):
             return f"diverged: the image error grew from {self._initial:.1f} px to {err:.1f} px"
-        if err < 0.99 * self._best:
-            self._best, self._best_t = err, t
+        if level < 0.99 * self._best:
+            self._best, self._best_t = level, t
         elif t - self._best_t > self.stall_s:
-            return f"stalled: the image error stayed at {err:.2f} px for {self.stall_s:.0f} s"
+            what = "" if self.mean_tolerance_px is None else f"'s mean over {self.settle_cycles} cycles"
+            return f"stalled: the image error{what} stayed at {level:.2f} px for {self.stall_s:.0f} s"
         if t > self.timeout_s:
             return f"timed out after {self.timeout_s:.0f} s with {err:.2f} px of image error left"
         return None

@@ -36,13 +36,15 @@ from servo.operation import (
     Vanishing,
     hand_features,
 )
+from servo.outline import outline_shifts
 from servo.site import TWIST_FRAME, Frame, Site
 from servo.tasks import Measurement, PointToPoint, Rig, Task, alignment_4dof, regulator_6dof
 from tracking import warm_up
 from tracking.corners import Corner
-from tracking.edges import NARROW_SEARCH_PX, EdgeGeometry, EdgeSegment
+from tracking.edges import NARROW_SEARCH_PX, EdgeGeometry, EdgeSegment, EdgeState
 from tracking.network import (
     EdgeAnchor,
+    FarWindow,
     RigidGroup,
     Value,
     finite,
@@ -84,6 +86,14 @@ WRIST_SENSOR = "ft"  # the force-torque sensor's frame
 # via stage never counts as converged (the tolerances are under 1 px).
 VIA_SWITCH_PX = 2.0
 GUARDED = "guarded-insertion"
+
+
+def _same_edge(a: EdgeState, b: EdgeState, off_px: float = 1.0, turn_deg: float = 3.0) -> bool:
+    """Whether a far window's edge is its clicked window's: within ``off_px`` of its line and
+    ``turn_deg`` of its direction. Checked every cycle: a far window that slides onto another edge
+    passing behind the plate (the floppy's leading edge on its way in) would turn the line with it."""
+    off = abs(float(a.line @ [*b.point, 1.0]))
+    return off <= off_px and abs(np.sin(b.angle - a.angle)) <= np.sin(np.radians(turn_deg))
 
 
 def needed_features(spec: OperationSpec) -> tuple:
@@ -142,9 +152,13 @@ class Executor:
         self.max_hidden_hand_s = 2.0
         self._on_hand: dict[str, tuple[np.ndarray, dict[str, float], tuple[np.ndarray, np.ndarray]]] = {}
         self._anchor: dict[tuple[str, str], EdgeAnchor] = {}  # hand edges' windows, by their corners
+        # a plate's outline edges (servo.outline): what moves each onto its front face's edge, per camera
+        self._outline: dict[tuple[str, str], float] = {}
+        self._far: dict[tuple[str, str], FarWindow | None] = {}  # a second window on a hand edge, by its far corner
         self._edge_corners: dict[str, list[str]] = {}  # each hand edge: the meets (corners) it is in
         self._F: np.ndarray | None = None  # first camera to second, from the targets (stand-offs)
         self._via_m = 0.0  # how much higher the stand-offs stand for now (the spec's via_mm, until there)
+        self._near_goal = False  # the image error has come under VIA_SWITCH_PX (the outline is corrected from then)
         self.predicted = False
         self.operator_gain = 1.0  # 1/s
         # Contact: the wrist force in world axes (the sensor's frame turned by the believed kinematics,
@@ -195,7 +209,8 @@ class Executor:
                     s = self._trackers[key].track(images[cam])
                     if s.lost:
                         return f"{f.name} in {cam}: {s.reason}"
-                    values[key] = Value("line", s.line)
+                    line = self._with_far_window(key, s, images[cam])
+                    values[key] = Value("line", line + [0.0, 0.0, self._outline.get(key, 0.0)])
                 elif isinstance(f, CornerPoint):
                     s = self._trackers[key].track(images[cam])
                     if s.lost:
@@ -241,7 +256,8 @@ class Executor:
                     values[key] = line_towards(values[(f.a, cam)], values[(f.b, cam)])
                 if not values[key].ok:
                     return f"{f.name} in {cam}: {values[key].reason}"
-        self._down_link(spec, values)
+        self._down_link(spec, values, images)
+        self._scene_far_windows(spec, images)
         for f in features:
             a, b = values[(f.name, spec.rig[0])], values[(f.name, spec.rig[1])]
             if a.kind == "point":
@@ -253,6 +269,14 @@ class Executor:
                 m.points[f.name] = (pa, pb)
             else:
                 m.lines[f.name] = (a.h, b.h)
+        # A plate's outline (servo.outline), from the cycle after the image error first came under 2 px:
+        # its shifts are a fraction of a pixel that matters at the goal; on the way in, the same shifts
+        # moved one seed's start enough that its leading edge, at the end of a narrow search beside a
+        # parallel edge, was lost in the sixth cycle (it had held there by as little without them).
+        if "plate_mm" in spec.extra and self._near_goal:
+            corners = list(dict.fromkeys(c for cs in self._edge_corners.values() for c in cs))
+            shifts = outline_shifts(rig, m, spec.extra["outline"], corners, spec.extra["plate_mm"] / 1000)
+            self._outline = {(e, spec.rig[i]): v for (e, i), v in shifts.items()}
         # remember where the hand's points are on the hand, for the down-link when one is hidden
         kin = self.site.believed.kinematics
         p0, R0 = kin.frame_pose(kin.q(enc), TWIST_FRAME)
@@ -307,10 +331,26 @@ class Executor:
                     out.setdefault(e, []).append(f.name)
         return out
 
-    def _down_link(self, spec: OperationSpec, values: dict[tuple[str, str], Value]) -> None:
+    def _with_far_window(self, key: tuple[str, str], s: EdgeState, image: np.ndarray) -> np.ndarray:
+        """The edge's line: through both of its windows when it has a far one (``FarWindow``), else
+        its one window's. A far window lost is dropped, and the edge goes on on its clicked window."""
+        far = self._far.get(key)
+        if far is None:
+            return s.line
+        s2 = far.segment.track(image)
+        if s2.lost or not _same_edge(s, s2, off_px=2.0, turn_deg=5.0):  # looser than at the start: both move
+            self._far[key] = None
+            return s.line
+        return FarWindow.line(s.point, s2.point, s.line)
+
+    def _down_link(
+        self, spec: OperationSpec, values: dict[tuple[str, str], Value], images: Mapping[str, np.ndarray]
+    ) -> None:
         """Each hand edge picked for a corner (a meet of two edges) keeps its window's place along the
         edge, between its two corners or from its one (``EdgeAnchor``): otherwise the window stays put
-        while the edge slides along itself, and runs off its end."""
+        while the edge slides along itself, and runs off its end. Each such edge gets a far window
+        too, on the first image, beside the corner farthest from its click (``FarWindow``), kept in
+        place the same way."""
         for e, meets in self._edge_corners.items():
             for cam in spec.rig:
                 t = self._trackers.get((e, cam))
@@ -320,6 +360,43 @@ class Executor:
                 other = at[1] if len(at) > 1 else None
                 anchor = self._anchor.setdefault((e, cam), EdgeAnchor(t.window.centre, at[0], other))
                 t.predict(anchor.place(t.state.direction, at[0], other))
+                if (e, cam) not in self._far:
+                    place = FarWindow.place(t.state.point, [p for p in at if p is not None], t.geometry.length)
+                    seg = self._far_segment(t, [] if place is None else [place], images[cam])
+                    self._far[(e, cam)] = seg and FarWindow(seg, EdgeAnchor(seg.window.centre, at[0], other))
+                far = self._far[(e, cam)]
+                if far is not None and far.anchor is not None:
+                    far.segment.predict(far.anchor.place(t.state.direction, at[0], other))
+
+    def _scene_far_windows(self, spec: OperationSpec, images: Mapping[str, np.ndarray]) -> None:
+        """A scene edge seen by a fixed rig stands still in the images: its far window goes a window and
+        a half along it from the click, on whichever side the edge goes on, once (the drive's front
+        edges that give the floppy's V1: their angle is the vanishing point's)."""
+        if self.site.believed.kinematics.carried_by(spec.rig[0], self.joints):
+            return
+        hand = self._robot_names(spec)
+        for f in needed_features(spec):
+            if not isinstance(f, EdgeLine) or f.name in hand or f.name in self._edge_corners:
+                continue
+            for cam in spec.rig:
+                t = self._trackers.get((f.name, cam))
+                if (f.name, cam) in self._far or not isinstance(t, EdgeSegment) or t.state is None or t.state.lost:
+                    continue
+                step = 1.5 * t.geometry.length * t.state.direction
+                seg = self._far_segment(t, [t.state.point + step, t.state.point - step], images[cam])
+                self._far[(f.name, cam)] = seg and FarWindow(seg, None)
+
+    @staticmethod
+    def _far_segment(t: EdgeSegment, candidates: list[np.ndarray], image: np.ndarray) -> EdgeSegment | None:
+        """A second window on the edge of ``t`` at the first of ``candidates`` where it locks on the
+        same edge (its polarity, within a pixel of its line and a few degrees of its direction)."""
+        for at in candidates:
+            seg = EdgeSegment(t.geometry, t.min_contrast, name=f"{t.name} (far window)")
+            if not seg.initialise(image, at, t.state.angle):
+                continue
+            if seg.polarity == t.polarity and _same_edge(t.state, seg.state):
+                return seg
+        return None
 
     def _robot_fallback(
         self, spec: OperationSpec, f: TargetPoint, cam: str, image: np.ndarray, enc: dict[str, float], rig: Rig
@@ -450,6 +527,8 @@ class Executor:
         self._group_ref.clear()
         self._on_hand.clear()
         self._anchor.clear()
+        self._far.clear()
+        self._outline.clear()
         self._edge_corners = self._corners_of_edges(spec)
         self._approach = None
         why = self._fixed_point_problem(spec)
@@ -476,8 +555,11 @@ class Executor:
         self._spec = spec
         self._guarded = None
         self._via_m = float(spec.extra.get("via_mm", 0.0)) / 1000 if spec.kind != GUARDED else 0.0
+        self._near_goal = False
         self._task = None if self._approach is not None or spec.kind in (GUARDED, GRASP) else build_task(spec)
-        self._monitor = Monitor(spec.tolerance_px, spec.settle_cycles, spec.timeout_s)
+        self._monitor = Monitor(
+            spec.tolerance_px, spec.settle_cycles, spec.timeout_s, mean_tolerance_px=spec.settle_mean_px
+        )
         self._t0 = self.site.time
         self._result = OperationResult(spec.kind, "failed", warnings=spec.invariance_warnings())
         self.operator_twist = None if spec.operator_twist is None else np.asarray(spec.operator_twist, float)
@@ -715,6 +797,8 @@ class Executor:
         result.cycles += 1
         result.final_image_error_px = float(np.max(np.abs(e)))
         result.error_history.append(result.final_image_error_px)
+        if result.final_image_error_px < VIA_SWITCH_PX and not self.predicted:
+            self._near_goal = True
         if self._via_m and result.final_image_error_px < VIA_SWITCH_PX and not self.predicted:
             self._via_m = 0.0  # at the via: the stand-offs go down to their own height from the next cycle
         # a cycle on predicted features never counts towards convergence

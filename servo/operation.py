@@ -246,6 +246,8 @@ class OperationSpec:
     rig: tuple[str, str] = ("ext_left", "ext_right")
     tolerance_px: float = 0.3
     settle_cycles: int = 10
+    # converged only when the mean error over the settle window is under this too (jittery features)
+    settle_mean_px: float | None = None
     timeout_s: float = 40.0
     operator_twist: tuple[float, ...] | None = None  # shared control: a twist for the free DOF
     # shared control, steered: the operator drags the free DOF so P heads for this point feature
@@ -296,7 +298,7 @@ class OperationSpec:
             out += self._hand_line_problems()
         if self.operator_toward is not None and self.operator_toward not in names:
             out.append(f"operator_toward names {self.operator_toward!r}, which is not among the features")
-        out += self._via_problems()
+        out += self._via_problems() + self._outline_problems()
         for f in self.features:
             if isinstance(f, StandOff) and not 0.001 <= f.height_m <= 0.05:
                 out.append(f"{f.name}: a stand-off is 1 to 50 mm up its line, not {1000 * f.height_m:.1f} mm")
@@ -318,6 +320,19 @@ class OperationSpec:
             return [f"via_mm must be 0 to 50 mm, not {via!r}"]
         if via and not any(isinstance(f, StandOff) for f in self.features):
             return ["via_mm raises the stand-offs on the way in, and this operation has none"]
+        return []
+
+    def _outline_problems(self) -> list[str]:
+        """``plate_mm`` and ``outline`` (extra): the hand is a plate that thick, and these of its edges
+        are its outline (``servo.outline``: each camera may see its back face's edge)."""
+        if "plate_mm" not in self.extra and "outline" not in self.extra:
+            return []
+        t, edges = self.extra.get("plate_mm"), self.extra.get("outline")
+        if not isinstance(t, int | float) or not 0 < t <= 20:
+            return [f"plate_mm must be over 0 and at most 20 mm, not {t!r}"]
+        lines = {f.name for f in self.features if isinstance(f, EdgeLine)}
+        if not isinstance(edges, list) or not edges or any(e not in lines for e in edges):
+            return [f"outline must list edges of the operation (clicked edge features), not {edges!r}"]
         return []
 
     def invariance_warnings(self) -> list[str]:

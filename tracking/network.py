@@ -275,3 +275,46 @@ class EdgeAnchor:
         d = d / np.linalg.norm(d)
         self.arm = d if d @ self.arm >= 0 else -d
         return corner + self.distance * self.arm
+
+
+class FarWindow:
+    """A second window on a hand edge that a corner is built on (XVision's composite line from two
+    basic edges on one contour): the line through both windows' points on the edge.
+
+    One window measures the edge's place across itself to a few hundredths of a pixel but its angle
+    only to a few tenths of a degree (20 rows), and a corner is where the edge's line meets another:
+    40-70 px along the edge from where it was clicked, it sits 0.3-0.5 px off (the floppy's S, at
+    the far end of the disk's leading edge from its click and half a side from the other edge's).
+    A second window near that corner gives the line from two places far apart, and the corner from
+    a few pixels away.
+
+    It stands clear of the corner by half its length and a gap, towards the clicked window, and is
+    kept there by its own ``EdgeAnchor``.
+    """
+
+    GAP_PX = 6.0
+
+    def __init__(self, segment, anchor: EdgeAnchor | None) -> None:
+        self.segment = segment  # tracking.edges.EdgeSegment
+        self.anchor = anchor  # None for a scene edge that a fixed rig sees standing still
+
+    @classmethod
+    def place(cls, centre: np.ndarray, corners: list[np.ndarray], length: float) -> np.ndarray | None:
+        """Where the far window goes: beside the corner farthest from the clicked window's ``centre``,
+        towards it; None when the two windows would not stand a window's length apart (the corner is
+        near the click already)."""
+        centre = np.asarray(centre, float)
+        far = max((np.asarray(c, float) for c in corners), key=lambda c: float(np.linalg.norm(c - centre)))
+        span = float(np.linalg.norm(centre - far))
+        clear = length / 2 + cls.GAP_PX
+        if span - clear < length:
+            return None
+        return far + clear * (centre - far) / span
+
+    @staticmethod
+    def line(near_point: np.ndarray, far_point: np.ndarray, like: np.ndarray) -> np.ndarray:
+        """The line through the two windows' points, signed as ``like`` (the clicked window's line:
+        the task's error keeps its sign)."""
+        p, q = _f3(near_point), _f3(far_point)
+        l = normalise_line(np.array([p[1] - q[1], q[0] - p[0], p[0] * q[1] - p[1] * q[0]]))
+        return l if l[0] * like[0] + l[1] * like[1] >= 0 else -l

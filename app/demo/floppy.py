@@ -28,7 +28,13 @@ STAND_OFF_MM = 10.0
 # The disk comes in this much above the stand-off first: its turn to parallel, the slot's weak
 # direction, happens clear of the drive (bench seed 17 turned 16 degrees on the way in and hit the lip).
 VIA_MM = 25.0
-TOLERANCE_PX = 0.4  # the edge meets jitter by about 0.1 px from frame to frame: 0.12 px never settles
+# Converged when the image error's mean over the settle cycles is under TOLERANCE_PX, each cycle's under
+# four times that: the edge meets jitter by about 0.1 px from frame to frame, by several tenths where an edge
+# runs beside a parallel one, and 0.4 px on every sample left three seeds in twenty stalled at the mouth.
+TOLERANCE_PX = 0.2
+
+
+DISK_WIDTH_MM, DISK_THICKNESS_MM = 90.0, 0.5  # a 3.5 inch disk, thin (see the disk in assets/workcell.xml)
 
 
 @dataclass(frozen=True)
@@ -89,7 +95,14 @@ PHASE1 = ScriptOperation(
     "insertion",
     0,
     preview=False,  # the local model cannot find the disk's clicked edges again on its own images
-    options={"tolerance_px": TOLERANCE_PX, "settle_cycles": 8, "timeout_s": 40.0, "extra": {"via_mm": VIA_MM}},
+    options={
+        "tolerance_px": 4 * TOLERANCE_PX,
+        "settle_mean_px": TOLERANCE_PX,
+        "settle_cycles": 8,
+        "timeout_s": 40.0,
+        # the disk's sides and leading edge are its outline: one camera sees a side's back face edge
+        "extra": {"via_mm": VIA_MM, "plate_mm": DISK_THICKNESS_MM, "outline": ["sb", "ld", "sa"]},
+    },
 )
 
 
@@ -98,7 +111,6 @@ PHASE1 = ScriptOperation(
 # its side over the lip's end; it is centred before it goes in: half the slot's width less half the
 # disk's thickness towards the cameras, half the spare width along the slot.
 SLOT_DEPTH_MM, SLOT_WIDTH_MM, SLOT_LENGTH_MM = 60.0, 6.0, 96.0
-DISK_WIDTH_MM, DISK_THICKNESS_MM = 90.0, 0.5
 PHASE2 = ScriptOperation(
     "guarded insertion",
     0,

@@ -118,7 +118,7 @@ class ScriptOperation:
     dispatch: bool = True
     expect: str = "converged"
     reason_contains: str = ""
-    options: dict[str, Any] = field(default_factory=dict)  # tolerance_px, timeout_s, settle_cycles
+    options: dict[str, Any] = field(default_factory=dict)  # tolerance_px, timeout_s, settle_cycles, settle_mean_px
     follow_on: bool = False  # begun with the scene's features of the operation before it (Session.follow_on)
     settings: dict[str, float] = field(default_factory=dict)  # what is not a feature (a guarded insertion's)
     built: dict[str, str] = field(default_factory=dict)  # feature name -> point / line, as the script has them
@@ -170,6 +170,7 @@ _OPERATION = {
     "tolerance_px": float,
     "timeout_s": float,
     "settle_cycles": int,
+    "settle_mean_px": float,
     "follow_on": bool,
     "settings": dict,
 }
@@ -311,7 +312,7 @@ def _operation(path, lines, op, start, end, n, catalogue, registered, before=Non
         raise ScriptError(path, lines.key("epipolar", start), f"{where}.epipolar", "is 'believed' or 'targets'")
     if o.expect not in STATUSES:
         raise ScriptError(path, lines.key("expect", start), f"{where}.expect", f"one of {', '.join(STATUSES)}")
-    o.options = {k: t[k] for k in ("tolerance_px", "timeout_s", "settle_cycles") if k in t}
+    o.options = {k: t[k] for k in ("tolerance_px", "timeout_s", "settle_cycles", "settle_mean_px") if k in t}
     o.follow_on = t.get("follow_on", False)
     if o.follow_on and before is None:
         raise ScriptError(path, lines.key("follow_on", start), f"{where}.follow_on", "there is no operation before it")

@@ -15,7 +15,8 @@ def test_the_servo_puts_the_disk_at_the_mouth_and_the_guarded_insertion_seats_it
     out = run_floppy(seed=3, delay_s=1.0, log=lambda _line: None)
     assert out["status"] == "converged", out["reason"]
     mouth = out["mouth"]
-    # measured over 20 seeds by `teleservo bench demos`; the 0.3 mm and 0.1 degrees are not met
+    # over 20 seeds (`teleservo bench demos`) the median meets the 0.3 mm, not its 0.1 degrees;
+    # one seed's bound, not the median's
     assert mouth["lateral_mm"] <= 0.6 and mouth["angle_deg"] <= 1.0, mouth
     # 10 mm asked: the believed rig's scale decides the rest (6-13 mm over the bench's 20 seeds)
     assert 5.0 <= mouth["stand_off_mm"] <= 15.0

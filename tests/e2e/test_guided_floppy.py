@@ -83,7 +83,8 @@ def test_a_new_operator_is_guided_through_the_floppy_insertion(free_port, tmp_pa
                 page.get_by_role("button", name="dispatch", exact=True).click()
                 wait(lambda: any(d.result for d in st.link.operations.values()), 240, "phase 1's result")
                 first = next(d.result for d in st.link.operations.values() if d.result)
-                assert first["status"] == "converged", first
+                # the whole result on a failure: its cycles and error history say where it went wrong
+                assert first["status"] == "converged", {k: v for k, v in first.items() if k != "joint_history"}
                 time.sleep(1.5)  # the images of the disk at rest at the mouth come down
                 page.screenshot(path=str(shots / "floppy-3-at-the-mouth.png"))
                 page.get_by_role("button", name="confirm and insert", exact=True).click()

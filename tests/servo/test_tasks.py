@@ -207,3 +207,30 @@ def test_monitor_reports_each_outcome_in_a_sentence():
     m = Monitor(timeout_s=1.0, stall_s=5.0)
     out = [m.update(np.array([5.0 - t]), t) for t in (0.0, 0.5, 1.2)]
     assert out[-1].startswith("timed out")
+
+
+def test_monitor_with_a_mean_tolerance_waits_for_the_mean_not_the_first_quiet_window():
+    """Jittery features (edge meets): every sample under the tolerance is not yet the goal; the
+    window's mean is what the pose follows, so convergence waits for it, and a quiet mean that stands
+    still is a stall."""
+    rng = np.random.default_rng(0)
+    jitter = lambda: rng.uniform(-0.15, 0.15, 6)  # noqa: E731
+    plain = Monitor(tolerance_px=0.4, settle_cycles=8)
+    meaned = Monitor(tolerance_px=0.4, settle_cycles=8, mean_tolerance_px=0.05)
+    bias = np.array([0.2, -0.2, 0.1, 0.0, 0.0, 0.2])  # the servo still 0.2 px from its goal
+    t = 0.0
+    for _ in range(8):
+        e, t = bias + jitter(), t + 0.1
+        out_plain, out_meaned = plain.update(e, t), meaned.update(e, t)
+    assert out_plain == "converged" and out_meaned is None
+    for _ in range(8):  # the regulator has taken the bias out: only the jitter is left
+        e, t = jitter() * 0.3, t + 0.1
+        out_meaned = meaned.update(e, t)
+    assert out_meaned == "converged"
+    # jitter over the sample bound never converges, whatever the mean
+    loose = Monitor(tolerance_px=0.4, settle_cycles=8, mean_tolerance_px=0.2, stall_s=100)
+    assert all(loose.update(np.full(6, 0.5 if i % 2 else -0.5), 0.1 * i) is None for i in range(40))
+    m = Monitor(tolerance_px=0.4, settle_cycles=8, stall_s=1.0, mean_tolerance_px=0.05)
+    outs = [m.update(bias + jitter() * 0.1, 0.1 * i) for i in range(30)]
+    stalled = [o for o in outs if o]
+    assert stalled and stalled[0].startswith("stalled: the image error's mean over 8 cycles stayed at 0.2")
