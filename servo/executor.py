@@ -154,7 +154,7 @@ class Executor:
         self._anchor: dict[tuple[str, str], EdgeAnchor] = {}  # hand edges' windows, by their corners
         # a plate's outline edges (servo.outline): what moves each onto its front face's edge, per camera
         self._outline: dict[tuple[str, str], float] = {}
-        self._far: dict[tuple[str, str], FarWindow | None] = {}  # a second window on a hand edge, by its far corner
+        self._far: dict[tuple[str, str], FarWindow | None] = {}  # edges' second windows (None: none to be had)
         self._edge_corners: dict[str, list[str]] = {}  # each hand edge: the meets (corners) it is in
         self._F: np.ndarray | None = None  # first camera to second, from the targets (stand-offs)
         self._via_m = 0.0  # how much higher the stand-offs stand for now (the spec's via_mm, until there)
@@ -361,7 +361,7 @@ class Executor:
                 anchor = self._anchor.setdefault((e, cam), EdgeAnchor(t.window.centre, at[0], other))
                 t.predict(anchor.place(t.state.direction, at[0], other))
                 if (e, cam) not in self._far:
-                    place = FarWindow.place(t.state.point, [p for p in at if p is not None], t.geometry.length)
+                    place = FarWindow.place(t.state.point, at, t.geometry.length)
                     seg = self._far_segment(t, [] if place is None else [place], images[cam])
                     self._far[(e, cam)] = seg and FarWindow(seg, EdgeAnchor(seg.window.centre, at[0], other))
                 far = self._far[(e, cam)]

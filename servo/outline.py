@@ -5,12 +5,13 @@ there is the back face's edge, not the front's. At the floppy's slot mouth the r
 disk's side nearer the slot's right end that way, and the left camera the other side: the tracked
 edges lay on the back face's edges in those images (within 0.03 px) and on the front face's in the
 others, 0.15-0.3 px apart. The servo, putting those outlines on L and M, left the disk 0.3-0.8 mm off
-the insertion axis towards the cameras and turned 0.2-0.85 degrees about it, every seed the same way.
+the insertion axis towards the cameras on most seeds and turned it 0.7-0.9 degrees about it.
 
 The thickness is the disk's, known like its size; the face's plane comes from the corners triangulated
 with the believed rig. In each image the outline is whichever face's edge lies farther out, and the
-servo is given the front face's edge: the measured line moved in by the back edge's lead over it (a
-fraction of a pixel, so the believed calibration's 10 % enters as a few hundredths).
+servo is given the front face's edge: the measured line moved in by the back edge's lead over it. The
+lead is a fraction of a pixel, and the believed calibration's error a fraction of that (with the
+default errors, 40-97 % of the offset is taken out, none made worse: tests/servo/test_outline.py).
 """
 
 from __future__ import annotations
@@ -40,15 +41,16 @@ def outline_shifts(
     n /= np.linalg.norm(n)
     if n @ (np.mean([c.c for c in rig.cams], axis=0) - X[0]) < 0:
         n = -n  # the front face looks at the cameras
+    # the plate's side of each line from the images themselves: the believed cameras reproject the
+    # triangulated corners tens of pixels off (3 degrees of pose error), onto the wrong side of an edge
+    seen = [name for name in corners if name in m.points]
+    centres = [np.mean([np.asarray(m.points[name][i], float)[:2] for name in seen], axis=0) for i in range(2)]
     out: dict[tuple[str, int], float] = {}
     for e in edges:
         if e not in m.lines:
             continue
         for i, cam in enumerate(rig.cams):
-            l = np.asarray(m.lines[e][i], float)
-            # the plate's side of the line from the image itself: the believed cameras reproject the
-            # triangulated corners tens of pixels off (3 degrees of pose error), onto the wrong side
-            centre = np.mean([np.asarray(m.points[n][i], float)[:2] for n in corners if n in m.points], axis=0)
+            l, centre = np.asarray(m.lines[e][i], float), centres[i]
             s = -1.0 if l[:2] @ centre + l[2] > 0 else 1.0  # s * (l . p) > 0 outside the plate
             foot = centre - (l[:2] @ centre + l[2]) * l[:2]
             along = np.array([-l[1], l[0]])

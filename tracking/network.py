@@ -278,8 +278,9 @@ class EdgeAnchor:
 
 
 class FarWindow:
-    """A second window on a hand edge that a corner is built on (XVision's composite line from two
-    basic edges on one contour): the line through both windows' points on the edge.
+    """A second window on a hand edge that a corner is built on, or on a scene edge a fixed rig sees
+    (XVision's composite line from two basic edges on one contour): the line through both windows'
+    points on the edge.
 
     One window measures the edge's place across itself to a few hundredths of a pixel but its angle
     only to a few tenths of a degree (20 rows), and a corner is where the edge's line meets another:
@@ -288,8 +289,8 @@ class FarWindow:
     A second window near that corner gives the line from two places far apart, and the corner from
     a few pixels away.
 
-    It stands clear of the corner by half its length and a gap, towards the clicked window, and is
-    kept there by its own ``EdgeAnchor``.
+    On a hand edge it stands clear of the corner by half its length and a gap, towards the clicked
+    window, and is kept there by its own ``EdgeAnchor``; a scene edge's stays where it was put.
     """
 
     GAP_PX = 6.0
