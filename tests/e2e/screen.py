@@ -1,12 +1,45 @@
-"""What the browser tests share: waiting for the station, and where a camera pixel shows on the page."""
+"""What the browser tests share: the workstation running beside them, waiting for it, and where a camera
+pixel shows on the page."""
 
 from __future__ import annotations
 
+import os
+import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
 
 import numpy as np
 
 from app.page.screens import pixel_to_world, to_screen
+
+
+@contextmanager
+def serving(ws) -> Iterator[None]:
+    """The workstation's server running in a thread of its own for the test, closed after it."""
+    thread = threading.Thread(target=ws.run, daemon=True)
+    thread.start()
+    try:
+        yield
+    finally:
+        ws.close()
+        thread.join(timeout=10)
+
+
+def shots_dir(tmp_path: Path) -> Path:
+    """Where a test's screenshots go: TELESERVO_SHOTS (for the README), else the test's own folder."""
+    shots = Path(os.environ.get("TELESERVO_SHOTS", tmp_path))
+    shots.mkdir(parents=True, exist_ok=True)
+    return shots
+
+
+def counted_clicks(guide) -> list:
+    """Every click that reaches ``guide`` from the page, in a list, as the guide still gets it."""
+    clicks: list = []
+    click = guide.click
+    guide.click = lambda c: (clicks.append(c), click(c))
+    return clicks
 
 
 def wait(cond, timeout_s: float, what: str) -> None:

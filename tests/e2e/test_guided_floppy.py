@@ -8,13 +8,10 @@ stage leaves a screenshot (kept where TELESERVO_SHOTS points, for the README).
 
 from __future__ import annotations
 
-import os
-import threading
 import time
-from pathlib import Path
 
 import pytest
-from screen import screen_xy, wait
+from screen import counted_clicks, screen_xy, serving, shots_dir, wait
 
 from app.demo import floppy
 from app.demo.guide import play_phase1
@@ -34,71 +31,60 @@ SEED = 3
 def test_a_new_operator_is_guided_through_the_floppy_insertion(free_port, tmp_path):
     config = StationConfig(scene="floppy", seed=SEED, delay_s=1.0, world_error=FLOPPY_WORLD_ERROR)
     ws = Workstation("127.0.0.1", free_port, config, guided=True)
-    thread = threading.Thread(target=ws.run, daemon=True)
-    thread.start()
-    shots = Path(os.environ.get("TELESERVO_SHOTS", tmp_path))
-    shots.mkdir(parents=True, exist_ok=True)
-    st = ws.station
-    clicks = []
-    guide_click = ws.guide.click
-    ws.guide.click = lambda c: (clicks.append(c), guide_click(c))
-    try:
-        with playwright.sync_playwright() as p:
-            browser = launch(p)
-            try:
-                page = browser.new_page(viewport={"width": SIZE[0], "height": SIZE[1]})
-                page.goto(f"http://127.0.0.1:{free_port}/")
-                page.get_by_role("button", name="start", exact=True).wait_for(timeout=60000)
-                wait(lambda: st.held_frames(("ext_left", "ext_right")) is not None and st._remote, 60, "images")
-                wait(lambda: ws.server.get_clients(), 10, "the browser's connection")
-                page.get_by_role("button", name="start", exact=True).click()
-                wait(lambda: ws.guide.wants_clicks, 10, "the guide to start")
-                s = st.session
-                page.get_by_text("step 1 of 8").first.wait_for(timeout=10000)
-                world = st._remote[0].site._world  # where things truly are (the test knows; the page does not)
-                cat = load_catalogue()
-                eye = OperatorEye(world, cat, SEED)
-                cam = next(iter(ws.server.get_clients().values())).camera
+    shots, st, clicks = shots_dir(tmp_path), ws.station, counted_clicks(ws.guide)
+    with serving(ws), playwright.sync_playwright() as p:
+        browser = launch(p)
+        try:
+            page = browser.new_page(viewport={"width": SIZE[0], "height": SIZE[1]})
+            page.goto(f"http://127.0.0.1:{free_port}/")
+            page.get_by_role("button", name="start", exact=True).wait_for(timeout=60000)
+            wait(lambda: st.held_frames(("ext_left", "ext_right")) is not None and st._remote, 60, "images")
+            wait(lambda: ws.server.get_clients(), 10, "the browser's connection")
+            page.get_by_role("button", name="start", exact=True).click()
+            wait(lambda: ws.guide.wants_clicks, 10, "the guide to start")
+            s = st.session
+            page.get_by_text("step 1 of 8").first.wait_for(timeout=10000)
+            world = st._remote[0].site._world  # where things truly are (the test knows; the page does not)
+            cat = load_catalogue()
+            eye = OperatorEye(world, cat, SEED)
+            cam = next(iter(ws.server.get_clients().values())).camera
 
-                def click(k: int, uv) -> None:
-                    n = len(clicks)
-                    page.mouse.click(*screen_xy(ws, cam, k, uv, SIZE))
-                    wait(lambda: len(clicks) > n, 10, "the click to reach the guide")
+            def click(k: int, uv) -> None:
+                n = len(clicks)
+                page.mouse.click(*screen_xy(ws, cam, k, uv, SIZE))
+                wait(lambda: len(clicks) > n, 10, "the click to reach the guide")
 
-                # step 1 by mouse: the disk's side edge in the left image, its match proposed in the right
-                sb = floppy.STEPS[0]
-                click(0, eye.click(sb.label, "ext_left", sb.along))
-                wait(lambda: s.pending is not None, 10, "the proposal")
-                page.get_by_text("now the same feature in the right image").first.wait_for(timeout=10000)
-                page.screenshot(path=str(shots / "floppy-1-step.png"))
-                st.call(lambda: s.undo()).result(10)  # the simulated operator redoes it, looking as it goes
-                n_clicks, why = st.call(lambda: play_phase1(ws.guide.guide, s, s.frames.index, eye)).result(120)
-                assert not why, why
-                assert len(clicks) == 1 and n_clicks <= 15
-                st.call(lambda: (ws.guide.refresh(), ws.panel.refresh())).result(30)  # as a button's answer does
-                page.get_by_text("phase 1: the disk goes to the slot's mouth").first.wait_for(timeout=10000)
-                wait(lambda: "ready" in ws.panel.checks.content, 20, "the checks")
-                page.screenshot(path=str(shots / "floppy-2-built.png"))
+            # step 1 by mouse: the disk's side edge in the left image, its match proposed in the right
+            sb = floppy.STEPS[0]
+            click(0, eye.click(sb.label, "ext_left", sb.along))
+            wait(lambda: s.pending is not None, 10, "the proposal")
+            page.get_by_text("now the same feature in the right image").first.wait_for(timeout=10000)
+            page.screenshot(path=str(shots / "floppy-1-step.png"))
+            st.call(lambda: s.undo()).result(10)  # the simulated operator redoes it, looking as it goes
+            n_clicks, why = st.call(lambda: play_phase1(ws.guide.guide, s, s.frames.index, eye)).result(120)
+            assert not why, why
+            assert len(clicks) == 1 and n_clicks <= 15
+            st.call(lambda: (ws.guide.refresh(), ws.panel.refresh())).result(30)  # as a button's answer does
+            page.get_by_text("phase 1: the disk goes to the slot's mouth").first.wait_for(timeout=10000)
+            wait(lambda: "ready" in ws.panel.checks.content, 20, "the checks")
+            page.screenshot(path=str(shots / "floppy-2-built.png"))
 
-                page.get_by_role("button", name="dispatch", exact=True).click()
-                wait(lambda: any(d.result for d in st.link.operations.values()), 240, "phase 1's result")
-                first = next(d.result for d in st.link.operations.values() if d.result)
-                # the whole result on a failure: its cycles and error history say where it went wrong
-                assert first["status"] == "converged", {k: v for k, v in first.items() if k != "joint_history"}
-                time.sleep(1.5)  # the images of the disk at rest at the mouth come down
-                page.screenshot(path=str(shots / "floppy-3-at-the-mouth.png"))
-                page.get_by_role("button", name="confirm and insert", exact=True).click()
-                wait(lambda: ws.guide.guide.stage == "phase 2", 20, "phase 2 to be set up")
-                page.get_by_role("button", name="dispatch", exact=True).click()
-                wait(lambda: sum(bool(d.result) for d in st.link.operations.values()) == 2, 240, "phase 2's result")
-                second = [d.result for d in st.link.operations.values() if d.result][-1]
-                assert second["kind"] == "guarded-insertion" and second["status"] == "converged", second
-                seat = seat_error(world, cat)
-                assert seat.seated, seat
-                time.sleep(1.5)
-                page.screenshot(path=str(shots / "floppy-4-seated.png"))
-            finally:
-                browser.close()
-    finally:
-        ws.close()
-        thread.join(timeout=10)
+            page.get_by_role("button", name="dispatch", exact=True).click()
+            wait(lambda: any(d.result for d in st.link.operations.values()), 240, "phase 1's result")
+            first = next(d.result for d in st.link.operations.values() if d.result)
+            # the whole result on a failure: its cycles and error history say where it went wrong
+            assert first["status"] == "converged", {k: v for k, v in first.items() if k != "joint_history"}
+            time.sleep(1.5)  # the images of the disk at rest at the mouth come down
+            page.screenshot(path=str(shots / "floppy-3-at-the-mouth.png"))
+            page.get_by_role("button", name="confirm and insert", exact=True).click()
+            wait(lambda: ws.guide.guide.stage == "phase 2", 20, "phase 2 to be set up")
+            page.get_by_role("button", name="dispatch", exact=True).click()
+            wait(lambda: sum(bool(d.result) for d in st.link.operations.values()) == 2, 240, "phase 2's result")
+            second = [d.result for d in st.link.operations.values() if d.result][-1]
+            assert second["kind"] == "guarded-insertion" and second["status"] == "converged", second
+            seat = seat_error(world, cat)
+            assert seat.seated, seat
+            time.sleep(1.5)
+            page.screenshot(path=str(shots / "floppy-4-seated.png"))
+        finally:
+            browser.close()

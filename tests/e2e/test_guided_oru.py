@@ -6,14 +6,11 @@ and 5 degrees off its model. Each stage leaves a screenshot (kept where TELESERV
 
 from __future__ import annotations
 
-import os
-import threading
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
-from screen import screen_xy, wait
+from screen import counted_clicks, screen_xy, serving, shots_dir, wait
 
 from app.demo import oru
 from app.page.browser import launch
@@ -32,84 +29,72 @@ SEED = 2
 def test_a_new_operator_is_guided_through_the_oru_grasp(free_port, tmp_path):
     config = StationConfig(scene="oru", seed=SEED, delay_s=1.0, world_error=oru.ORU_WORLD_ERROR)
     ws = Workstation("127.0.0.1", free_port, config)
-    thread = threading.Thread(target=ws.run, daemon=True)
-    thread.start()
-    shots = Path(os.environ.get("TELESERVO_SHOTS", tmp_path))
-    shots.mkdir(parents=True, exist_ok=True)
-    st = ws.station
-    clicks = []
-    guide_click = ws.oru_guide.click
-    ws.oru_guide.click = lambda c: (clicks.append(c), guide_click(c))
-    try:
-        with playwright.sync_playwright() as p:
-            browser = launch(p)
-            try:
-                page = browser.new_page(viewport={"width": SIZE[0], "height": SIZE[1]})
-                page.goto(f"http://127.0.0.1:{free_port}/")
-                button = page.get_by_role("button", name="hand above the ORU (the model's)", exact=True)
-                button.wait_for(timeout=60000)
-                wait(lambda: st.link.telemetry is not None and st._remote, 60, "telemetry")
-                wait(lambda: ws.server.get_clients(), 10, "the browser's connection")
-                q = oru.start_joints(st.local, st.believed.kinematics, st.link.telemetry["joints"])
-                button.click()
+    shots, st, clicks = shots_dir(tmp_path), ws.station, counted_clicks(ws.oru_guide)
+    with serving(ws), playwright.sync_playwright() as p:
+        browser = launch(p)
+        try:
+            page = browser.new_page(viewport={"width": SIZE[0], "height": SIZE[1]})
+            page.goto(f"http://127.0.0.1:{free_port}/")
+            button = page.get_by_role("button", name="hand above the ORU (the model's)", exact=True)
+            button.wait_for(timeout=60000)
+            wait(lambda: st.link.telemetry is not None and st._remote, 60, "telemetry")
+            wait(lambda: ws.server.get_clients(), 10, "the browser's connection")
+            q = oru.start_joints(st.local, st.believed.kinematics, st.link.telemetry["joints"])
+            button.click()
 
-                def there() -> bool:
-                    t = st.link.telemetry
-                    return np.abs(np.array([t["joints"][j] for j in ARM_JOINTS]) - q).max() < 2e-4
+            def there() -> bool:
+                t = st.link.telemetry
+                return np.abs(np.array([t["joints"][j] for j in ARM_JOINTS]) - q).max() < 2e-4
 
-                wait(there, 90, "the hand above the ORU")
-                time.sleep(2.5)  # its images at rest come down
-                page.get_by_role("button", name="start the grasp", exact=True).click()
-                wait(lambda: ws.oru_guide.wants_clicks, 10, "the guide to start")
-                page.get_by_text("step 1 of 4").first.wait_for(timeout=10000)
-                s = st.session
-                world = st._remote[0].site._world  # where things truly are (the test knows; the page does not)
-                eye = OperatorEye(world, load_catalogue(), SEED, jitter_px=1.0)
-                cam = next(iter(ws.server.get_clients().values())).camera
-                _, label, _, places = oru.STEPS[0]
-                page.mouse.click(*screen_xy(ws, cam, 0, eye.click(label, oru.CAMERA, places[0]), SIZE))
-                wait(lambda: len(clicks) == 1, 10, "the click to reach the guide")
-                wait(lambda: "h" in s.features, 10, "the horizon picked")
-                page.get_by_text("step 2 of 4").first.wait_for(timeout=10000)
-                page.screenshot(path=str(shots / "oru-1-step.png"))
+            wait(there, 90, "the hand above the ORU")
+            time.sleep(2.5)  # its images at rest come down
+            page.get_by_role("button", name="start the grasp", exact=True).click()
+            wait(lambda: ws.oru_guide.wants_clicks, 10, "the guide to start")
+            page.get_by_text("step 1 of 4").first.wait_for(timeout=10000)
+            s = st.session
+            world = st._remote[0].site._world  # where things truly are (the test knows; the page does not)
+            eye = OperatorEye(world, load_catalogue(), SEED, jitter_px=1.0)
+            cam = next(iter(ws.server.get_clients().values())).camera
+            _, label, _, places = oru.STEPS[0]
+            page.mouse.click(*screen_xy(ws, cam, 0, eye.click(label, oru.CAMERA, places[0]), SIZE))
+            wait(lambda: len(clicks) == 1, 10, "the click to reach the guide")
+            wait(lambda: "h" in s.features, 10, "the horizon picked")
+            page.get_by_text("step 2 of 4").first.wait_for(timeout=10000)
+            page.screenshot(path=str(shots / "oru-1-step.png"))
 
-                def the_rest() -> str:
-                    g = ws.oru_guide.guide
-                    while (step := g.step(s)) is not None:
-                        if not any(
-                            g.click(s, oru.CAMERA, *eye.click(step[1], oru.CAMERA, t), s.frames.index).ok
-                            for t in step[3]
-                        ):
-                            return f"{step[0]} refused everywhere"
-                    return ""
+            def the_rest() -> str:
+                g = ws.oru_guide.guide
+                while (step := g.step(s)) is not None:
+                    if not any(
+                        g.click(s, oru.CAMERA, *eye.click(step[1], oru.CAMERA, t), s.frames.index).ok for t in step[3]
+                    ):
+                        return f"{step[0]} refused everywhere"
+                return ""
 
-                assert st.call(the_rest).result(60) == ""
-                page.get_by_role("button", name="build P2 and P1", exact=True).click()
-                wait(lambda: ws.oru_guide.guide.stage == "built", 20, "P2 and P1")
-                page.get_by_text("vision holds l1 on H").first.wait_for(timeout=10000)
-                page.screenshot(path=str(shots / "oru-2-built.png"))
+            assert st.call(the_rest).result(60) == ""
+            page.get_by_role("button", name="build P2 and P1", exact=True).click()
+            wait(lambda: ws.oru_guide.guide.stage == "built", 20, "P2 and P1")
+            page.get_by_text("vision holds l1 on H").first.wait_for(timeout=10000)
+            page.screenshot(path=str(shots / "oru-2-built.png"))
 
-                oru0 = oru_pose(world)
-                page.get_by_role("button", name="dispatch the grasp", exact=True).click()
-                wait(lambda: ws.oru_guide.guide.stage == "grasping", 20, "the grasp to go up")
-                approach = page.get_by_role("button", name="approach (2 s a press)", exact=True)
-                end, shot = time.monotonic() + 240, False
-                while not any(d.result for d in st.link.operations.values()) and time.monotonic() < end:
-                    approach.click()  # an operator holding the approach input: a press a second
-                    time.sleep(1.0)
-                    t = st.link.telemetry
-                    if not shot and min(v for v in t["ranges"].values() if v > 0) < 0.08:
-                        page.screenshot(path=str(shots / "oru-3-approach.png"))
-                        shot = True
-                result = next(d.result for d in st.link.operations.values() if d.result)
-                assert result["kind"] == "grasp" and result["status"] == "converged", result
-                page.get_by_text("the grasp converged: the ORU is in the hand").first.wait_for(timeout=10000)
+            oru0 = oru_pose(world)
+            page.get_by_role("button", name="dispatch the grasp", exact=True).click()
+            wait(lambda: ws.oru_guide.guide.stage == "grasping", 20, "the grasp to go up")
+            approach = page.get_by_role("button", name="approach (2 s a press)", exact=True)
+            end, shot = time.monotonic() + 240, False
+            while not any(d.result for d in st.link.operations.values()) and time.monotonic() < end:
+                approach.click()  # an operator holding the approach input: a press a second
                 time.sleep(1.0)
-                lifted = 1000 * (oru_pose(world)[0][2] - oru0[0][2])
-                assert lifted > 40.0, lifted  # the ORU itself came up with the hand, and stays up
-                page.screenshot(path=str(shots / "oru-4-lifted.png"))
-            finally:
-                browser.close()
-    finally:
-        ws.close()
-        thread.join(timeout=10)
+                t = st.link.telemetry
+                if not shot and min(v for v in t["ranges"].values() if v > 0) < 0.08:
+                    page.screenshot(path=str(shots / "oru-3-approach.png"))
+                    shot = True
+            result = next(d.result for d in st.link.operations.values() if d.result)
+            assert result["kind"] == "grasp" and result["status"] == "converged", result
+            page.get_by_text("the grasp converged: the ORU is in the hand").first.wait_for(timeout=10000)
+            time.sleep(1.0)
+            lifted = 1000 * (oru_pose(world)[0][2] - oru0[0][2])
+            assert lifted > 40.0, lifted  # the ORU itself came up with the hand, and stays up
+            page.screenshot(path=str(shots / "oru-4-lifted.png"))
+        finally:
+            browser.close()
