@@ -56,7 +56,7 @@ from tracking.network import (
 )
 from tracking.ssd import SSDPattern
 from tracking.stereo import fundamental_from_targets
-from tracking.targets import Target, TargetDetector
+from tracking.targets import Target, TargetDetection, TargetDetector
 
 
 @dataclass
@@ -142,6 +142,9 @@ class Executor:
         hi = kin.model.upperPositionLimit[kin.columns(self.joints)]
         self._limits = (np.asarray(lo), np.asarray(hi))
         self._trackers: dict[tuple[str, str], Target | SSDPattern | Corner | EdgeSegment] = {}
+        self._detector = TargetDetector()
+        # this cycle's whole-image target search per camera, with the image it was made on
+        self._whole: dict[str, tuple[np.ndarray, list[TargetDetection]]] = {}
         self._last: dict[tuple[str, str], np.ndarray] = {}
         self._hidden: dict[tuple[str, str], float] = {}
         self._group_ref: dict[tuple[str, str], dict[str, np.ndarray]] = {}
@@ -181,6 +184,7 @@ class Executor:
     ) -> Measurement | str:
         """Track every target feature in both images and evaluate the constructions; or say why not."""
         m = Measurement()
+        self._whole.clear()
         values: dict[tuple[str, str], Value] = {}
         features = needed_features(spec)
         basics = [
@@ -479,11 +483,20 @@ class Executor:
         return self.site.time - self._hidden.setdefault(key, self.site.time) > limit_s
 
     def _redetect(self, key: tuple[str, str], f: TargetPoint, image: np.ndarray) -> np.ndarray | None:
-        """Search the whole image for a hidden target; on success it is tracked again from there."""
-        t = Target()
-        found = [d for d in t.detector.detect(image) if d.target_id == f.target_id]
-        if not (found and t.initialise(image, found[0].centre)):
+        """Search the whole image for a hidden target; on success it is tracked again from there.
+
+        The search is made once per camera and cycle, whichever targets it is for: it is the dearest
+        thing a cycle does (two detector passes over the whole frame, 15-20 ms), and the first cycle,
+        or the hand passing in front of a group, asks it for several targets at once.
+        """
+        cam = key[1]
+        if cam not in self._whole or self._whole[cam][0] is not image:
+            self._whole[cam] = (image, self._detector.detect(image))
+        found = [d for d in self._whole[cam][1] if d.target_id == f.target_id]
+        if not found:
             return None
+        t = Target(self._detector)
+        t.start(found[0])
         self._trackers[key] = t
         self._hidden.pop(key, None)
         return t.state.centre

@@ -101,7 +101,11 @@ class LocalModel:
         self.world = World()  # the nominal model: no world error
         self.world.reset(scenario)
         shifts = place_believed_cameras(self.world.model, believed)
-        self.renderer = Renderer(self.world.model, principal_shift=shifts)
+        # Without multisampling: half a frame's cost in software, the model's pair rendered each cycle
+        # of every prediction beside the remote's own. Its targets are found within hundredths of a
+        # pixel of where they are with it; its edges come a few tenths rougher (measured by the
+        # prediction's drift from the remote, in the README).
+        self.renderer = Renderer(self.world.model, principal_shift=shifts, multisample=False)
         self.site = SiteIO(self.world, self.renderer, believed)
         self.executor = Executor(self.site)
         self.dt = self.executor.dt

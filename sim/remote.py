@@ -35,6 +35,10 @@ class RemoteConfig:
     rate_hz: float = 25.0  # control cycles, and stereo frames into the ring buffer
     buffer_s: float = 16.0  # the ring buffer: longer than the longest round trip we fly with
     cameras: tuple[str, ...] = ("ext_left", "ext_right")  # rendered every cycle, into the ring buffer
+    # ... while the arm servoes or is jogged; with nothing commanded, at this rate (frames per second).
+    # Rendering the pair is most of a cycle's cost in software (about 50 ms of CPU): an idle loop at
+    # 25 Hz took 1.4 of this machine's 2 cores from the operator's page while they picked features.
+    idle_camera_hz: float = 10.0
     # also rendered, with the others, when images go down (the operator watches the palm pair too)
     telemetry_cameras: tuple[str, ...] = ("palm_left", "palm_right")
     telemetry_hz: float = 5.0
@@ -89,7 +93,8 @@ class RemoteSite:
         self.link = endpoint
         self.clock = endpoint.clock
         self.dt = 1.0 / self.config.rate_hz
-        self.ring: deque[dict[str, Frame]] = deque(maxlen=max(1, round(self.config.buffer_s * self.config.rate_hz)))
+        # the last buffer_s of frames, however many that is (the pair comes at two rates)
+        self.ring: deque[dict[str, Frame]] = deque()
         self.estop = False
         self.silent = False
         self.operation_id: int | None = None
@@ -100,7 +105,7 @@ class RemoteSite:
         self._target_force0 = np.zeros(3)  # the wrist force (world axes) when the joint targets came
         self._target_qdot = np.zeros(6)  # the joint speeds a joint-target move last commanded
         self._limits_reported_to = -1.0  # site time of the last limit event reported
-        self._next_telemetry = self._next_heartbeat = self._next_image = 0.0
+        self._next_telemetry = self._next_heartbeat = self._next_image = self._next_frame = 0.0
         self._image_tokens = self.config.image_budget_bytes_per_s  # a one-second burst
         self._pair_bytes = 0
         self._last_tick = self.clock.now()
@@ -125,11 +130,15 @@ class RemoteSite:
         images_due = self._images_due(now)
         extra = tuple(c for c in self.config.telemetry_cameras if c not in self.config.cameras) if images_due else ()
         t1 = time.perf_counter()
-        frames = self.site.capture(self.config.cameras + extra)
+        frames: dict[str, Frame] = {}
+        if images_due or self._camera_due(now):
+            frames = self.site.capture(self.config.cameras + extra)
+            # the ring keeps grey images (what the trackers read): a third of the memory, 16 s of the
+            # pair in about 250 MB instead of 740
+            self.ring.append({c: replace(frames[c], image=to_grey_u8(frames[c].image)) for c in self.config.cameras})
+            while next(iter(self.ring[0].values())).time < self.site.time - self.config.buffer_s:
+                self.ring.popleft()
         t2 = time.perf_counter()
-        # the ring keeps grey images (what the trackers read): a third of the memory, 16 s of the
-        # pair in about 250 MB instead of 740
-        self.ring.append({c: replace(frames[c], image=to_grey_u8(frames[c].image)) for c in self.config.cameras})
         if self.estop or self.silent:
             self.site.stop()
         elif self.executor.running:
@@ -368,6 +377,15 @@ class RemoteSite:
         return self.link.session[0]
 
     # -- telemetry ---------------------------------------------------------------------------------------
+    def _camera_due(self, now: float) -> bool:
+        """Whether the pair is rendered this cycle: every cycle while anything is commanded to move."""
+        if self.executor.running or self._jog is not None or self._joint_target is not None:
+            return True
+        if now < self._next_frame:
+            return False
+        self._next_frame = now + 1.0 / self.config.idle_camera_hz
+        return True
+
     def _images_due(self, now: float) -> bool:
         """Whether images go down this cycle: on their rate, with the budget holding the last set's size.
         The set of one instant goes whole (the operator picks in both images of one frame)."""

@@ -37,10 +37,13 @@ def mujoco_camera(
 class Renderer:
     """Renders RGB images (H x W x 3, uint8) of named cameras from a model's data.
 
-    Edges are antialiased by supersampling: the offscreen buffer's multisampling has no effect on
-    this EGL/llvmpipe stack (measured: identical images at 0 and 8 samples), and aliased edges bias
-    sub-pixel measurements by tenths of a pixel. A k x k box filter keeps pixel centres where the
-    pinhole model puts them (the k-pixel block of pixel i is centred on k*i + (k-1)/2).
+    Edges are antialiased by the offscreen buffer's multisampling (the model's ``offsamples``; on this
+    EGL/llvmpipe stack any non-zero count gives the same images, 1434 colours in a frame of the cell
+    against 670 without): aliased edges bias sub-pixel measurements by tenths of a pixel. It is half
+    the cost of a frame in software (17 ms against 8 for 640 x 480), so ``multisample=False`` is for
+    images nothing is measured on to that precision (the local model's prediction). ``supersample``
+    renders k times larger and box-filters down, which keeps pixel centres where the pinhole model
+    puts them (the k-pixel block of pixel i is centred on k*i + (k-1)/2).
     """
 
     def __init__(
@@ -49,6 +52,7 @@ class Renderer:
         size: tuple[int, int] = DEFAULT_SIZE,
         supersample: int = 1,
         principal_shift: dict[str, tuple[float, float]] | None = None,
+        multisample: bool = True,
     ) -> None:
         width, height = size
         vis = model.vis.global_
@@ -66,7 +70,14 @@ class Renderer:
         self.principal_shift = {
             c: np.array([[1.0, 0.0, dx], [0.0, 1.0, dy]]) for c, (dx, dy) in (principal_shift or {}).items()
         }
-        self._renderer = mujoco.Renderer(model, height=height * k, width=width * k)
+        # the context takes its sample count from the model when it is made; the model keeps its own
+        samples = model.vis.quality.offsamples
+        if not multisample:
+            model.vis.quality.offsamples = 0
+        try:
+            self._renderer = mujoco.Renderer(model, height=height * k, width=width * k)
+        finally:
+            model.vis.quality.offsamples = samples
         # Sensor and contact decorations are for people, not for the cameras the trackers look through.
         self._option = mujoco.MjvOption()
         self._option.flags[mujoco.mjtVisFlag.mjVIS_RANGEFINDER] = 0

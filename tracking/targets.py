@@ -288,10 +288,13 @@ class Target:
         near = [d for d in found if np.linalg.norm(d.centre - click) <= radius_px]
         if not near:
             return Verdict.reject(f"{self.name}: no target within {radius_px:.0f} px of the click")
-        d = min(near, key=lambda d: np.linalg.norm(d.centre - click))
+        self.start(min(near, key=lambda d: np.linalg.norm(d.centre - click)))
+        return Verdict.accept()
+
+    def start(self, d: TargetDetection) -> None:
+        """Track from a detection already made (a whole-image search shared by several targets)."""
         self.name = f"target {d.target_id}"
         self.state = TargetState(d.target_id, d.centre, d.corners, d.residual_px)
-        return Verdict.accept()
 
     def track(self, image: np.ndarray) -> TargetState:
         if self.state is None:

@@ -157,6 +157,28 @@ def test_features_picked_on_an_old_frame_are_caught_up_while_the_fixture_moves(e
         ex.world.model.body_pos[body] = original
 
 
+def test_an_idle_remote_renders_its_pair_at_the_idle_rate_and_every_cycle_once_it_servoes(ex, believed, start):
+    ls = linked(ex, believed, start, LinkSettings.symmetric(0.0))
+    per_s = round(1.0 / ls.dt)
+
+    def frames_in_last_second() -> list[float]:
+        t = ls.remote.ring[-1]["ext_left"].time
+        return [f["ext_left"].time for f in ls.remote.ring if f["ext_left"].time > t - 1.0 + 1e-9]
+
+    for _ in range(2 * per_s):
+        ls.step()
+    idle = frames_in_last_second()
+    # the idle rate, and the image sets sent down between (at most 2 a second)
+    assert ls.remote.config.idle_camera_hz <= len(idle) <= ls.remote.config.idle_camera_hz + 2
+    assert len(idle) < per_s / 2
+    op = ls.ground.dispatch(spec("positioning"))
+    assert ls.run_until(lambda: ls.remote.executor.running and ls.remote.executor.progress.cycles > per_s + 2, 20.0)
+    assert len(frames_in_last_second()) == per_s  # servoing: the pair every cycle
+    assert ls.run_until(lambda: ls.ground.result(op) is not None, 40.0)
+    assert ls.ground.result(op)["status"] == "converged"
+    ls.close()
+
+
 def test_a_spec_picked_on_a_frame_no_longer_held_is_rejected_with_the_reason(ex, believed, start):
     ls = linked(ex, believed, start, LinkSettings.symmetric(1.5), config=RemoteConfig(buffer_s=1.0))
     assert ls.run_until(lambda: "ext_left" in ls.ground.images, 5.0)

@@ -10,6 +10,7 @@ from servo.site import Frame
 from sim.calibration import CalibrationError
 from sim.experiment import spec, true_errors
 from sim.site import SiteIO
+from tracking.targets import Target
 
 
 def test_positioning_is_accurate_where_look_then_move_is_not(ex, start, believed):
@@ -176,6 +177,30 @@ def test_a_scene_target_hidden_to_the_end_is_carried_by_the_rest_of_the_fixture(
     assert r.sim_time_s - 0.04 * site.after > 3.5  # covered for longer than max_hidden_s
     mm, _ = true_errors(ex.world, ex.catalogue, "positioning")
     assert mm < 0.35
+
+
+def test_the_first_cycle_searches_each_whole_image_once_for_all_of_its_targets(ex, start, believed):
+    """The whole-image search finds every target at once: made per target, it was the dearest part of
+    a cycle (two detector passes over the frame, for each of the seven)."""
+    ex.reset(start)
+    e = Executor(SiteIO(ex.world, ex.renderer, believed))
+    whole: list[tuple[int, ...]] = []
+    detect = e._detector.detect
+
+    def counted(image, *a, **k):
+        if image.shape[:2] == (480, 640):
+            whole.append(image.shape)
+        return detect(image, *a, **k)
+
+    e._detector.detect = counted
+    s = spec("positioning")
+    assert e.begin(s, ()) is None
+    assert e.cycle() is None
+    assert len(whole) == 2  # one search per camera
+    # ... and every target the task needs, in both images, is tracked from it
+    tracked = [t for t in e._trackers.values() if isinstance(t, Target)]
+    assert len(tracked) >= 2 * 4
+    assert all(not t.state.lost for t in tracked)
 
 
 def test_the_servo_is_as_accurate_at_8_hz_as_at_25(ex, start, believed):
