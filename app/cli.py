@@ -51,6 +51,12 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--uplink-loss", type=float, default=0.0)
     r.add_argument("--rate", type=float, default=25.0, help="control cycles and stereo frames per second")
     r.add_argument("--world-error", default=None, help=WORLD_ERROR_HELP)
+    r.add_argument(
+        "--nice",
+        type=int,
+        default=None,
+        help="the on-board loop's scheduling priority (default -10, where the system allows; 0 leaves it)",
+    )
 
     ru = sub.add_parser("run", help="a scripted headless session (TOML): exit 0 when every operation ends as expected")
     ru.add_argument("script", type=Path)
@@ -126,6 +132,7 @@ def main(argv: list[str] | None = None) -> int:
                 key_file=args.key_file,
                 config=RemoteConfig(rate_hz=args.rate),
                 world_error=WorldErrorMagnitudes.parse(args.world_error) if args.world_error else None,
+                **({"nice": args.nice} if args.nice is not None else {}),
             )
             serve_remote(setup)
         except ValueError as e:

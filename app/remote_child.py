@@ -45,6 +45,7 @@ def start_remote_child(
     loss: float = 0.0,
     rate_hz: float = 25.0,
     world_error: str | None = None,
+    nice: int | None = None,
 ) -> RemoteChild:
     """Start `teleservo remote` and wait until it listens; ValueError with its last words if it does not."""
     fd, name = tempfile.mkstemp(prefix="teleservo-key-")
@@ -73,6 +74,7 @@ def start_remote_child(
         "--rate",
         str(rate_hz),
         *(["--world-error", world_error] if world_error else []),
+        *(["--nice", str(nice)] if nice is not None else []),
     ]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1)
     said = []

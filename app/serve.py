@@ -27,6 +27,7 @@ from app.scene import SceneView
 from app.session.operations import RIGS
 from app.station import Station, StationConfig
 from sim.assets import load_model
+from sim.priority import STATION_NICE, raise_priority
 from sim.world import ARM_JOINTS, HEADS
 
 PHANTOM_PERIOD_S = 0.07  # the predicted hand over the images up to 14 times a second, while it moves
@@ -439,13 +440,15 @@ def serve(
         child = start_remote_child(scene, seed, delay_s, jitter_s, loss, world_error=world_error)
         remote, key_file = child.address, child.key_file
     where = "in this process" if remote is None else ("a child process at " if child else "") + remote
+    # after the child has started (it sets its own), before this process's threads do
+    _, priority = raise_priority(STATION_NICE, "station")
     config = StationConfig(
         scene, seed, delay_s, remote, key_file, log_path, jitter_s=jitter_s, loss=loss, world_error=world_error
     )
     ws = Workstation(host, port, config, guided=guided)
     print(
         f"teleservo workstation on http://{host}:{port}  (scene {scene}, delay {delay_s:.2f} s each way, "
-        f"remote {where}; session log {log_path}; Ctrl-C to stop)",
+        f"remote {where}; {priority}; session log {log_path}; Ctrl-C to stop)",
         flush=True,
     )
     try:

@@ -294,6 +294,7 @@ class Station:
             v.remote = (
                 f"remote: sim time {t['sim_time_s']:.1f} s"
                 + (f" · {rtf:.2f}x real time, {t.get('loop_hz') or 0:.0f} Hz loop" if rtf else "")
+                + (f" at nice {t['nice']}" if rtf and t.get("nice") is not None else "")
                 + (" · **E-STOP LATCHED**" if t["estop"] else "")
                 + (" · link lost: stopped" if t["silent"] else "")
                 + (f" · op {t['operation']} at cycle {t['cycles']}" if t["operation"] is not None else " · idle")

@@ -115,6 +115,7 @@ class RemoteSite:
         self.stopped_at: dict[str, float] = {}  # estop / silence -> when motion was commanded to rest
         self.realtime_factor: float | None = None  # site time per wall second, when run in real time
         self.loop_hz: float | None = None
+        self.nice: int | None = None  # the loop's scheduling priority where its process set one
         self.timings: deque[dict[str, float]] = deque(maxlen=250)  # seconds a part, the last cycles
 
     # -- one control cycle ----------------------------------------------------------------------------
@@ -445,6 +446,7 @@ class RemoteSite:
             "frame": next(iter(self.ring[-1].values())).index if self.ring else None,
             "realtime_factor": self.realtime_factor,
             "loop_hz": self.loop_hz,
+            "nice": self.nice,
             "cycle_ms": self.cycle_ms(),
             "cycle_ms_p95": self.cycle_ms(0.95),
             "link_rejections": len(self.link.events),

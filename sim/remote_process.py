@@ -20,6 +20,7 @@ from sim.link.channel import DirectionSettings
 from sim.link.clock import WallClock
 from sim.link.protocol import Endpoint, load_key
 from sim.link.transport import ZmqCarrier
+from sim.priority import ONBOARD_NICE, raise_priority
 from sim.remote import RemoteConfig, RemoteSite, run_realtime
 from sim.render import Renderer
 from sim.site import SiteIO
@@ -39,6 +40,7 @@ class RemoteSetup:
     config: RemoteConfig = field(default_factory=RemoteConfig)
     key_file: Path | None = None
     world_error: WorldErrorMagnitudes | None = None  # the true world off its model (drawn from the seed)
+    nice: int = ONBOARD_NICE  # the loop's scheduling priority, where the system allows it
 
 
 def build_world(scene: str, seed: int, world_error: WorldErrorMagnitudes | None = None) -> tuple[World, Renderer]:
@@ -83,6 +85,7 @@ def scene_resetter(world: World, seed: int) -> Callable[[str], str]:
 
 def serve_remote(setup: RemoteSetup, stop: threading.Event | None = None) -> None:
     key = load_key(setup.key_file)
+    nice, priority = raise_priority(setup.nice, "on-board loop")  # before the renderer's threads exist
     world, renderer = build_world(setup.scene, setup.seed, setup.world_error)
     believed = believed_calibration(setup.seed, setup.calibration_scale)
     clock = WallClock()
@@ -93,9 +96,11 @@ def serve_remote(setup: RemoteSetup, stop: threading.Event | None = None) -> Non
         setup.config,
         scene_resetter(world, setup.seed),
     )
+    remote.nice = nice
     stop = stop or threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    print(f"teleservo remote site on {carrier.address} (scene {setup.scene}, seed {setup.seed})", flush=True)
+    where = f"scene {setup.scene}, seed {setup.seed}; {priority}"
+    print(f"teleservo remote site on {carrier.address} ({where})", flush=True)
     try:
         run_realtime(remote, stop)
     except KeyboardInterrupt:

@@ -27,6 +27,7 @@ from sim.link.protocol import Endpoint
 from sim.link.transport import in_process
 from sim.linked import LinkedSites
 from sim.local import LocalModel, drift_between
+from sim.priority import station_priority
 from sim.remote import RemoteConfig, RemoteSite, run_realtime
 from sim.site import SiteIO
 
@@ -142,8 +143,11 @@ def bench_link() -> tuple[dict, list[tuple[str, str, str]]]:
     )
     out.update(_rate_accuracy(ex))
     ex.close()
-    out.update(_child_remote(page=False))
-    out.update(_child_remote(page=True))
+    with station_priority():
+        out.update(_child_remote(page=False))
+        out.update(_child_remote(page=True))
+    with station_priority(raised=False):
+        out.update(_child_remote(page=True, raised=False))
     out["cycle_ms"] = out.get("cycle_ms_child", {})
     out["cycle_ms_p95"] = out.get("cycle_ms_p95_child", {})
     parts = lambda d: ", ".join(f"{k} {v:.1f}" for k, v in d.items() if k != "total")  # noqa: E731
@@ -159,6 +163,12 @@ def bench_link() -> tuple[dict, list[tuple[str, str, str]]]:
             f"{out['remote_loop_hz_with_page']:.1f} Hz",
             f"real-time factor {out['remote_realtime_factor_with_page']:.2f} ({out['status_with_page']}); "
             f"goal >= 0.98 and >= 15 Hz",
+        ),
+        (
+            "  peer: both sites at nice 0",
+            f"{out['remote_loop_hz_with_page_nice0']:.1f} Hz",
+            f"real-time factor {out['remote_realtime_factor_with_page_nice0']:.2f} "
+            f"({out['status_with_page_nice0']}); the page open, as before the sites' priorities",
         ),
         (
             "  cycle by part, median ms",
@@ -178,9 +188,9 @@ def bench_link() -> tuple[dict, list[tuple[str, str, str]]]:
             f"real-time factor {out['remote_realtime_factor']:.2f} at a 25 Hz target ({out['realtime_status']})",
         ),
         (
-            "remote loop, idle (render + telemetry)",
+            "remote loop, idle (telemetry; the pair at 10 frames/s)",
             f"{out['remote_idle_loop_hz']:.1f} Hz",
-            f"real-time factor {out['remote_idle_realtime_factor']:.2f}; goal >= 20 Hz stereo",
+            f"real-time factor {out['remote_idle_realtime_factor']:.2f}; goal >= 20 Hz",
         ),
         (
             "downlink images",
@@ -208,10 +218,12 @@ def bench_link() -> tuple[dict, list[tuple[str, str, str]]]:
     return out, rows
 
 
-def _child_remote(page: bool, idle_s: float = 4.0, timeout_s: float = 90.0) -> dict:
+def _child_remote(page: bool, idle_s: float = 4.0, timeout_s: float = 90.0, raised: bool = True) -> dict:
     """As `teleservo serve` runs by default: the remote in a child process, the station and the page's
-    server here; with ``page``, headless Chromium holds the page open (WebGL in software). A positioning
-    is dispatched behind a 0.5 s link; loop rate, real-time factor and cycle parts come from telemetry."""
+    server here (at the priority the caller set for this process); with ``page``, headless Chromium
+    holds the page open (WebGL in software). A positioning is dispatched behind a 0.5 s link; loop
+    rate, real-time factor and cycle parts come from telemetry. Without ``raised``, the remote runs at
+    nice 0 (the peer: as it ran before the sites' priorities)."""
     import shutil
     import socket
     import subprocess
@@ -220,8 +232,9 @@ def _child_remote(page: bool, idle_s: float = 4.0, timeout_s: float = 90.0) -> d
     from app.remote_child import start_remote_child
     from app.serve import Workstation
     from app.station import StationConfig
+    from sim.priority import ONBOARD_NICE
 
-    child = start_remote_child("fixture", 0, 0.5)
+    child = start_remote_child("fixture", 0, 0.5, nice=ONBOARD_NICE if raised else 0)
     with socket.socket() as sk:
         sk.bind(("127.0.0.1", 0))
         port = sk.getsockname()[1]
@@ -266,7 +279,7 @@ def _child_remote(page: bool, idle_s: float = 4.0, timeout_s: float = 90.0) -> d
                 break
             time.sleep(0.2)
         half = samples[len(samples) // 2 :] or samples
-        key = "_with_page" if page else "_child"
+        key = ("_with_page" if page else "_child") + ("" if raised else "_nice0")
         out[f"remote_loop_hz{key}"] = statistics.median([t["loop_hz"] for t in half]) if half else float("nan")
         out[f"remote_realtime_factor{key}"] = (
             statistics.median([t["realtime_factor"] for t in half]) if half else float("nan")

@@ -26,6 +26,7 @@ from app.page.screens import pixel_to_world, to_screen
 from app.remote_child import start_remote_child
 from app.serve import Workstation
 from app.station import StationConfig
+from sim.priority import station_priority
 from tracking.targets import TargetDetector
 
 SIZE = (1600, 1000)
@@ -40,14 +41,70 @@ def _wait(cond, timeout_s: float) -> bool:
     return False
 
 
+# Counts the frames the page's 3-D view draws: each clears the default framebuffer once (shadow maps
+# and other passes clear their own).
+_FRAME_COUNTER = """
+window.__frames = 0;
+for (const P of [WebGLRenderingContext.prototype, WebGL2RenderingContext.prototype]) {
+  const clear = P.clear;
+  P.clear = function (...a) {
+    if (this.getParameter(this.FRAMEBUFFER_BINDING) === null) window.__frames++;
+    return clear.apply(this, a);
+  };
+}
+"""
+
+
 def bench_ui() -> tuple[dict, list[tuple[str, str, str]]]:
+    with station_priority():
+        out = _run(raised=True)
+    with station_priority(raised=False):
+        peer = _run(raised=False)
+    out.update({f"{k}_nice0": v for k, v in peer.items()})
+    rows = [
+        (
+            "click to snapped feature drawn",
+            f"{out['click_to_feature_ms']:.0f} ms",
+            f"median of {out['click_to_feature_clicks']} real mouse clicks; goal 150 ms "
+            f"(both sites at nice 0: {out['click_to_feature_ms_nice0']:.0f} ms)",
+        ),
+        (
+            "overlays for one new image",
+            f"{out['overlay_ms']:.1f} ms",
+            f"both screens, every layer; goal 30 ms (nice 0: {out['overlay_ms_nice0']:.1f} ms)",
+        ),
+        (
+            "delayed image to its screen",
+            f"{out['image_latency_ms']:.0f} ms",
+            f"after its arrival; goal 100 ms (nice 0: {out['image_latency_ms_nice0']:.0f} ms)",
+        ),
+        (
+            "predicted hand over the images",
+            f"{out['ui_predicted_hz']:.1f} Hz",
+            f"per camera, while it moves; goal 10 Hz (nice 0: {out['ui_predicted_hz_nice0']:.1f} Hz)",
+        ),
+        (
+            "  frames the browser drew meanwhile",
+            f"{out['browser_frames_per_s']:.1f} /s",
+            f"the 3-D view in software WebGL (nice 0: {out['browser_frames_per_s_nice0']:.1f} /s)",
+        ),
+    ]
+    return out, rows
+
+
+def _run(raised: bool) -> dict:
+    """One pass of the page's figures; ``raised``: the remote at its priority, as `teleservo serve`
+    runs it, else at nice 0 (the peer; the station's is its caller's)."""
     from playwright.sync_api import sync_playwright
+
+    from sim.priority import ONBOARD_NICE
 
     with socket.socket() as sk:
         sk.bind(("127.0.0.1", 0))
         port = sk.getsockname()[1]
-    # as `teleservo serve` runs it: the remote in a child process (no interpreter lock shared with the page)
-    child = start_remote_child("fixture", 0, 1.0)
+    # as `teleservo serve` runs it: the remote in a child process (no interpreter lock shared with the
+    # page), each site at its priority
+    child = start_remote_child("fixture", 0, 1.0, nice=ONBOARD_NICE if raised else 0)
     ws = Workstation("127.0.0.1", port, StationConfig("fixture", 0, 1.0, child.address, child.key_file))
     thread = threading.Thread(target=ws.run, daemon=True)
     thread.start()
@@ -58,6 +115,7 @@ def bench_ui() -> tuple[dict, list[tuple[str, str, str]]]:
             browser = launch(p)
             try:
                 page = browser.new_page(viewport={"width": SIZE[0], "height": SIZE[1]})
+                page.add_init_script(_FRAME_COUNTER)
                 page.goto(f"http://127.0.0.1:{port}/")
                 page.get_by_text("begin on the images now").wait_for(timeout=60000)
                 _wait(lambda: ws.station.held_frames(("ext_left", "ext_right")) is not None, 60)
@@ -81,7 +139,9 @@ def bench_ui() -> tuple[dict, list[tuple[str, str, str]]]:
                 ws.station.dispatch("positioning")
                 _wait(lambda: ws.station.local.executor.running, 10)
                 t0 = time.perf_counter()
+                f0 = page.evaluate("window.__frames")
                 time.sleep(5.0)
+                out["browser_frames_per_s"] = (page.evaluate("window.__frames") - f0) / (time.perf_counter() - t0)
                 drawn = [t for t in ws.timings["phantom_drawn"] if t >= t0]
                 out["ui_predicted_hz"] = len(drawn) / 5.0
             finally:
@@ -95,18 +155,4 @@ def bench_ui() -> tuple[dict, list[tuple[str, str, str]]]:
     out["overlay_ms"] = statistics.median(ws.timings["overlay_ms"]) if ws.timings["overlay_ms"] else float("nan")
     lat = ws.timings["image_latency_ms"]
     out["image_latency_ms"] = statistics.median(lat) if lat else float("nan")
-    rows = [
-        (
-            "click to snapped feature drawn",
-            f"{out['click_to_feature_ms']:.0f} ms",
-            f"median of {len(clicks_ms)} real mouse clicks; goal 150 ms",
-        ),
-        ("overlays for one new image", f"{out['overlay_ms']:.1f} ms", "both screens, every layer; goal 30 ms"),
-        ("delayed image to its screen", f"{out['image_latency_ms']:.0f} ms", "after its arrival; goal 100 ms"),
-        (
-            "predicted hand over the images",
-            f"{out['ui_predicted_hz']:.1f} Hz",
-            "per camera, while it moves; goal 10 Hz",
-        ),
-    ]
-    return out, rows
+    return out
