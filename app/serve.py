@@ -18,6 +18,7 @@ import viser
 from viser import uplot
 
 from app.page import overlays
+from app.page.deadman import HoldHandle
 from app.page.guide import GuidePanel, OruGuidePanel
 from app.page.lease import Lease
 from app.page.panel import SessionPanel
@@ -62,7 +63,7 @@ class Workstation:
         }
         self.lease = Lease()
         self.server.on_client_connect(self._connected)
-        self.server.on_client_disconnect(lambda client: self.lease.disconnect(client.client_id))
+        self.server.on_client_disconnect(self._disconnected)
         self._stop = threading.Event()
         self._synced_controls = False
         self._build_gui(config, guided)
@@ -92,14 +93,25 @@ class Workstation:
         self.panel = SessionPanel(self.server, self.station, self._overlays_changed, self._guard)
         with gui.add_folder("Operator (free DOF)"):
             gui.add_markdown(
-                "each press moves for 0.4 s and stops by itself (a dead-man: nothing moves once you let go "
-                "or leave the page); in an alignment it moves only what the task leaves free"
+                "hold the gizmo under the camera screens and pull or turn it (its axes are the world's): "
+                "the hand moves that way while you hold it, faster the farther (full speed at 5 cm or 30 "
+                "degrees), and stops the moment you let go or the page falls silent. Each press below "
+                "moves for 0.4 s and stops by itself. In an alignment either moves only what the task "
+                "leaves free"
             )
             self.jog_axis = gui.add_dropdown("along", tuple(JOG_AXES), initial_value="z")
             self.jog_speed = gui.add_slider("speed (mm/s, deg/s)", 1.0, 30.0, 1.0, 10.0)
             for sign, label in ((1.0, "move +"), (-1.0, "move -")):
                 b = gui.add_button(label)
                 b.on_click(self._guard(lambda _e, sgn=sign: self._nudge(sgn)))
+        self.hold = HoldHandle(
+            self.server,
+            self.station.velocity,
+            self.lease.allows,
+            self._hold_said,
+            lambda: float(self.jog_speed.value),
+            self.screens.below(0.12),
+        )
         self.operation_md = gui.add_markdown("")
         self.error_plot = gui.add_uplot(
             (np.zeros(1), np.full(1, np.nan), np.full(1, np.nan)),
@@ -170,6 +182,13 @@ class Workstation:
                 self.panel.answer.content = "**refused**: " + self.lease.refusal()
 
         return cb
+
+    def _disconnected(self, client: viser.ClientHandle) -> None:
+        self.hold.disconnected(client.client_id)
+        self.lease.disconnect(client.client_id)
+
+    def _hold_said(self, text: str) -> None:
+        self.panel.answer.content = ("**refused**: " if "lease" in text else "") + text
 
     def _nudge(self, sign: float) -> None:
         axis = JOG_AXES[self.jog_axis.value]
@@ -344,6 +363,7 @@ class Workstation:
         self.guide.refresh()
         self.oru_guide.refresh()
         while not self._stop.is_set():
+            self.hold.tick()  # a held handle's command renewed, a silent one stopped: before anything slow
             try:
                 next_image, next_scene = self._refresh_page(next_image, next_scene)
             except Exception as e:  # the page must outlive one bad refresh (it reads the station's state live)

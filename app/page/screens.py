@@ -64,6 +64,12 @@ def ray_to_pixel(origin: np.ndarray, ray_o: np.ndarray, ray_d: np.ndarray) -> np
 class Screens:
     """Two screens, one per camera of the rig shown; clicks go to ``on_click``."""
 
+    @staticmethod
+    def below(gap_m: float) -> np.ndarray:
+        """A point ``gap_m`` under the screens' bottom edge, between them, a little in front of them."""
+        # the screens' image axes: x across, y down, z away from the viewer
+        return CENTRE + R_SCREEN[:, 1] * (SIZE[1] * PX_M / 2 + gap_m) - R_SCREEN[:, 2] * 0.05
+
     def __init__(self, server: viser.ViserServer, on_click: Callable[[Click], None]) -> None:
         self.server = server
         self.on_click = on_click

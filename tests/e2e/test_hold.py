@@ -1,0 +1,57 @@
+"""The hold-to-move handle in a real browser: the operator grabs the gizmo's z arrow under the screens with
+the mouse and pulls it up; the hand rises while it is held and stops once it is let go."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from screen import serving, shots_dir, wait
+
+from app.page.browser import launch
+from app.page.deadman import HOLD_S, SCALE_M
+from app.page.screens import to_screen
+from app.serve import Workstation
+from app.station import StationConfig
+
+playwright = pytest.importorskip("playwright.sync_api")
+
+SIZE = (1600, 1000)
+DELAY_S = 0.3
+
+
+def test_the_hand_moves_while_the_handle_is_held_and_stops_when_it_is_let_go(free_port, tmp_path):
+    ws = Workstation("127.0.0.1", free_port, StationConfig(scene="home", delay_s=DELAY_S))
+    shots = shots_dir(tmp_path)
+    with serving(ws), playwright.sync_playwright() as p:
+        browser = launch(p)
+        try:
+            page = browser.new_page(viewport={"width": SIZE[0], "height": SIZE[1]})
+            page.goto(f"http://127.0.0.1:{free_port}/")
+            st = ws.station
+            wait(lambda: st.link.telemetry is not None and ws.server.get_clients(), 60, "telemetry and the page")
+            world = ws.station._remote[0].site._world  # the true hand, to measure (the page never reads it)
+            cam = next(iter(ws.server.get_clients().values())).camera
+            at = np.array(ws.hold.handle.position)
+            # the z arrow's head (its thin shaft is easy to miss)
+            grab = to_screen(at + [0.0, 0.0, 0.9 * SCALE_M], cam.position, cam.look_at, cam.fov, SIZE)
+            page.screenshot(path=str(shots / "hold-1-handle.png"))
+            z0 = world.body_pose("palm")[0][2]
+            page.mouse.move(float(grab[0]), float(grab[1]))
+            page.mouse.down()
+            for k in range(1, 11):  # pulled up 60 px on the screen, in steps as a hand does
+                page.mouse.move(float(grab[0]), float(grab[1]) - 6.0 * k)
+            wait(lambda: ws.hold.held, 5, "the grab to reach the workstation")
+            wait(lambda: world.body_pose("palm")[0][2] > z0 + 0.003, 10, "the hand to rise 3 mm while held")
+            page.screenshot(path=str(shots / "hold-2-pulled.png"))
+            page.mouse.up()
+            wait(lambda: not ws.hold.held, 5, "the release to reach the workstation")
+            # the stop flies up the link and the last command runs out: then nothing moves
+            time.sleep(DELAY_S + HOLD_S + 0.5)
+            z1 = world.body_pose("palm")[0][2]
+            time.sleep(1.0)
+            assert abs(world.body_pose("palm")[0][2] - z1) < 2e-4  # still, to 0.2 mm over a second
+            assert z1 > z0 + 0.003
+        finally:
+            browser.close()
