@@ -192,6 +192,8 @@ class Executor:
         ]
         role_names = set(spec.roles.values())
         before = dict(self._last)  # where each target was seen last, before this cycle's images
+        if not first and not rig.on_hand:
+            self._follow_hand(spec, enc, rig)
         for cam in spec.rig:
             hidden: list[tuple[TargetPoint, str]] = []
             for f in basics:
@@ -284,11 +286,14 @@ class Executor:
         # remember where the hand's points are on the hand, for the down-link when one is hidden
         kin = self.site.believed.kinematics
         p0, R0 = kin.frame_pose(kin.q(enc), TWIST_FRAME)
+        hand_corners = {c for cs in self._edge_corners.values() for c in cs}
         for f in features:
             seen = all((f.name, c) not in self._hidden for c in spec.rig)
             if (
-                isinstance(f, TargetPoint | PatternPoint | CornerPoint)
-                and f.name in self._robot_names(spec)
+                (
+                    (isinstance(f, TargetPoint | PatternPoint | CornerPoint) and f.name in self._robot_names(spec))
+                    or f.name in hand_corners
+                )
                 and f.name in m.points
                 and seen
             ):
@@ -371,6 +376,36 @@ class Executor:
                 far = self._far[(e, cam)]
                 if far is not None and far.anchor is not None:
                     far.segment.predict(far.anchor.place(t.state.direction, at[0], other))
+
+    def _follow_hand(self, spec: OperationSpec, enc: dict[str, float], rig: Rig) -> None:
+        """Down-link from the hand's motion, before a fixed rig's images are measured: each hand edge's
+        windows move as the hand moved since its corner was last seen (encoders through the believed
+        kinematics and cameras), so the search is centred where the edge should be, not where it was.
+
+        Left where they were, the windows had the whole cycle's motion to find (up to 0.4 of their
+        search by the step bound, more when the calibration's error makes the true motion larger),
+        and the floppy's leading edge, a narrow search beside a parallel edge 6 px off, was lost at
+        the end of its search on some paths. The model's error enters in proportion to one cycle's
+        motion: hundredths of a pixel.
+        """
+        kin = self.site.believed.kinematics
+        p_now, R_now = kin.frame_pose(kin.q(enc), TWIST_FRAME)
+        for e, meets in self._edge_corners.items():
+            if not meets or meets[0] not in self._on_hand:
+                continue
+            local, enc_then, _ = self._on_hand[meets[0]]
+            p_then, R_then = kin.frame_pose(kin.q(enc_then), TWIST_FRAME)
+            ends = np.array([p_then + R_then @ local, p_now + R_now @ local])
+            for i, cam in enumerate(spec.rig):
+                t = self._trackers.get((e, cam))
+                if not isinstance(t, EdgeSegment) or t.window is None or (t.state is not None and t.state.lost):
+                    continue
+                then, now = rig.cams[i].project(ends)
+                moved = now - then
+                t.predict(t.window.centre + moved)
+                far = self._far.get((e, cam))
+                if far is not None and far.segment.window is not None:
+                    far.segment.predict(far.segment.window.centre + moved)
 
     def _scene_far_windows(self, spec: OperationSpec, images: Mapping[str, np.ndarray]) -> None:
         """A scene edge seen by a fixed rig stands still in the images: its far window goes a window and
