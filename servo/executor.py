@@ -386,7 +386,7 @@ class Executor:
         search by the step bound, more when the calibration's error makes the true motion larger),
         and the floppy's leading edge, a narrow search beside a parallel edge 6 px off, was lost at
         the end of its search on some paths. The model's error enters in proportion to one cycle's
-        motion: hundredths of a pixel.
+        motion (a few percent of it: a tenth of a pixel at the step bound).
         """
         kin = self.site.believed.kinematics
         p_now, R_now = kin.frame_pose(kin.q(enc), TWIST_FRAME)

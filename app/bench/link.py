@@ -171,9 +171,16 @@ def bench_link() -> tuple[dict, list[tuple[str, str, str]]]:
             f"({out['status_with_page_nice0']}); the page open, as before the sites' priorities",
         ),
         (
-            "  cycle by part, median ms",
+            "  cycle by part, median, no browser",
             f"{out['cycle_ms'].get('total', float('nan')):.1f} ms",
             parts(out["cycle_ms"]) + "; p95 " + f"{out['cycle_ms_p95'].get('total', float('nan')):.1f} ms",
+        ),
+        (
+            "  cycle by part, median, the page open",
+            f"{out['cycle_ms_with_page'].get('total', float('nan')):.1f} ms",
+            parts(out["cycle_ms_with_page"])
+            + "; p95 "
+            + f"{out['cycle_ms_p95_with_page'].get('total', float('nan')):.1f} ms",
         ),
         (
             "positioning at 8 Hz",

@@ -2,13 +2,12 @@
 
 Its arrows and rings are the world's axes at the hand (pull its z arrow up and the hand goes up; turn its
 ring about z and the hand turns about the vertical). The hand moves while the handle is held away from
-where it was grabbed, towards it, faster the farther
-(full speed at ``FULL_M`` or ``FULL_RAD``); letting go stops it at once (the drag's end), and so does
-a page that falls silent while a drag stands (``STALE_S``: a tab that lost focus mid-drag may never
-report the release), a client that disconnects, or one that does not hold the control lease. Each
-command moves for ``HOLD_S`` at most, renewed while the handle is held, so a lost stop can never
-leave the arm moving for longer than that after the command that carried it. The button nudges in
-the panel stay for a tap; this is for holding.
+where it was grabbed, towards it, faster the farther (full speed at ``FULL_M`` or ``FULL_RAD``). Letting
+go stops it at once (the drag's end), and so does a page that falls silent while a drag stands
+(``STALE_S``: a tab that lost focus mid-drag may never report the release) or closes; a browser without
+the control lease moves nothing. Each command moves for ``HOLD_S`` at most, renewed while the handle is
+held, so a lost stop cannot leave the arm moving longer than that after the command that carried it.
+The panel's nudge buttons stay for a tap; this is for holding.
 """
 
 from __future__ import annotations

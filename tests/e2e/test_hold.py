@@ -31,18 +31,29 @@ def test_the_hand_moves_while_the_handle_is_held_and_stops_when_it_is_let_go(fre
             page.goto(f"http://127.0.0.1:{free_port}/")
             st = ws.station
             wait(lambda: st.link.telemetry is not None and ws.server.get_clients(), 60, "telemetry and the page")
+            # the page drawn and taking input: its panel up and the first images on the screens
+            page.get_by_text("begin on the images now").wait_for(timeout=60000)
+            wait(lambda: ws._shown.get("ext_left", ("",))[0] == "live", 60, "the first images on the screens")
             world = ws.station._remote[0].site._world  # the true hand, to measure (the page never reads it)
-            cam = next(iter(ws.server.get_clients().values())).camera
+            client = next(iter(ws.server.get_clients().values()))
             at = np.array(ws.hold.handle.position)
-            # the z arrow's head (its thin shaft is easy to miss)
-            grab = to_screen(at + [0.0, 0.0, 0.9 * SCALE_M], cam.position, cam.look_at, cam.fov, SIZE)
             page.screenshot(path=str(shots / "hold-1-handle.png"))
             z0 = world.body_pose("palm")[0][2]
-            page.mouse.move(float(grab[0]), float(grab[1]))
-            page.mouse.down()
-            for k in range(1, 11):  # pulled up 60 px on the screen, in steps as a hand does
-                page.mouse.move(float(grab[0]), float(grab[1]) - 6.0 * k)
-            wait(lambda: ws.hold.held, 5, "the grab to reach the workstation")
+            for _ in range(3):  # as an operator does, grab again if the first grab slipped
+                # the z arrow's head (its thin shaft is easy to miss), where the view shows it now (a
+                # grab that slipped turns the view)
+                cam = client.camera
+                grab = to_screen(at + [0.0, 0.0, 0.9 * SCALE_M], cam.position, cam.look_at, cam.fov, SIZE)
+                page.mouse.move(float(grab[0]), float(grab[1]))
+                page.mouse.down()
+                for k in range(1, 11):  # pulled up 60 px on the screen, in steps as a hand does
+                    page.mouse.move(float(grab[0]), float(grab[1]) - 6.0 * k)
+                try:
+                    wait(lambda: ws.hold.held, 3, "the grab to reach the workstation")
+                    break
+                except AssertionError:
+                    page.mouse.up()
+            assert ws.hold.held, "three grabs of the handle's z arrow, none reached the workstation"
             wait(lambda: world.body_pose("palm")[0][2] > z0 + 0.003, 10, "the hand to rise 3 mm while held")
             page.screenshot(path=str(shots / "hold-2-pulled.png"))
             page.mouse.up()
