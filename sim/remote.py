@@ -25,7 +25,7 @@ import numpy as np
 from servo.control import twist_to_joints
 from servo.executor import Executor, OperationResult
 from servo.operation import OperationSpec
-from servo.site import TWIST_FRAME, Frame
+from servo.site import TWIST_FRAME, Frame, LimitEvent
 from sim.link.protocol import Endpoint, Message
 from sim.site import SiteIO
 
@@ -104,7 +104,7 @@ class RemoteSite:
         self._joint_target: np.ndarray | None = None
         self._target_force0 = np.zeros(3)  # the wrist force (world axes) when the joint targets came
         self._target_qdot = np.zeros(6)  # the joint speeds a joint-target move last commanded
-        self._limits_reported_to = -1.0  # site time of the last limit event reported
+        self._limits_seen: set[LimitEvent] = set()  # the world's limit events already looked at
         self._next_telemetry = self._next_heartbeat = self._next_image = self._next_frame = 0.0
         self._image_tokens = self.config.image_budget_bytes_per_s  # a one-second burst
         self._pair_bytes = 0
@@ -174,11 +174,15 @@ class RemoteSite:
         self.executor.timing = {}
 
     def _report_limits(self) -> None:
-        for e in self.site.limit_events():
-            if e.time > self._limits_reported_to:
-                self._limits_reported_to = e.time
-                if e.kind == "position":
-                    self._say(e.message)
+        """Each position-limit stop once. Events are told apart by what they are, not by time alone: a
+        command clipped at a speed limit and a joint braked at its position limit in the first step after
+        it share one time stamp, and a stop that came second was never said (about one run in ten of the
+        joint-target test)."""
+        events = self.site.limit_events()
+        for e in events:
+            if e.kind == "position" and e not in self._limits_seen:
+                self._say(e.message)
+        self._limits_seen = set(events)  # what the world holds now (a bounded window of its events)
 
     def _finished(self, result: OperationResult) -> None:
         op = self.operation_id

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from servo.operation import LineThrough, Meet, PatternPoint, TargetPoint
+from servo.site import LimitEvent
 from sim.experiment import _centre, goal_lines, spec, true_errors
 from sim.link.channel import DirectionSettings, LinkSettings
 from sim.linked import LinkedSites
@@ -176,6 +177,21 @@ def test_an_idle_remote_renders_its_pair_at_the_idle_rate_and_every_cycle_once_i
     assert len(frames_in_last_second()) == per_s  # servoing: the pair every cycle
     assert ls.run_until(lambda: ls.ground.result(op) is not None, 40.0)
     assert ls.ground.result(op)["status"] == "converged"
+    ls.close()
+
+
+def test_a_position_stop_that_shares_its_time_with_a_speed_clip_is_still_said(ex, believed, start):
+    """A command clipped at a speed limit and a joint braked at its position limit in the first physics
+    step after it carry one time stamp; each is an event of its own, and the stop is said once."""
+    ls = linked(ex, believed, start, LinkSettings.symmetric(0.0))
+    ls.step()
+    t = ls.remote.site.time
+    clip = LimitEvent(t, "j4", "speed", 3.0, 2.0, 2.0)
+    stop = LimitEvent(t, "j4", "position", 2.0, 0.5, np.radians(170.0))
+    ex.world.events.extend([clip, stop])
+    ls.remote._report_limits()
+    ls.remote._report_limits()  # the next cycle: nothing new
+    assert ls.remote.notes == [stop.message]
     ls.close()
 
 
