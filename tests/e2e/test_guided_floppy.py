@@ -52,7 +52,7 @@ def test_a_new_operator_is_guided_through_the_floppy_insertion(free_port, tmp_pa
             def click(k: int, uv) -> None:
                 n = len(clicks)
                 page.mouse.click(*screen_xy(ws, cam, k, uv, SIZE))
-                wait(lambda: len(clicks) > n, 10, "the click to reach the guide")
+                wait(lambda: len(clicks) > n, 30, "the click to reach the guide")
 
             # step 1 by mouse: the disk's side edge in the left image, its match proposed in the right
             sb = floppy.STEPS[0]

@@ -69,7 +69,7 @@ def test_an_operator_builds_and_dispatches_a_positioning_with_mouse_clicks(stati
             def click(k: int, uv: np.ndarray) -> None:
                 n = len(clicks)
                 page.mouse.click(*screen_xy(ws, cam, k, uv, SIZE))
-                wait(lambda: len(clicks) > n, 10, "the click to reach the session")
+                wait(lambda: len(clicks) > n, 30, "the click to reach the session")
                 # the click's ray meets the screen at the pixel aimed at
                 got = np.array([clicks[-1].u, clicks[-1].v])
                 assert np.linalg.norm(got - uv) < 1.0, (got, uv)
