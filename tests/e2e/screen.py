@@ -51,6 +51,26 @@ def wait(cond, timeout_s: float, what: str) -> None:
     raise AssertionError(f"timed out waiting for {what}")
 
 
+def click_screen(page, ws, camera, k: int, uv, size: tuple[int, int], clicks: list, shots: Path) -> None:
+    """A real mouse click on pixel ``uv`` of camera screen ``k``, waited for until it reaches the session
+    (``clicks``, as ``counted_clicks`` keeps them). A click that never arrives fails with what the page
+    looked like and where its camera was, so a lost click says whether it missed the screen, was refused
+    or was slow."""
+    n = len(clicks)
+    xy = screen_xy(ws, camera, k, uv, size)
+    page.mouse.click(*xy)
+    try:
+        wait(lambda: len(clicks) > n, 30, "the click to reach the session")
+    except AssertionError as e:
+        page.screenshot(path=str(shots / "click-lost.png"))
+        raise AssertionError(
+            f"{e}: pixel {tuple(np.round(uv, 1))} of screen {k} clicked at {tuple(np.round(xy, 1))} on the page; "
+            f"its 3-D camera at {tuple(np.round(camera.position, 3))} looking at {tuple(np.round(camera.look_at, 3))} "
+            f"(fov {camera.fov:.3f}); {ws.lease.describe()}; the panel says {ws.panel.answer.content!r}; "
+            f"the page as it was: {shots / 'click-lost.png'}"
+        ) from None
+
+
 def screen_xy(ws, camera, k: int, uv, size: tuple[int, int]) -> tuple[float, float]:
     """Where pixel ``uv`` of camera screen ``k`` shows in a browser whose 3-D camera is ``camera``."""
     world = pixel_to_world(ws.screens.origins[k], np.asarray(uv, float)[None])[0]

@@ -11,7 +11,7 @@ from __future__ import annotations
 import time
 
 import pytest
-from screen import counted_clicks, screen_xy, serving, shots_dir, wait
+from screen import click_screen, counted_clicks, serving, shots_dir, wait
 
 from app.demo import floppy
 from app.demo.guide import play_phase1
@@ -49,14 +49,9 @@ def test_a_new_operator_is_guided_through_the_floppy_insertion(free_port, tmp_pa
             eye = OperatorEye(world, cat, SEED)
             cam = next(iter(ws.server.get_clients().values())).camera
 
-            def click(k: int, uv) -> None:
-                n = len(clicks)
-                page.mouse.click(*screen_xy(ws, cam, k, uv, SIZE))
-                wait(lambda: len(clicks) > n, 30, "the click to reach the guide")
-
             # step 1 by mouse: the disk's side edge in the left image, its match proposed in the right
             sb = floppy.STEPS[0]
-            click(0, eye.click(sb.label, "ext_left", sb.along))
+            click_screen(page, ws, cam, 0, eye.click(sb.label, "ext_left", sb.along), SIZE, clicks, shots)
             wait(lambda: s.pending is not None, 10, "the proposal")
             page.get_by_text("now the same feature in the right image").first.wait_for(timeout=10000)
             page.screenshot(path=str(shots / "floppy-1-step.png"))

@@ -10,7 +10,7 @@ import time
 
 import numpy as np
 import pytest
-from screen import counted_clicks, screen_xy, serving, shots_dir, wait
+from screen import click_screen, counted_clicks, serving, shots_dir, wait
 
 from app.demo import oru
 from app.page.browser import launch
@@ -56,8 +56,7 @@ def test_a_new_operator_is_guided_through_the_oru_grasp(free_port, tmp_path):
             eye = OperatorEye(world, load_catalogue(), SEED, jitter_px=1.0)
             cam = next(iter(ws.server.get_clients().values())).camera
             _, label, _, places = oru.STEPS[0]
-            page.mouse.click(*screen_xy(ws, cam, 0, eye.click(label, oru.CAMERA, places[0]), SIZE))
-            wait(lambda: len(clicks) == 1, 30, "the click to reach the guide")
+            click_screen(page, ws, cam, 0, eye.click(label, oru.CAMERA, places[0]), SIZE, clicks, shots)
             wait(lambda: "h" in s.features, 10, "the horizon picked")
             page.get_by_text("step 2 of 4").first.wait_for(timeout=10000)
             page.screenshot(path=str(shots / "oru-1-step.png"))

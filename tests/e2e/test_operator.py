@@ -7,13 +7,11 @@ directory (kept where TELESERVO_SHOTS points, for the README).
 
 from __future__ import annotations
 
-import os
 import threading
-from pathlib import Path
 
 import numpy as np
 import pytest
-from screen import screen_xy, wait
+from screen import click_screen, counted_clicks, screen_xy, shots_dir, wait
 
 from app.page.browser import launch
 from app.serve import Workstation
@@ -47,11 +45,7 @@ def free_port_module():
 
 def test_an_operator_builds_and_dispatches_a_positioning_with_mouse_clicks(station, free_port_module, tmp_path):
     ws = station
-    clicks = []
-    panel_click = ws.panel.click
-    ws.panel.click = lambda c: (clicks.append(c), panel_click(c))
-    shots = Path(os.environ.get("TELESERVO_SHOTS", tmp_path))
-    shots.mkdir(parents=True, exist_ok=True)
+    clicks, shots = counted_clicks(ws.panel), shots_dir(tmp_path)
     with playwright.sync_playwright() as p:
         browser = launch(p)
         try:
@@ -67,9 +61,7 @@ def test_an_operator_builds_and_dispatches_a_positioning_with_mouse_clicks(stati
             cam = client.camera
 
             def click(k: int, uv: np.ndarray) -> None:
-                n = len(clicks)
-                page.mouse.click(*screen_xy(ws, cam, k, uv, SIZE))
-                wait(lambda: len(clicks) > n, 30, "the click to reach the session")
+                click_screen(page, ws, cam, k, uv, SIZE, clicks, shots)
                 # the click's ray meets the screen at the pixel aimed at
                 got = np.array([clicks[-1].u, clicks[-1].v])
                 assert np.linalg.norm(got - uv) < 1.0, (got, uv)
