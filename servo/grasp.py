@@ -205,6 +205,11 @@ class Grasp:
         self.H = self.P2 = None
         self.state = GraspState()
         self._last_twist = np.zeros(6)
+        # the palm's motion since the last image: the last twist over the time it was held for. Not this
+        # cycle's dt: a loop that keeps the wall clock holds each command for as long as its cycle took,
+        # and after a short hold a long one predicted six times the motion (an edge 9 px off its window,
+        # lost beyond a 4 px search, in a browser test on a loaded machine)
+        self._last_motion = np.zeros(6)
         self._plane: tuple[np.ndarray, np.ndarray] | None = None  # (point, unit normal), world
         self._t_phase = 0.0
         self._lift_from: np.ndarray | None = None
@@ -320,7 +325,7 @@ class Grasp:
         kin = self.site.believed.kinematics
         cam = self.site.believed.camera(self.camera, enc)
         self._update_plane(kin, q, ranges, p, R)
-        self._predict(cam, p, dt)
+        self._predict(cam, p)
         if self.camera not in frames:  # the remote's cycle renders its external pair; this one is ours
             frames = self.site.capture((self.camera,))
         image = frames[self.camera].image
@@ -379,6 +384,7 @@ class Grasp:
         if across * scale * dt > STEP_PX:
             scale = STEP_PX / (across * dt)
         self._last_twist = u * scale
+        self._last_motion = self._last_twist * dt
         return self._last_twist
 
     def _window_rows(self, cam, p: np.ndarray, e: EdgeSegment) -> np.ndarray:
@@ -434,14 +440,14 @@ class Grasp:
         d = float(np.median([(h - p) @ R[:, 2] for h in hits])) if hits else 0.3
         self._plane = (p + d * R[:, 2], -R[:, 2])
 
-    def _predict(self, cam, p: np.ndarray, dt: float) -> None:
-        """The down-link: P1 is predicted from the last cycle's twist (its point on the surface moved
+    def _predict(self, cam, p: np.ndarray) -> None:
+        """The down-link: P1 is predicted from the last cycle's motion (its point on the surface moved
         through the believed camera), each window's place along its edge kept from P1 (scaled as the
         surface comes nearer), and across its edge moved as its own surface point is predicted to."""
         depth = float((self._plane[0] - cam.c) @ -self._plane[1])
         if self._depth0 is None:
             self._depth0 = depth
-        u = self._last_twist * dt
+        u = self._last_motion
         P1 = self._P1 + point_rows(cam.R, cam.c, cam.K, self._on_plane(cam, self._P1), p) @ u
         for e, s in zip(self.scene, self._along, strict=True):
             c = e.window.centre

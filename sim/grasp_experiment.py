@@ -7,6 +7,7 @@ Set-up and meters know the truth (they place the arm and measure); the grasp see
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -137,11 +138,18 @@ class GraspRun:
         self.executor = Executor(self.site)
         self.palm_at_touchdown: tuple[np.ndarray, np.ndarray] | None = None
 
-    def run(self, spec: OperationSpec, approach_m_s: float = APPROACH_M_S) -> OperationResult:
+    def run(
+        self, spec: OperationSpec, approach_m_s: float = APPROACH_M_S, holds: Sequence[float] = ()
+    ) -> OperationResult:
+        """``holds``: each cycle's command held this long in turn (s; one period when empty), as a loop
+        that keeps the wall clock holds it for as long as its cycle took."""
         ex = self.executor
         done = ex.begin(spec)
+        k = 0
         while done is None:
             ex.operator_twist = np.r_[0.0, 0.0, -approach_m_s, 0.0, 0.0, 0.0]  # held: straight down
+            if holds:
+                ex.dt, k = holds[k % len(holds)], k + 1
             done = ex.cycle()
             so_far = ex.progress
             if self.palm_at_touchdown is None and so_far is not None and so_far.measured.get("touchdown_joints"):
@@ -169,12 +177,16 @@ ORU_ERROR = WorldErrorMagnitudes(object_mm=20.0, object_deg=5.0)  # the issue's 
 
 
 def trial(
-    seed: int, magnitudes: CalibrationErrorMagnitudes | None = None, site_type: type[SiteIO] = SiteIO, **extra
+    seed: int,
+    magnitudes: CalibrationErrorMagnitudes | None = None,
+    site_type: type[SiteIO] = SiteIO,
+    holds: Sequence[float] = (),
+    **extra,
 ) -> GraspTrial:
     """One grasp: the ORU displaced by ``ORU_ERROR`` drawn from the seed, the palm cameras' believed
     calibration with the default errors (or ``magnitudes``), a start the operator can pick on. A
     ``site_type`` can put faults between the grasp and the world (a dead sensor, a hidden marking);
-    ``extra`` goes into the spec (the grasp's settings)."""
+    ``holds`` vary the cycle's period (``GraspRun.run``); ``extra`` goes into the spec (the grasp's settings)."""
     catalogue = load_catalogue()
     nominal = World()
     nominal.reset("oru")
@@ -197,7 +209,7 @@ def trial(
         oru0 = world.body_pose("oru")
         believed = CalibrationError.sample(seed, magnitudes).believed(truth)
         run = GraspRun(world, renderer, believed, site_type)
-        r = run.run(grasp_spec(clicks, **extra))
+        r = run.run(grasp_spec(clicks, **extra), holds=holds)
         at_rest = run.executor.running is False and not np.any(world.arm_command)
         err = grasp_error(run.palm_at_touchdown, oru0) if run.palm_at_touchdown is not None else None
         up = 1000 * float(world.body_pose("oru")[0][2] - oru0[0][2])

@@ -89,7 +89,8 @@ def test_a_new_operator_is_guided_through_the_oru_grasp(free_port, tmp_path):
                     page.screenshot(path=str(shots / "oru-3-approach.png"))
                     shot = True
             result = next(d.result for d in st.link.operations.values() if d.result)
-            assert result["kind"] == "grasp" and result["status"] == "converged", result
+            # the whole result on a failure: its phases, cycles and error history say where it went wrong
+            assert result["kind"] == "grasp" and result["status"] == "converged", str(result)
             page.get_by_text("the grasp converged: the ORU is in the hand").first.wait_for(timeout=10000)
             time.sleep(1.0)
             lifted = 1000 * (oru_pose(world)[0][2] - oru0[0][2])

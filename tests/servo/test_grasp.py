@@ -72,6 +72,16 @@ def test_the_grasp_takes_the_oru_within_a_millimetre_and_a_degree_whatever_the_c
     assert t.clicks <= 15
 
 
+def test_the_grasp_holds_its_edges_when_the_loop_period_swings_from_cycle_to_cycle():
+    """A loop that keeps the wall clock holds each command as long as its cycle took: 40 ms, then 250
+    after a stall, and again. The windows are predicted by the motion that last command made (its
+    twist over its own hold), not by this cycle's period, so the edges stay in their +-4 px search."""
+    t = trial(1, holds=(0.04, 0.25, 0.04, 0.04))
+    assert t.status == "converged", t.reason
+    assert t.grasp.mm < 1.0 and t.grasp.angle_deg < 1.0, t.grasp
+    assert t.held
+
+
 class DeadRangefinder(SiteIO):
     """rf_r_back reads nothing from the start: the moment the others take the attitude over."""
 
