@@ -57,6 +57,11 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help="the on-board loop's scheduling priority (default -10, where the system allows; 0 leaves it)",
     )
+    r.add_argument(
+        "--whole-frames",
+        action="store_true",
+        help="render the whole pair every servo cycle, not only where the trackers read (a third of the cost)",
+    )
 
     ru = sub.add_parser("run", help="a scripted headless session (TOML): exit 0 when every operation ends as expected")
     ru.add_argument("script", type=Path)
@@ -130,7 +135,7 @@ def main(argv: list[str] | None = None) -> int:
                 args.seed,
                 uplink=uplink,
                 key_file=args.key_file,
-                config=RemoteConfig(rate_hz=args.rate),
+                config=RemoteConfig(rate_hz=args.rate, render_regions=not args.whole_frames),
                 world_error=WorldErrorMagnitudes.parse(args.world_error) if args.world_error else None,
                 **({"nice": args.nice} if args.nice is not None else {}),
             )

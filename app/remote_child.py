@@ -46,6 +46,7 @@ def start_remote_child(
     rate_hz: float = 25.0,
     world_error: str | None = None,
     nice: int | None = None,
+    whole_frames: bool = False,
 ) -> RemoteChild:
     """Start `teleservo remote` and wait until it listens; ValueError with its last words if it does not."""
     fd, name = tempfile.mkstemp(prefix="teleservo-key-")
@@ -75,6 +76,7 @@ def start_remote_child(
         str(rate_hz),
         *(["--world-error", world_error] if world_error else []),
         *(["--nice", str(nice)] if nice is not None else []),
+        *(["--whole-frames"] if whole_frames else []),
     ]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1)
     said = []

@@ -37,7 +37,8 @@ from servo.operation import (
     hand_features,
 )
 from servo.outline import outline_shifts
-from servo.site import TWIST_FRAME, Frame, Site
+from servo.regions import covered, regions_for
+from servo.site import TWIST_FRAME, Frame, Region, Site
 from servo.tasks import Measurement, PointToPoint, Rig, Task, alignment_4dof, regulator_6dof
 from tracking import warm_up
 from tracking.corners import Corner
@@ -177,6 +178,75 @@ class Executor:
         self._approach: Approach | None = None
         self._guarded: GuardedInsertion | None = None
         self._grasp: Grasp | None = None
+        # the frames of this cycle drawn only in regions (servo.regions), and their whole images once
+        # something had to read beyond them (drawn again at the same instant)
+        self._partial: dict[str, tuple[Region, ...]] = {}
+        self._completed: dict[str, np.ndarray] = {}
+        self._sizes: dict[str, tuple[int, int]] = {}  # each camera's image (w, h), as last seen
+        self.redrawn = 0  # frames drawn whole again because a window left its region
+        self.draws_regions = False  # whether a cycle that captures its own frames asks for regions only
+
+    # -- the regions a cycle reads ------------------------------------------------------------------
+    def regions_wanted(self, cameras: Sequence[str]) -> dict[str, list[Region]] | None:
+        """What the next cycle reads of each of ``cameras``, for a site that can draw only that: every
+        tracker's window with its search, grown by ``servo.regions.MARGIN_PX``; an empty list for a
+        camera it does not read. None when it needs whole frames: before its first measurement, while
+        a marker is hidden (the whole image is searched for it) or while an edge's far window is still
+        to be placed."""
+        spec = self._spec
+        if spec is None:
+            return None
+        if spec.kind == GUARDED:  # vision's part is its first cycle (the axis): after it, no image
+            return None if self._guarded is None else {c: [] for c in cameras}
+        if spec.kind == GRASP or self._approach is not None:
+            # one palm camera, drawn whole (captured by the grasp or the approach itself when not given)
+            used = self._grasp.camera if self._grasp is not None else self._approach.camera
+            return {c: [] for c in cameras if c != used}
+        if self._result.cycles == 0 or self._hidden or self._far_to_place(spec):
+            return None
+        out: dict[str, list[Region]] = {}
+        for cam in cameras:
+            if cam not in spec.rig:
+                out[cam] = []
+            elif cam not in self._sizes:
+                return None
+            else:
+                out[cam] = regions_for(self._footprints(cam), self._sizes[cam])
+        return out
+
+    def _footprints(self, cam: str) -> list[np.ndarray]:
+        trackers = [t for (_, c), t in self._trackers.items() if c == cam]
+        trackers += [f.segment for (_, c), f in self._far.items() if c == cam and f is not None]
+        return [b for t in trackers if (b := t.footprint()) is not None]
+
+    def _far_to_place(self, spec: OperationSpec) -> bool:
+        """Whether an edge may still get its far window (placed on a whole image, a window and a half
+        or more from its first)."""
+        scene_far = not self.site.believed.kinematics.carried_by(spec.rig[0], self.joints)
+        hand = self._robot_names(spec)
+        for f in needed_features(spec):
+            gets_one = isinstance(f, EdgeLine) and (f.name in self._edge_corners or (scene_far and f.name not in hand))
+            if gets_one and any((f.name, c) not in self._far for c in spec.rig):
+                return True
+        return False
+
+    def _complete(self, cam: str, image: np.ndarray) -> np.ndarray:
+        """The whole image of this cycle's ``cam`` (drawn again now, once, when the frame was partial:
+        the site has not moved since it drew the regions)."""
+        if cam not in self._partial:
+            return image
+        if cam not in self._completed:
+            self._completed[cam] = self.site.capture((cam,))[cam].image
+            self.redrawn += 1
+        return self._completed[cam]
+
+    def _within_regions(self, spec: OperationSpec, images: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """The images to measure: this cycle's, or whole ones where a window has left what was drawn."""
+        for cam in list(self._partial):
+            size = images[cam].shape[1::-1]
+            if not all(covered(b, self._partial[cam], size) for b in self._footprints(cam)):
+                images = {**images, cam: self._complete(cam, images[cam])}
+        return images
 
     # -- measurement --------------------------------------------------------------------------------
     def _measure(
@@ -194,6 +264,9 @@ class Executor:
         before = dict(self._last)  # where each target was seen last, before this cycle's images
         if not first and not rig.on_hand:
             self._follow_hand(spec, enc, rig)
+        images = self._within_regions(spec, images)
+        for cam in spec.rig:
+            self._sizes[cam] = images[cam].shape[1::-1]
         for cam in spec.rig:
             hidden: list[tuple[TargetPoint, str]] = []
             for f in basics:
@@ -371,7 +444,7 @@ class Executor:
                 t.predict(anchor.place(t.state.direction, at[0], other))
                 if (e, cam) not in self._far:
                     place = FarWindow.place(t.state.point, at, t.geometry.length)
-                    seg = self._far_segment(t, [] if place is None else [place], images[cam])
+                    seg = self._far_segment(t, [] if place is None else [place], self._complete(cam, images[cam]))
                     self._far[(e, cam)] = seg and FarWindow(seg, EdgeAnchor(seg.window.centre, at[0], other))
                 far = self._far[(e, cam)]
                 if far is not None and far.anchor is not None:
@@ -422,7 +495,8 @@ class Executor:
                 if (f.name, cam) in self._far or not isinstance(t, EdgeSegment) or t.state is None or t.state.lost:
                     continue
                 step = 1.5 * t.geometry.length * t.state.direction
-                seg = self._far_segment(t, [t.state.point + step, t.state.point - step], images[cam])
+                image = self._complete(cam, images[cam])
+                seg = self._far_segment(t, [t.state.point + step, t.state.point - step], image)
                 self._far[(f.name, cam)] = seg and FarWindow(seg, None)
 
     @staticmethod
@@ -525,6 +599,7 @@ class Executor:
         or the hand passing in front of a group, asks it for several targets at once.
         """
         cam = key[1]
+        image = self._complete(cam, image)
         if cam not in self._whole or self._whole[cam][0] is not image:
             self._whole[cam] = (image, self._detector.detect(image))
         found = [d for d in self._whole[cam][1] if d.target_id == f.target_id]
@@ -577,6 +652,7 @@ class Executor:
         self._anchor.clear()
         self._far.clear()
         self._outline.clear()
+        self._partial, self._completed = {}, {}
         self._edge_corners = self._corners_of_edges(spec)
         self._approach = None
         why = self._fixed_point_problem(spec)
@@ -697,14 +773,17 @@ class Executor:
         return self._end()
 
     def cycle(self, frames: Mapping[str, Frame] | None = None) -> OperationResult | None:
-        """One control cycle on ``frames`` (captured now when not given); the result once it ended.
+        """One control cycle on ``frames`` (captured now when not given, only where the trackers read
+        when ``draws_regions``); the result once it ended.
 
         The caller lets ``dt`` pass between cycles, with the command of this one applied; a caller
         that runs at the rate its machine sustains sets ``dt`` to the time it will hold this command
         (the integral and the bound on each cycle's image motion go by it).
         """
         spec = self._spec
-        frames = frames if frames is not None else self.site.capture(spec.rig)
+        if frames is None:
+            want = self.regions_wanted(spec.rig) if self.draws_regions else None
+            frames = self.site.capture(spec.rig) if want is None else self.site.capture(spec.rig, want)
         t0 = time.perf_counter()
         enc = self.site.encoders()
         self.predicted = False
@@ -731,6 +810,7 @@ class Executor:
         spec, task = self._spec, self._task
         kin = self.site.believed.kinematics
         rig = self._rig(spec, enc)
+        self._drawn(frames, spec.rig)
         m = self._measure(spec, {c: frames[c].image for c in spec.rig}, first, enc, rig)
         if isinstance(m, str):
             return m
@@ -803,10 +883,16 @@ class Executor:
     ) -> InsertionAxis | str:
         """L, Q and Q2 tracked on the confirmed frames and triangulated with the believed rig."""
         rig = self._rig(spec, enc)
+        self._drawn(frames, spec.rig)
         m = self._measure(spec, {c: frames[c].image for c in spec.rig}, True, enc, rig)
         if isinstance(m, str):
             return m
         return measured_axis(rig, m, spec.roles, hand)
+
+    def _drawn(self, frames: Mapping[str, Frame], cameras: Sequence[str]) -> None:
+        """Which of this cycle's frames were drawn only in regions."""
+        self._completed.clear()
+        self._partial = {c: frames[c].regions for c in cameras if frames[c].regions is not None}
 
     def _servo(
         self, e: np.ndarray, J: np.ndarray, operator: np.ndarray | None, enc: dict[str, float]

@@ -8,6 +8,7 @@ hands back: frames, sensor readings, and what became of a command at the limits.
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Literal, Protocol
 
@@ -17,16 +18,23 @@ from servo.calibration import Calibration
 
 TWIST_FRAME = "palm"  # the frame whose twist controllers command: its origin and world-aligned axes
 ARM_JOINTS: tuple[str, ...] = ("j1", "j2", "j3", "j4", "j5", "j6")  # the arm, in joint-velocity command order
+Region = tuple[int, int, int, int]  # u0, v0, width, height: a rectangle of whole pixels of an image
 
 
 @dataclass(frozen=True)
 class Frame:
-    """One camera image with the id and time it was taken at."""
+    """One camera image with the id and time it was taken at. ``regions`` says which rectangles of
+    the image were drawn when only those were asked for (black elsewhere); None: all of it."""
 
     camera: str
     index: int
     time: float
     image: np.ndarray
+    regions: tuple[Region, ...] | None = None
+
+    @property
+    def whole(self) -> bool:
+        return self.regions is None
 
 
 @dataclass(frozen=True)
@@ -91,8 +99,11 @@ class Site(Protocol):
     @property
     def time(self) -> float: ...
 
-    def capture(self, cameras: tuple[str, ...] = ...) -> dict[str, Frame]:
-        """Images of the named cameras now; all images of one capture share a frame index."""
+    def capture(
+        self, cameras: tuple[str, ...] = ..., regions: Mapping[str, Sequence[Region]] | None = None
+    ) -> dict[str, Frame]:
+        """Images of the named cameras now; all images of one capture share a frame index. A camera
+        named in ``regions`` is drawn only there (a site may draw more, and says what in the frame)."""
         ...
 
     def encoders(self) -> dict[str, float]:

@@ -107,7 +107,7 @@ class LocalModel:
         # prediction's drift from the remote, in the README).
         self.renderer = Renderer(self.world.model, principal_shift=shifts, multisample=False)
         self.site = SiteIO(self.world, self.renderer, believed)
-        self.executor = Executor(self.site)
+        self.executor = self._executor()
         self.dt = self.executor.dt
         self.uplink_delay_s = uplink_delay_s
         self.history: deque[tuple[float, np.ndarray]] = deque(maxlen=2000)
@@ -163,6 +163,12 @@ class LocalModel:
         Rrel, prel = Rm.T @ R, Rm.T @ (p - pm)
         return pj + Rj @ prel, Rj @ Rrel
 
+    def _executor(self, rate_hz: float = 25.0) -> Executor:
+        """An executor on the model's site that has only what its trackers read drawn each cycle."""
+        ex = Executor(self.site, rate_hz)
+        ex.draws_regions = True
+        return ex
+
     def capture(self, cameras: tuple[str, ...]) -> dict[str, Frame]:
         """The model's own images now, as the preview's executor will see them."""
         return self.site.capture(cameras)
@@ -193,7 +199,7 @@ class LocalModel:
             )
             return Preview(r, self.joints())
         saved = self.world.get_state()
-        ex = self.executor if rate_hz is None else Executor(self.site, rate_hz)
+        ex = self.executor if rate_hz is None else self._executor(rate_hz)
         try:
             path = []
             done = ex.begin(spec, history or ())

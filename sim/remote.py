@@ -39,6 +39,9 @@ class RemoteConfig:
     # Rendering the pair is most of a cycle's cost in software (about 50 ms of CPU): an idle loop at
     # 25 Hz took 1.4 of this machine's 2 cores from the operator's page while they picked features.
     idle_camera_hz: float = 10.0
+    # while an operation runs, the pair is drawn only where its trackers read (servo.regions), except
+    # when images go down: a third of the render's cost for the fixture's positioning
+    render_regions: bool = True
     # also rendered, with the others, when images go down (the operator watches the palm pair too)
     telemetry_cameras: tuple[str, ...] = ("palm_left", "palm_right")
     telemetry_hz: float = 5.0
@@ -65,6 +68,16 @@ class _Jog:
 
 def to_grey_u8(image: np.ndarray) -> np.ndarray:
     return image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
+
+
+def _drawn_fraction(frames: list[Frame]) -> float:
+    """The share of these frames' pixels that were rendered."""
+    total = sum(f.image.shape[0] * f.image.shape[1] for f in frames)
+    got = sum(
+        f.image.shape[0] * f.image.shape[1] if f.regions is None else sum(w * h for _, _, w, h in f.regions)
+        for f in frames
+    )
+    return got / total if total else 0.0
 
 
 def _jpeg(image: np.ndarray, quality: int) -> bytes:
@@ -132,12 +145,20 @@ class RemoteSite:
         extra = tuple(c for c in self.config.telemetry_cameras if c not in self.config.cameras) if images_due else ()
         t1 = time.perf_counter()
         frames: dict[str, Frame] = {}
+        drawn = 0.0
         if images_due or self._camera_due(now):
-            frames = self.site.capture(self.config.cameras + extra)
-            # the ring keeps grey images (what the trackers read): a third of the memory, 16 s of the
-            # pair in about 250 MB instead of 740
-            self.ring.append({c: replace(frames[c], image=to_grey_u8(frames[c].image)) for c in self.config.cameras})
-            while next(iter(self.ring[0].values())).time < self.site.time - self.config.buffer_s:
+            regions = None
+            if self.config.render_regions and self.executor.running and not images_due:
+                regions = self.executor.regions_wanted(self.config.cameras)
+            frames = self.site.capture(self.config.cameras + extra, regions)
+            drawn = _drawn_fraction([frames[c] for c in self.config.cameras])
+            # the ring keeps whole frames only (a spec picked on one is caught up through them), in grey
+            # (what the trackers read): a third of the memory, 16 s of the pair in about 250 MB, not 740
+            if regions is None:
+                self.ring.append(
+                    {c: replace(frames[c], image=to_grey_u8(frames[c].image)) for c in self.config.cameras}
+                )
+            while self.ring and next(iter(self.ring[0].values())).time < self.site.time - self.config.buffer_s:
                 self.ring.popleft()
         t2 = time.perf_counter()
         if self.estop or self.silent:
@@ -169,6 +190,7 @@ class RemoteSite:
                 "physics": t5 - t4,
                 "total": t5 - t0,
                 "servoing": float(bool(part)),
+                "drawn": drawn,  # the share of the pair's pixels rendered (1 whole, 0 none)
             }
         )
         self.executor.timing = {}
@@ -453,6 +475,7 @@ class RemoteSite:
             "nice": self.nice,
             "cycle_ms": self.cycle_ms(),
             "cycle_ms_p95": self.cycle_ms(0.95),
+            "drawn_share": self.drawn_share(),
             "link_rejections": len(self.link.events),
         }
 
@@ -463,7 +486,17 @@ class RemoteSite:
         ticks = running or list(self.timings)
         if not ticks:
             return {}
-        return {k: 1000 * float(np.quantile([t[k] for t in ticks], quantile)) for k in ticks[0] if k != "servoing"}
+        return {
+            k: 1000 * float(np.quantile([t[k] for t in ticks], quantile))
+            for k in ticks[0]
+            if k not in ("servoing", "drawn")
+        }
+
+    def drawn_share(self) -> float | None:
+        """The median share of the pair's pixels rendered over the recent cycles (as ``cycle_ms``)."""
+        running = [t for t in self.timings if t["servoing"]]
+        ticks = running or list(self.timings)
+        return float(np.median([t["drawn"] for t in ticks])) if ticks else None
 
 
 def _result_body(r: OperationResult) -> dict[str, Any]:

@@ -6,16 +6,20 @@ workcell is lit to give contrast edges without them.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import cv2
 import numpy as np
 
 from servo.camera import Intrinsics, PinholeCamera
+from servo.site import Region
 from sim.mj import mujoco
 
 # MuJoCo cameras look along -z with +y up; OpenCV's look along +z with +y down.
 MJ_TO_CV = np.diag([1.0, -1.0, -1.0])
 
 DEFAULT_SIZE = (640, 480)
+
 
 CAMERA_NAMES: tuple[str, ...] = ("ext_left", "ext_right", "palm_left", "palm_right")
 RIGS: dict[str, tuple[str, str]] = {"external": ("ext_left", "ext_right"), "palm": ("palm_left", "palm_right")}
@@ -66,10 +70,9 @@ class Renderer:
         self.size = size
         self.supersample = k
         # MuJoCo puts the principal point at the image centre; a camera whose principal point sits
-        # elsewhere is the centred image translated by the difference (the pinhole is u = f x/z + c).
-        self.principal_shift = {
-            c: np.array([[1.0, 0.0, dx], [0.0, 1.0, dy]]) for c, (dx, dy) in (principal_shift or {}).items()
-        }
+        # elsewhere is the centred image translated by the difference (the pinhole is u = f x/z + c):
+        # drawn through a frustum shifted by as much, exactly, or (supersampled) warped after
+        self.principal_shift = {c: (float(dx), float(dy)) for c, (dx, dy) in (principal_shift or {}).items()}
         # the context takes its sample count from the model when it is made; the model keeps its own
         samples = model.vis.quality.offsamples
         if not multisample:
@@ -91,14 +94,63 @@ class Renderer:
         flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
 
     def render(self, data: mujoco.MjData, camera: str) -> np.ndarray:
+        shift = self.principal_shift.get(camera)
+        if shift is not None and self.supersample == 1:
+            return self.render_regions(data, camera, [(0, 0, *self.size)])
         self._renderer.update_scene(data, camera=camera, scene_option=self._option)
         img = self._renderer.render()
         if self.supersample != 1:
             img = cv2.resize(img, self.size, interpolation=cv2.INTER_AREA)
-        shift = self.principal_shift.get(camera)
         if shift is not None:
-            img = cv2.warpAffine(img, shift, self.size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+            A = np.array([[1.0, 0.0, shift[0]], [0.0, 1.0, shift[1]]])
+            img = cv2.warpAffine(img, A, self.size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         return img
+
+    def draws_regions(self, camera: str) -> bool:
+        """Whether :meth:`render_regions` draws only the regions of this camera (else the whole)."""
+        return self.supersample == 1
+
+    def render_regions(self, data: mujoco.MjData, camera: str, regions: Sequence[Region]) -> np.ndarray:
+        """The camera's image with only ``regions`` (u0, v0, width, height in pixels) drawn, black
+        elsewhere: what a tracker reads next, at a fraction of the frame's cost (software rendering is
+        paid per pixel: a quarter of the frame in a third of the time here).
+
+        Each region is rendered through its own off-axis frustum, the full image's cut to that
+        rectangle, into a viewport of its size, so its pixels are the full render's own, sample for
+        sample but for the frustum's single-precision rounding: an edge pixel here and there (a few in
+        ten thousand) where one of its samples falls the other way (tests/sim/test_render_regions.py).
+        A shifted principal point shifts the frustum. A renderer that supersamples draws the whole
+        frame instead."""
+        if not self.draws_regions(camera):
+            return self.render(data, camera)
+        w, h = self.size
+        out = np.zeros((h, w, 3), np.uint8)
+        if not regions:
+            return out
+        r = self._renderer
+        r.update_scene(data, camera=camera, scene_option=self._option)
+        scene, context = r.scene, r._mjr_context
+        # the whole image's frustum, as mjv_updateScene set it (its half-width follows the aspect)
+        cams = [scene.camera[i] for i in range(2)]
+        whole = [(c.frustum_top, c.frustum_bottom) for c in cams]
+        dx, dy = self.principal_shift.get(camera, (0.0, 0.0))
+        r._gl_context.make_current()
+        for u0, v0, rw, rh in regions:
+            if rw <= 0 or rh <= 0:
+                continue
+            a, b = u0 - dx, v0 - dy  # where the region starts in the centred image
+            for c, (top, bottom) in zip(cams, whole, strict=True):
+                span = top - bottom
+                half = 0.5 * span * w / h
+                left, right = -half + 2 * half * a / w, -half + 2 * half * (a + rw) / w
+                c.frustum_center, c.frustum_width = 0.5 * (left + right), 0.5 * (right - left)
+                c.frustum_top, c.frustum_bottom = top - span * b / h, top - span * (b + rh) / h
+            rect = mujoco.MjrRect(0, 0, rw, rh)
+            mujoco.mjr_render(rect, scene, context)
+            part = np.empty((rh, rw, 3), np.uint8)
+            mujoco.mjr_readPixels(part, None, rect, context)
+            out[v0 : v0 + rh, u0 : u0 + rw] = part[::-1]  # GL's rows run bottom up
+        return out
 
     def render_many(self, data: mujoco.MjData, cameras: tuple[str, ...] = CAMERA_NAMES) -> dict[str, np.ndarray]:
         return {c: self.render(data, c) for c in cameras}

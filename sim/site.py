@@ -7,10 +7,12 @@ this class is what tests/sim/test_truth_boundary.py walks to prove that no truth
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
+
 import numpy as np
 
 from servo.calibration import Calibration
-from servo.site import CommandReport, Frame, LimitEvent, Sensors
+from servo.site import CommandReport, Frame, LimitEvent, Region, Sensors
 from sim.render import CAMERA_NAMES, Renderer
 from sim.world import ARM_JOINTS, HEADS, World
 
@@ -40,11 +42,20 @@ class SiteIO:
     def time(self) -> float:
         return self._world.time
 
-    def capture(self, cameras: tuple[str, ...] = CAMERA_NAMES) -> dict[str, Frame]:
-        """Render the named cameras now; all images of one capture share a frame index."""
+    def capture(
+        self, cameras: tuple[str, ...] = CAMERA_NAMES, regions: Mapping[str, Sequence[Region]] | None = None
+    ) -> dict[str, Frame]:
+        """Render the named cameras now; all images of one capture share a frame index. A camera named
+        in ``regions`` is rendered only there (black elsewhere), unless its renderer cannot."""
         self._frame_index += 1
-        t = self._world.time
-        return {c: Frame(c, self._frame_index, t, self._renderer.render(self._world.data, c)) for c in cameras}
+        t, data, r = self._world.time, self._world.data, self._renderer
+        out = {}
+        for c in cameras:
+            if regions is not None and c in regions and r.draws_regions(c):
+                out[c] = Frame(c, self._frame_index, t, r.render_regions(data, c, regions[c]), tuple(regions[c]))
+            else:
+                out[c] = Frame(c, self._frame_index, t, r.render(data, c))
+        return out
 
     def encoders(self) -> dict[str, float]:
         """Joint positions of the arm, the fingers and the camera heads, by name."""

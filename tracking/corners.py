@@ -280,6 +280,13 @@ class Corner:
             e.predict(np.array([u + r * math.cos(theta), v + r * math.sin(theta)]))
 
     # -- tracking -------------------------------------------------------------------------------------
+    def footprint(self) -> np.ndarray | None:
+        """(u0, v0, u1, v1): the box around its edges' windows, what its next track reads."""
+        if self.edges is None:
+            return None
+        boxes = np.array([e.window.bounds() for e in self.segments])
+        return np.r_[boxes[:, :2].min(0), boxes[:, 2:].max(0)]
+
     def track(self, image: np.ndarray) -> CornerState:
         if self.edges is None:
             raise RuntimeError(f"{self.name} is not initialised")

@@ -367,6 +367,10 @@ class EdgeSegment:
         return self.geometry.window(np.zeros(2), 0.0).coordinates()
 
     # -- tracking -------------------------------------------------------------------------------------
+    def footprint(self) -> np.ndarray | None:
+        """(u0, v0, u1, v1): the part of the image its next track reads (None before it has a window)."""
+        return None if self.window is None else self.window.bounds()
+
     def predict(self, point: np.ndarray, angle: float | None = None) -> None:
         """Down-link: move the window to where a composite expects the edge."""
         if self.window is None:

@@ -186,6 +186,15 @@ class SSDPattern:
         r = float(np.sqrt(inner @ inner / len(inner)))
         return M, r, done
 
+    def footprint(self) -> np.ndarray | None:
+        """(u0, v0, u1, v1): what its next track reads: the coarsest level's region around the pattern,
+        or at one level the warped template, turned and scaled up to twice."""
+        if self.state is None:
+            return None
+        h = self.size * 2 ** (self.levels - 1) if self.levels > 1 else 1.5 * self.size
+        u, v = self.matrix[:2, 2]
+        return np.array([u - h - 2, v - h - 2, u + h + 2, v + h + 2])
+
     def track(self, image: np.ndarray) -> SSDState:
         if self._full is None:
             raise RuntimeError(f"{self.name} is not initialised")

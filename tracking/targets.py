@@ -296,6 +296,13 @@ class Target:
         self.name = f"target {d.target_id}"
         self.state = TargetState(d.target_id, d.centre, d.corners, d.residual_px)
 
+    def footprint(self) -> np.ndarray | None:
+        """(u0, v0, u1, v1): the window its next track searches, the marker's extent and the search."""
+        if self.state is None:
+            return None
+        c = self.state.corners
+        return np.r_[np.floor(c.min(0) - self.search), np.ceil(c.max(0) + self.search)]
+
     def track(self, image: np.ndarray) -> TargetState:
         if self.state is None:
             raise RuntimeError(f"{self.name} is not initialised")

@@ -57,6 +57,14 @@ class Window(NamedTuple):
             self.height,
         )
 
+    def bounds(self) -> np.ndarray:
+        """(u0, v0, u1, v1): the image box its samples are read from, their bilinear neighbours included."""
+        c, s = abs(np.cos(self.angle)), abs(np.sin(self.angle))
+        hx, hy = (self.width - 1) / 2, (self.height - 1) / 2
+        bu, bv = c * hx + s * hy + 1.0, s * hx + c * hy + 1.0
+        u, v = float(self.centre[0]), float(self.centre[1])
+        return np.array([u - bu, v - bv, u + bu, v + bv])
+
     def inside(self, shape: tuple[int, ...], margin: float = 0.0) -> bool:
         """True when every sample lies within the image (pixel centres 0..W-1, 0..H-1)."""
         h, w = shape[:2]

@@ -146,6 +146,7 @@ def bench_link() -> tuple[dict, list[tuple[str, str, str]]]:
     with station_priority():
         out.update(_child_remote(page=False))
         out.update(_child_remote(page=True))
+        out.update(_child_remote(page=True, whole=True))
     with station_priority(raised=False):
         out.update(_child_remote(page=True, raised=False))
     out["cycle_ms"] = out.get("cycle_ms_child", {})
@@ -163,6 +164,17 @@ def bench_link() -> tuple[dict, list[tuple[str, str, str]]]:
             f"{out['remote_loop_hz_with_page']:.1f} Hz",
             f"real-time factor {out['remote_realtime_factor_with_page']:.2f} ({out['status_with_page']}); "
             f"goal >= 0.98 and >= 15 Hz",
+        ),
+        (
+            "  peer: the whole pair drawn every cycle",
+            f"{out['remote_loop_hz_with_page_whole']:.1f} Hz",
+            f"real-time factor {out['remote_realtime_factor_with_page_whole']:.2f} "
+            f"({out['status_with_page_whole']}); the page open; cycle "
+            f"{out['cycle_ms_with_page_whole'].get('total', float('nan')):.1f} ms (render "
+            f"{out['cycle_ms_with_page_whole'].get('render', float('nan')):.1f}) against "
+            f"{out['cycle_ms_with_page'].get('total', float('nan')):.1f} (render "
+            f"{out['cycle_ms_with_page'].get('render', float('nan')):.1f}, "
+            f"{100 * (out['drawn_share_with_page'] or float('nan')):.0f}% of the pixels)",
         ),
         (
             "  peer: both sites at nice 0",
@@ -225,12 +237,15 @@ def bench_link() -> tuple[dict, list[tuple[str, str, str]]]:
     return out, rows
 
 
-def _child_remote(page: bool, idle_s: float = 4.0, timeout_s: float = 90.0, raised: bool = True) -> dict:
+def _child_remote(
+    page: bool, idle_s: float = 4.0, timeout_s: float = 90.0, raised: bool = True, whole: bool = False
+) -> dict:
     """As `teleservo serve` runs by default: the remote in a child process, the station and the page's
     server here (at the priority the caller set for this process); with ``page``, headless Chromium
     holds the page open (WebGL in software). A positioning is dispatched behind a 0.5 s link; loop
     rate, real-time factor and cycle parts come from telemetry. Without ``raised``, the remote runs at
-    nice 0 (the peer: as it ran before the sites' priorities)."""
+    nice 0 (the peer: as it ran before the sites' priorities); with ``whole``, it renders the whole
+    pair every cycle (the peer: as it ran before it rendered only the trackers' regions)."""
     import shutil
     import socket
     import subprocess
@@ -241,7 +256,7 @@ def _child_remote(page: bool, idle_s: float = 4.0, timeout_s: float = 90.0, rais
     from app.station import StationConfig
     from sim.priority import ONBOARD_NICE
 
-    child = start_remote_child("fixture", 0, 0.5, nice=ONBOARD_NICE if raised else 0)
+    child = start_remote_child("fixture", 0, 0.5, nice=ONBOARD_NICE if raised else 0, whole_frames=whole)
     with socket.socket() as sk:
         sk.bind(("127.0.0.1", 0))
         port = sk.getsockname()[1]
@@ -286,7 +301,7 @@ def _child_remote(page: bool, idle_s: float = 4.0, timeout_s: float = 90.0, rais
                 break
             time.sleep(0.2)
         half = samples[len(samples) // 2 :] or samples
-        key = ("_with_page" if page else "_child") + ("" if raised else "_nice0")
+        key = ("_with_page" if page else "_child") + ("" if raised else "_nice0") + ("_whole" if whole else "")
         out[f"remote_loop_hz{key}"] = statistics.median([t["loop_hz"] for t in half]) if half else float("nan")
         out[f"remote_realtime_factor{key}"] = (
             statistics.median([t["realtime_factor"] for t in half]) if half else float("nan")
@@ -294,6 +309,7 @@ def _child_remote(page: bool, idle_s: float = 4.0, timeout_s: float = 90.0, rais
         out[f"remote_idle_loop_hz{key}"] = idle.get("loop_hz") or float("nan")
         out[f"cycle_ms{key}"] = half[-1].get("cycle_ms", {}) if half else {}
         out[f"cycle_ms_p95{key}"] = half[-1].get("cycle_ms_p95", {}) if half else {}
+        out[f"drawn_share{key}"] = half[-1].get("drawn_share") if half else None
         out[f"status{key}"] = status
     finally:
         if browser is not None:

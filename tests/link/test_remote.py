@@ -174,10 +174,48 @@ def test_an_idle_remote_renders_its_pair_at_the_idle_rate_and_every_cycle_once_i
     assert len(idle) < per_s / 2
     op = ls.ground.dispatch(spec("positioning"))
     assert ls.run_until(lambda: ls.remote.executor.running and ls.remote.executor.progress.cycles > per_s + 2, 20.0)
-    assert len(frames_in_last_second()) == per_s  # servoing: the pair every cycle
+    # servoing: the pair every cycle, most of them only where the trackers read (the whole ones go down
+    # as images); the ring keeps the whole ones only, for a spec picked on one of them
+    drawn = [t["drawn"] for t in list(ls.remote.timings)[-per_s:]]
+    assert min(drawn) > 0.0 and np.median(drawn) < 0.6, drawn
+    assert all(f.regions is None for fs in ls.remote.ring for f in fs.values())
     assert ls.run_until(lambda: ls.ground.result(op) is not None, 40.0)
     assert ls.ground.result(op)["status"] == "converged"
     ls.close()
+
+
+def test_drawing_only_the_trackers_regions_servoes_as_whole_frames_do(ex, believed, start):
+    """The fixture's positioning three times from one start: the pair drawn whole, drawn in the trackers'
+    regions, and drawn in regions far too small (an 8 px corner): the same cycles to within one and
+    the same end in the true world to a hundredth of a mm each time. The trackers' regions are drawn
+    again whole never; the corner every cycle, so a region too tight costs a redraw, not a measurement."""
+    out = {}
+    for mode in ("whole", "regions", "tight"):
+        ls = linked(
+            ex, believed, start, LinkSettings.symmetric(0.0), config=RemoteConfig(render_regions=mode != "whole")
+        )
+        ex_ = ls.remote.executor
+        if mode == "tight":
+            wanted = ex_.regions_wanted
+            ex_.regions_wanted = lambda cams, w=wanted: None if w(cams) is None else {c: [(0, 0, 8, 8)] for c in cams}
+        op = ls.ground.dispatch(spec("positioning"))
+        assert ls.run_until(lambda ls=ls, op=op: ls.ground.result(op) is not None, 60.0)
+        r = ls.ground.result(op)
+        assert r["status"] == "converged", (mode, r["reason"])
+        assert true_errors(ex.world, ex.catalogue, "positioning")[0] < 0.35
+        servoing = [t["drawn"] for t in ls.remote.timings if t["servoing"]]
+        assert len(servoing) == r["cycles"]
+        partial = sum(d < 1.0 for d in servoing)
+        out[mode] = (r["cycles"], ex.world.body_pose("palm")[0], np.median(servoing), ex_.redrawn, partial)
+        ls.close()
+    cycles, palm, drawn, redrawn, _ = out["whole"]
+    assert drawn == 1.0 and redrawn == 0
+    for mode in ("regions", "tight"):
+        assert abs(out[mode][0] - cycles) <= 1, (mode, out[mode][0], cycles)
+        assert 1000 * np.linalg.norm(out[mode][1] - palm) < 0.01, mode
+    assert out["regions"][2] < 0.5 and out["regions"][3] == 0, out["regions"]
+    # both cameras of every cycle drawn in part (all but the first and those whose images went down)
+    assert out["tight"][4] > 0.8 * out["tight"][0] and out["tight"][3] == 2 * out["tight"][4], out["tight"]
 
 
 def test_a_position_stop_that_shares_its_time_with_a_speed_clip_is_still_said(ex, believed, start):

@@ -1,0 +1,52 @@
+"""Rendering only the regions the trackers read: the whole frame's pixels there, black elsewhere."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sim.render import Renderer
+
+
+def test_regions_are_the_whole_frames_own_pixels_and_nothing_else_is_drawn(world, renderer):
+    regions = [(0, 0, 37, 29), (101, 77, 210, 150), (590, 430, 50, 50), (300, 200, 1, 1)]
+    for cam in ("ext_left", "palm_right"):
+        whole = renderer.render(world.data, cam)
+        part = renderer.render_regions(world.data, cam, regions)
+        drawn = np.zeros(whole.shape[:2], bool)
+        for u0, v0, w, h in regions:
+            drawn[v0 : v0 + h, u0 : u0 + w] = True
+        # sample for sample, with the multisampling the trackers' images have, but for the frustum's
+        # single-precision rounding: an edge pixel here and there where one of its samples flips
+        d = np.abs(part[drawn].astype(int) - whole[drawn]).max(axis=1)
+        assert (d > 0).mean() < 0.001 and d.mean() < 0.01, (cam, (d > 0).mean(), d.mean())
+        assert not part[~drawn].any(), cam
+        assert whole[drawn].std() > 5  # the regions see the cell, not an empty background
+    assert not renderer.render_regions(world.data, "ext_left", []).any()
+
+
+def test_a_supersampling_renderer_draws_the_whole_frame(world):
+    """Its pixels are box-filtered from k times as many: a region would need its own filter margin."""
+    r = Renderer(world.model, size=(320, 240), supersample=2)
+    try:
+        assert np.array_equal(
+            r.render_regions(world.data, "ext_left", [(0, 0, 10, 10)]), r.render(world.data, "ext_left")
+        )
+    finally:
+        r.close()
+
+
+def test_a_shifted_principal_point_is_the_centred_image_translated_by_the_shift(world, renderer):
+    """The local model draws a believed camera whose principal point is off the image centre through a
+    shifted frustum: by a whole number of pixels, that is the centred image moved by as many."""
+    r = Renderer(world.model, principal_shift={"ext_left": (3.0, -2.0)})
+    try:
+        centred = renderer.render(world.data, "ext_left")
+        shifted = r.render(world.data, "ext_left")
+        d = np.abs(shifted[5:-5, 5:-5].astype(int) - centred[7:-3, 2:-8]).max(axis=2)
+        assert (d > 0).mean() < 0.003 and d.mean() < 0.01, ((d > 0).mean(), d.mean())
+        # and a region of it is that image's own
+        part = r.render_regions(world.data, "ext_left", [(200, 100, 120, 90)])
+        d = np.abs(part[100:190, 200:320].astype(int) - shifted[100:190, 200:320]).max(axis=2)
+        assert (d > 0).mean() < 0.001
+    finally:
+        r.close()
