@@ -38,6 +38,51 @@ def mujoco_camera(
     return PinholeCamera(mujoco_intrinsics(model, camera, *size), R, cam.xpos.copy())
 
 
+# What a region costs in software (llvmpipe, measured here): each is a pass over the whole scene's
+# geometry, about 1.1 ms, and pays for the 64 x 64 tiles its viewport spans, about 0.2 ms each (a
+# 16-region quarter of the frame took 24 ms, the same pixels in one region 6, the whole frame 15).
+TILE_PX = 64
+PASS_TILES = 5.5  # a pass's own cost, in tiles
+
+
+def region_cost(r: Region) -> float:
+    """What drawing one region costs, in tiles' worth of time: its pass, and the tiles it spans."""
+    return PASS_TILES + -(-r[2] // TILE_PX) * -(-r[3] // TILE_PX)
+
+
+def plan_regions(regions: Sequence[Region], size: tuple[int, int]) -> list[Region]:
+    """How to draw ``regions`` cheapest (each kept whole inside one drawn): each grown to whole tiles
+    (they cost the same), any two merged while one pass over their union costs less than two, and
+    the whole frame when that is cheaper still."""
+    w, h = size
+    rects = []
+    for u0, v0, rw, rh in regions:
+        rw, rh = min(w, -(-rw // TILE_PX) * TILE_PX), min(h, -(-rh // TILE_PX) * TILE_PX)
+        u0, v0 = min(u0, w - rw), min(v0, h - rh)
+        rects.append((u0, v0, u0 + rw, v0 + rh))
+    while len(rects) > 1:
+        best, pair = 0.0, None
+        for i in range(len(rects)):
+            for j in range(i + 1, len(rects)):
+                a, b = rects[i], rects[j]
+                u = (min(a[0], b[0]), min(a[1], b[1]), max(a[2], b[2]), max(a[3], b[3]))
+                saved = region_cost(_wh(a)) + region_cost(_wh(b)) - region_cost(_wh(u))
+                if saved > best:
+                    best, pair = saved, (i, j, u)
+        if pair is None:
+            break
+        i, j, u = pair
+        rects = [r for k, r in enumerate(rects) if k not in (i, j)] + [u]
+    out = [_wh(r) for r in rects]
+    if sum(region_cost(r) for r in out) >= region_cost((0, 0, w, h)):
+        return [(0, 0, w, h)]
+    return out
+
+
+def _wh(r: tuple[int, int, int, int]) -> Region:
+    return r[0], r[1], r[2] - r[0], r[3] - r[1]
+
+
 class Renderer:
     """Renders RGB images (H x W x 3, uint8) of named cameras from a model's data.
 
@@ -105,6 +150,10 @@ class Renderer:
             A = np.array([[1.0, 0.0, shift[0]], [0.0, 1.0, shift[1]]])
             img = cv2.warpAffine(img, A, self.size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         return img
+
+    def plan_regions(self, regions: Sequence[Region]) -> list[Region]:
+        """What :meth:`render_regions` should be given to draw ``regions`` cheapest (``plan_regions``)."""
+        return plan_regions(regions, self.size)
 
     def draws_regions(self, camera: str) -> bool:
         """Whether :meth:`render_regions` draws only the regions of this camera (else the whole)."""

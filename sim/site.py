@@ -52,7 +52,8 @@ class SiteIO:
         out = {}
         for c in cameras:
             if regions is not None and c in regions and r.draws_regions(c):
-                out[c] = Frame(c, self._frame_index, t, r.render_regions(data, c, regions[c]), tuple(regions[c]))
+                drawn = tuple(r.plan_regions(regions[c]))  # each asked for lies whole in one drawn
+                out[c] = Frame(c, self._frame_index, t, r.render_regions(data, c, drawn), drawn)
             else:
                 out[c] = Frame(c, self._frame_index, t, r.render(data, c))
         return out

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim.render import Renderer
+from sim.render import Renderer, plan_regions, region_cost
 
 
 def test_regions_are_the_whole_frames_own_pixels_and_nothing_else_is_drawn(world, renderer):
@@ -50,3 +50,27 @@ def test_a_shifted_principal_point_is_the_centred_image_translated_by_the_shift(
         assert (d > 0).mean() < 0.001
     finally:
         r.close()
+
+
+def test_regions_are_planned_to_cost_least_and_each_lies_whole_in_one_drawn():
+    size = (640, 480)
+    inside = lambda r, d: d[0] <= r[0] and d[1] <= r[1] and r[0] + r[2] <= d[0] + d[2] and r[1] + r[3] <= d[1] + d[3]  # noqa: E731
+    # two windows side by side: one pass; two far apart: two passes
+    assert len(plan_regions([(100, 100, 40, 40), (150, 100, 40, 40)], size)) == 1
+    far = plan_regions([(10, 10, 40, 40), (560, 400, 40, 40)], size)
+    assert len(far) == 2
+    # the regions grow to whole 64 px tiles (the same cost), inside the image
+    assert all(w % 64 == 0 and h % 64 == 0 for _, _, w, h in far)
+    assert all(u >= 0 and v >= 0 and u + w <= 640 and v + h <= 480 for u, v, w, h in far)
+    # the four quarters of the frame: cheaper drawn whole, in one pass
+    assert plan_regions([(0, 0, 320, 240), (320, 0, 320, 240), (0, 240, 320, 240), (320, 240, 320, 240)], size) == [
+        (0, 0, 640, 480)
+    ]
+    # windows scattered over the frame: never dearer than drawing them one by one, or the whole frame
+    rng = np.random.default_rng(1)
+    many = [(int(u), int(v), 60, 60) for u, v in rng.uniform([0, 0], [580, 420], (30, 2))]
+    cost = lambda rs: sum(region_cost(r) for r in rs)  # noqa: E731
+    assert cost(plan_regions(many, size)) <= min(cost(many), cost([(0, 0, 640, 480)]))
+    for asked in (far, many[:6], [(630, 470, 10, 10)]):
+        drawn = plan_regions(asked, size)
+        assert all(any(inside(r, d) for d in drawn) for r in asked), (asked, drawn)
