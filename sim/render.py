@@ -39,27 +39,21 @@ def mujoco_camera(
 
 
 # What a region costs in software (llvmpipe, measured here): each is a pass over the whole scene's
-# geometry, about 1.1 ms, and pays for the 64 x 64 tiles its viewport spans, about 0.2 ms each (a
-# 16-region quarter of the frame took 24 ms, the same pixels in one region 6, the whole frame 15).
-TILE_PX = 64
-PASS_TILES = 5.5  # a pass's own cost, in tiles
+# geometry, about 1.2 ms, as much as shading some 25,000 pixels (the whole frame, 307,200 pixels, is
+# about 15 ms; a quarter of it in 1, 2, 4, 8 and 16 regions took 6.2, 8.4, 9.6, 14.0 and 23.9 ms).
+PASS_PX = 25_000
 
 
 def region_cost(r: Region) -> float:
-    """What drawing one region costs, in tiles' worth of time: its pass, and the tiles it spans."""
-    return PASS_TILES + -(-r[2] // TILE_PX) * -(-r[3] // TILE_PX)
+    """What drawing one region costs, in pixels' worth of time: its pass, and its pixels."""
+    return PASS_PX + r[2] * r[3]
 
 
 def plan_regions(regions: Sequence[Region], size: tuple[int, int]) -> list[Region]:
-    """How to draw ``regions`` cheapest (each kept whole inside one drawn): each grown to whole tiles
-    (they cost the same), any two merged while one pass over their union costs less than two, and
-    the whole frame when that is cheaper still."""
+    """How to draw ``regions`` cheapest, each kept whole inside one drawn: any two merged while one
+    pass over their union costs less than two, and the whole frame when that is cheaper still."""
     w, h = size
-    rects = []
-    for u0, v0, rw, rh in regions:
-        rw, rh = min(w, -(-rw // TILE_PX) * TILE_PX), min(h, -(-rh // TILE_PX) * TILE_PX)
-        u0, v0 = min(u0, w - rw), min(v0, h - rh)
-        rects.append((u0, v0, u0 + rw, v0 + rh))
+    rects = [(u0, v0, u0 + rw, v0 + rh) for u0, v0, rw, rh in regions]
     while len(rects) > 1:
         best, pair = 0.0, None
         for i in range(len(rects)):

@@ -59,9 +59,7 @@ def test_regions_are_planned_to_cost_least_and_each_lies_whole_in_one_drawn():
     assert len(plan_regions([(100, 100, 40, 40), (150, 100, 40, 40)], size)) == 1
     far = plan_regions([(10, 10, 40, 40), (560, 400, 40, 40)], size)
     assert len(far) == 2
-    # the regions grow to whole 64 px tiles (the same cost), inside the image
-    assert all(w % 64 == 0 and h % 64 == 0 for _, _, w, h in far)
-    assert all(u >= 0 and v >= 0 and u + w <= 640 and v + h <= 480 for u, v, w, h in far)
+    assert sorted(far) == [(10, 10, 40, 40), (560, 400, 40, 40)]
     # the four quarters of the frame: cheaper drawn whole, in one pass
     assert plan_regions([(0, 0, 320, 240), (320, 0, 320, 240), (0, 240, 320, 240), (320, 240, 320, 240)], size) == [
         (0, 0, 640, 480)
