@@ -57,6 +57,7 @@ class Workstation:
         self._held = False  # whether the screens show an operation's held frames
         self._next_text = 0.0
         self._phantom_at = 0.0
+        self._predicted_shown: np.ndarray | None = None  # the model's image on the page now
         # what the page took, for `teleservo bench ui`: the last few hundred of each
         self.timings: dict[str, deque] = {
             k: deque(maxlen=500) for k in ("image_latency_ms", "overlay_ms", "overlays_drawn", "phantom_drawn")
@@ -400,8 +401,10 @@ class Workstation:
             and time.perf_counter() - self._phantom_at >= PHANTOM_PERIOD_S
         ):
             self._draw_phantom(self._held)
-            if st.local is not None and st.local.last_image is not None:
-                self.predicted.image = st.local.last_image
+            shown = st.local.last_image if st.local is not None else None
+            if shown is not None and shown is not self._predicted_shown:
+                # a new image only: each assignment is a JPEG encoded here and decoded in the browser
+                self.predicted.image = self._predicted_shown = shown
         if now >= next_scene and st.local is not None:
             next_scene = now + SCENE_PERIOD_S
             self.scene.update(st.local.world.data)
