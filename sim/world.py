@@ -89,6 +89,7 @@ class World:
         self._hold: np.ndarray | None = None  # joints a stop holds (None: the command runs)
         self._braking: float | None = None  # when a stop came, while the arm is not yet held
         self.disk_holder: DiskHolder = "rack"
+        self._under_palm: dict[str, bool] = {}  # the body tree's answer, once per body (it never changes)
         self.events: deque[LimitEvent] = deque(maxlen=200)
         self._active_position_stops: set[str] = set()
         self.reset("home")
@@ -315,16 +316,15 @@ class World:
 
     def moves_with_hand(self, name: str) -> bool:
         """Whether a body moves with the hand: the palm, what it carries, and the disk while held."""
-        m = self.model
-        b = m.body(name).id
-        if self.disk_holder == "gripper" and b == m.body("disk").id:
+        if name == "disk" and self.disk_holder == "gripper":
             return True
-        palm = m.body("palm").id
-        while b > 0:
-            if b == palm:
-                return True
-            b = m.body_parentid[b]
-        return False
+        if name not in self._under_palm:
+            m = self.model
+            b, palm = m.body(name).id, m.body("palm").id
+            while b > 0 and b != palm:
+                b = m.body_parentid[b]
+            self._under_palm[name] = b == palm
+        return self._under_palm[name]
 
     def body_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         """World position and rotation matrix of a body frame."""

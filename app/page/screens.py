@@ -165,14 +165,27 @@ class Screens:
         if self._content.get((k, layer)) == content:
             return
         self._content[(k, layer)] = content
-        for h in self._layers.pop((k, layer), []):
-            h.remove()
-        handles = []
         side = ("left", "right")[k]
+        old = self._layers.pop((k, layer), [])
+        world = colors = None
         if segments:
             pts = np.array([[a, b] for a, b, _ in segments], float)
-            world = pixel_to_world(self.origins[k], pts, LIFT_M)
+            world = pixel_to_world(self.origins[k], pts, LIFT_M).astype(np.float32)
             colors = np.array([[c, c] for _, _, c in segments], np.uint8)
+        # as many lines as the browser already has (the predicted hand, redrawn up to 14 times a second,
+        # as it moves): moved in place, one message where a new node was three and a new object in the
+        # browser; a layer whose count changes is made anew (its geometry has another size)
+        lines = old[0] if old and isinstance(old[0], viser.LineSegmentsHandle) else None
+        keep = lines is not None and world is not None and lines.points.shape == world.shape
+        for h in old[1:] if keep else old:
+            h.remove()
+        handles = []
+        if keep:
+            lines.points = world
+            if np.any(lines.colors != colors):
+                lines.colors = colors
+            handles.append(lines)
+        elif world is not None:
             handles.append(
                 self.server.scene.add_line_segments(
                     f"/overlays/{side}/{layer}", world, colors, thickness=2.0, thickness_units="screen"

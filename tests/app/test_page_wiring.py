@@ -35,6 +35,39 @@ def test_a_pixel_goes_to_the_screen_and_a_ray_through_it_comes_back_to_the_same_
     assert ray_to_pixel(origin, eye, np.array([1.0, 0.0, 0.0])) is None  # along the screen: no pixel
 
 
+def test_a_redrawn_overlay_moves_its_lines_in_place_and_an_emptied_one_goes(free_port):
+    """The predicted hand is redrawn up to 14 times a second: its lines are moved, not made anew, while
+    their count holds; another count makes a new node (its geometry has another size)."""
+    import viser
+
+    from app.page.screens import LIFT_M, Screens
+
+    server = viser.ViserServer(host="127.0.0.1", port=free_port)
+    try:
+        screens = Screens(server, lambda c: None)
+        red = (255, 0, 0)
+
+        def segs(*uvs):
+            return [(np.array(a, float), np.array(b, float), red) for a, b in uvs]
+
+        screens.draw("ext_left", "phantom", segs(((10, 20), (30, 40)), ((0, 0), (5, 5))))
+        (lines,) = screens._layers[(0, "phantom")]
+        moved = segs(((11, 21), (31, 41)), ((1, 1), (6, 6)))
+        screens.draw("ext_left", "phantom", moved, [(np.array([50.0, 60.0]), "P")])
+        again, label = screens._layers[(0, "phantom")]
+        assert again is lines and isinstance(label, viser.LabelHandle)
+        want = pixel_to_world(screens.origins[0], np.array([[a, b] for a, b, _ in moved]), LIFT_M)
+        assert np.allclose(lines.points, want, atol=1e-6)
+        screens.draw("ext_left", "phantom", [*moved, *segs(((7, 7), (9, 9)))])
+        (other,) = screens._layers[(0, "phantom")]
+        assert other is not lines and other.points.shape == (3, 2, 3)
+        screens.draw("ext_left", "phantom", [])
+        assert screens._layers[(0, "phantom")] == []
+        assert "/overlays/left/phantom" not in server.scene._handle_from_node_name
+    finally:
+        server.stop()
+
+
 def test_the_lease_registered_features_and_the_scene_menu(free_port):
     ws = Workstation("127.0.0.1", free_port, StationConfig(scene="fixture", delay_s=0.3))
     thread = threading.Thread(target=ws.run, daemon=True)
