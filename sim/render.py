@@ -20,7 +20,6 @@ MJ_TO_CV = np.diag([1.0, -1.0, -1.0])
 
 DEFAULT_SIZE = (640, 480)
 
-
 CAMERA_NAMES: tuple[str, ...] = ("ext_left", "ext_right", "palm_left", "palm_right")
 RIGS: dict[str, tuple[str, str]] = {"external": ("ext_left", "ext_right"), "palm": ("palm_left", "palm_right")}
 

@@ -59,11 +59,9 @@ class Window(NamedTuple):
 
     def bounds(self) -> np.ndarray:
         """(u0, v0, u1, v1): the image box its samples are read from, their bilinear neighbours included."""
-        c, s = abs(np.cos(self.angle)), abs(np.sin(self.angle))
-        hx, hy = (self.width - 1) / 2, (self.height - 1) / 2
-        bu, bv = c * hx + s * hy + 1.0, s * hx + c * hy + 1.0
+        bu, bv = half_box(self.angle, self.width, self.height)
         u, v = float(self.centre[0]), float(self.centre[1])
-        return np.array([u - bu, v - bv, u + bu, v + bv])
+        return np.array([u - bu - 1.0, v - bv - 1.0, u + bu + 1.0, v + bv + 1.0])
 
     def inside(self, shape: tuple[int, ...], margin: float = 0.0) -> bool:
         """True when every sample lies within the image (pixel centres 0..W-1, 0..H-1)."""
@@ -75,12 +73,17 @@ class Window(NamedTuple):
         return sample_windows(grey, [self])[0]
 
 
+def half_box(angle, width: int, height: int):
+    """Half the width and height of the image box around windows' sample centres at these angles."""
+    c, s = np.abs(np.cos(angle)), np.abs(np.sin(angle))
+    hx, hy = (width - 1) / 2, (height - 1) / 2
+    return c * hx + s * hy, s * hx + c * hy
+
+
 def inside_image(u, v, angle, width: int, height: int, image_w, image_h, margin: float = 0.0):
     """Whether windows centred at (u, v) at these angles lie wholly within images of these sizes:
     floats or arrays alike (a tracker checks all its windows at once)."""
-    c, s = np.abs(np.cos(angle)), np.abs(np.sin(angle))
-    hx, hy = (width - 1) / 2, (height - 1) / 2
-    bu, bv = c * hx + s * hy, s * hx + c * hy  # half sizes of the bounding box
+    bu, bv = half_box(angle, width, height)
     return (u - bu >= margin) & (v - bv >= margin) & (u + bu <= image_w - 1 - margin) & (v + bv <= image_h - 1 - margin)
 
 
