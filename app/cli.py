@@ -60,7 +60,7 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument(
         "--whole-frames",
         action="store_true",
-        help="render the whole pair every servo cycle, not only where the trackers read (a third of the cost)",
+        help="render the whole pair every servo cycle, not only where the trackers read (about 1.4x the render time)",
     )
 
     ru = sub.add_parser("run", help="a scripted headless session (TOML): exit 0 when every operation ends as expected")

@@ -40,7 +40,7 @@ class RemoteConfig:
     # 25 Hz took 1.4 of this machine's 2 cores from the operator's page while they picked features.
     idle_camera_hz: float = 10.0
     # while an operation runs, the pair is drawn only where its trackers read (servo.regions), except
-    # when images go down: a third of the render's cost for the fixture's positioning
+    # when images go down: for the fixture's positioning 42% of the pixels in 70% of the whole pair's time
     render_regions: bool = True
     # also rendered, with the others, when images go down (the operator watches the palm pair too)
     telemetry_cameras: tuple[str, ...] = ("palm_left", "palm_right")
