@@ -182,7 +182,6 @@ class Executor:
         # something had to read beyond them (drawn again at the same instant)
         self._partial: dict[str, tuple[Region, ...]] = {}
         self._completed: dict[str, np.ndarray] = {}
-        self._sizes: dict[str, tuple[int, int]] = {}  # each camera's image (w, h), as last seen
         self.redrawn = 0  # frames drawn whole again because a window left its region
         self.draws_regions = False  # whether a cycle that captures its own frames asks for regions only
 
@@ -204,15 +203,8 @@ class Executor:
             return {c: [] for c in cameras if c != used}
         if self._result.cycles == 0 or self._hidden or self._far_to_place(spec):
             return None
-        out: dict[str, list[Region]] = {}
-        for cam in cameras:
-            if cam not in spec.rig:
-                out[cam] = []
-            elif cam not in self._sizes:
-                return None
-            else:
-                out[cam] = regions_for(self._footprints(cam), self._sizes[cam])
-        return out
+        size = {c: (i.width, i.height) for c, i in self.site.believed.intrinsics.items()}
+        return {c: regions_for(self._footprints(c), size[c]) if c in spec.rig else [] for c in cameras}
 
     def _footprints(self, cam: str) -> list[np.ndarray]:
         trackers = [t for (_, c), t in self._trackers.items() if c == cam]
@@ -265,8 +257,6 @@ class Executor:
         if not first and not rig.on_hand:
             self._follow_hand(spec, enc, rig)
         images = self._within_regions(spec, images)
-        for cam in spec.rig:
-            self._sizes[cam] = images[cam].shape[1::-1]
         for cam in spec.rig:
             hidden: list[tuple[TargetPoint, str]] = []
             for f in basics:

@@ -482,8 +482,7 @@ class RemoteSite:
     def cycle_ms(self, quantile: float = 0.5) -> dict[str, float]:
         """Where the recent cycles spent their time, by part (ms, the given quantile of each): over the
         cycles that servoed when there are any among them, else over the idle ones."""
-        running = [t for t in self.timings if t["servoing"]]
-        ticks = running or list(self.timings)
+        ticks = self._recent_ticks()
         if not ticks:
             return {}
         return {
@@ -494,9 +493,13 @@ class RemoteSite:
 
     def drawn_share(self) -> float | None:
         """The median share of the pair's pixels rendered over the recent cycles (as ``cycle_ms``)."""
-        running = [t for t in self.timings if t["servoing"]]
-        ticks = running or list(self.timings)
+        ticks = self._recent_ticks()
         return float(np.median([t["drawn"] for t in ticks])) if ticks else None
+
+    def _recent_ticks(self) -> list[dict[str, float]]:
+        """The recent cycles that servoed when there are any among them, else the idle ones."""
+        running = [t for t in self.timings if t["servoing"]]
+        return running or list(self.timings)
 
 
 def _result_body(r: OperationResult) -> dict[str, Any]:
