@@ -66,6 +66,9 @@ class Workstation:
         self.server.on_client_connect(self._connected)
         self.server.on_client_disconnect(self._disconnected)
         self._stop = threading.Event()
+        # set when the overlays change (a pick answered, a guide's step): the page's loop wakes and draws
+        # them at once instead of at its next image tick (up to 60 ms of a click's 70-160)
+        self._page_wake = threading.Event()
         self._synced_controls = False
         self._build_gui(config, guided)
 
@@ -211,6 +214,7 @@ class Workstation:
 
     def _overlays_changed(self) -> None:
         self._overlays_dirty = True
+        self._page_wake.set()
 
     def _show_rig(self) -> None:
         self.screens.show(RIGS[self.rig.value])
@@ -369,7 +373,8 @@ class Workstation:
                 next_image, next_scene = self._refresh_page(next_image, next_scene)
             except Exception as e:  # the page must outlive one bad refresh (it reads the station's state live)
                 self.notes_md.content = f"page refresh failed: {e!r}"
-            time.sleep(0.02)
+            self._page_wake.wait(0.02)
+            self._page_wake.clear()
 
     def _refresh_page(self, next_image: float, next_scene: float) -> tuple[float, float]:
         st = self.station
@@ -392,8 +397,9 @@ class Workstation:
         t = st.link.telemetry
         if t is not None and not self._synced_controls:
             self._sync_controls(t["joints"])
-        if now >= next_image:
-            next_image = now + IMAGE_PERIOD_S
+        if now >= next_image or self._overlays_dirty:
+            if now >= next_image:
+                next_image = now + IMAGE_PERIOD_S
             self._refresh_screens()
         if (
             st.session is not None

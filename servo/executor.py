@@ -86,6 +86,15 @@ WRIST_SENSOR = "ft"  # the force-torque sensor's frame
 # happen clear of the goal's object, and the last step is a short move down the lines. Above 2 px the
 # via stage never counts as converged (the tolerances are under 1 px).
 VIA_SWITCH_PX = 2.0
+# A far window is put on the line its edge's clicked window measured, and the down-links move it with
+# the hand: it searches only what they do not predict. The default 10 px reached the floppy's back lip
+# 8 px below the disk's leading edge in one image and refused the window as ambiguous there.
+FAR_SEARCH_PX = 4
+# A far window refused or dropped (one that slid onto another edge passing behind the disk on its way
+# in) is tried again this many cycles later, on a whole image of its camera. Without it the floppy's
+# leading edge ended phase 1 on its clicked windows alone on bench seeds 2 and 3, and S, 70 px along it
+# from the click, sat 0.5 px off its true image (seed 2, right camera): S holds the disk's turn about L.
+FAR_RETRY_CYCLES = 10
 GUARDED = "guarded-insertion"
 
 
@@ -158,7 +167,8 @@ class Executor:
         self._anchor: dict[tuple[str, str], EdgeAnchor] = {}  # hand edges' windows, by their corners
         # a plate's outline edges (servo.outline): what moves each onto its front face's edge, per camera
         self._outline: dict[tuple[str, str], float] = {}
-        self._far: dict[tuple[str, str], FarWindow | None] = {}  # edges' second windows (None: none to be had)
+        self._far: dict[tuple[str, str], FarWindow | None] = {}  # edges' second windows (None: none for now)
+        self._far_retry: dict[tuple[str, str], int] = {}  # the cycle from which a missing one is tried again
         self._edge_corners: dict[str, list[str]] = {}  # each hand edge: the meets (corners) it is in
         self._F: np.ndarray | None = None  # first camera to second, from the targets (stand-offs)
         self._via_m = 0.0  # how much higher the stand-offs stand for now (the spec's via_mm, until there)
@@ -338,6 +348,8 @@ class Executor:
                 m.points[f.name] = (pa, pb)
             else:
                 m.lines[f.name] = (a.h, b.h)
+                if isinstance(f, LineThrough):
+                    m.through[f.name] = (f.a, f.b)
         # A plate's outline (servo.outline), from the cycle after the image error first came under 2 px:
         # its shifts are a fraction of a pixel that matters at the goal; on the way in, the same shifts
         # moved one seed's start enough that its leading edge, at the end of a narrow search beside a
@@ -411,7 +423,7 @@ class Executor:
             return s.line
         s2 = far.segment.track(image)
         if s2.lost or not _same_edge(s, s2, off_px=2.0, turn_deg=5.0):  # looser than at the start: both move
-            self._far[key] = None
+            self._set_far(key, None)
             return s.line
         return FarWindow.line(s.point, s2.point, s.line)
 
@@ -432,10 +444,10 @@ class Executor:
                 other = at[1] if len(at) > 1 else None
                 anchor = self._anchor.setdefault((e, cam), EdgeAnchor(t.window.centre, at[0], other))
                 t.predict(anchor.place(t.state.direction, at[0], other))
-                if (e, cam) not in self._far:
+                if self._far_due((e, cam)):
                     place = FarWindow.place(t.state.point, at, t.geometry.length)
                     seg = self._far_segment(t, [] if place is None else [place], self._complete(cam, images[cam]))
-                    self._far[(e, cam)] = seg and FarWindow(seg, EdgeAnchor(seg.window.centre, at[0], other))
+                    self._set_far((e, cam), seg and FarWindow(seg, EdgeAnchor(seg.window.centre, at[0], other)))
                 far = self._far[(e, cam)]
                 if far is not None and far.anchor is not None:
                     far.segment.predict(far.anchor.place(t.state.direction, at[0], other))
@@ -482,19 +494,35 @@ class Executor:
                 continue
             for cam in spec.rig:
                 t = self._trackers.get((f.name, cam))
-                if (f.name, cam) in self._far or not isinstance(t, EdgeSegment) or t.state is None or t.state.lost:
+                due = self._far_due((f.name, cam))
+                if not due or not isinstance(t, EdgeSegment) or t.state is None or t.state.lost:
                     continue
                 step = 1.5 * t.geometry.length * t.state.direction
                 image = self._complete(cam, images[cam])
                 seg = self._far_segment(t, [t.state.point + step, t.state.point - step], image)
-                self._far[(f.name, cam)] = seg and FarWindow(seg, None)
+                self._set_far((f.name, cam), seg and FarWindow(seg, None))
+
+    def _far_due(self, key: tuple[str, str]) -> bool:
+        """Whether an edge's far window is to be placed this cycle: never tried, or refused or dropped
+        ``FAR_RETRY_CYCLES`` ago (the scene behind a hand edge changes as the hand moves)."""
+        if key not in self._far:
+            return True
+        return self._far[key] is None and self._result.cycles >= self._far_retry.get(key, 0)
+
+    def _set_far(self, key: tuple[str, str], far: FarWindow | None) -> None:
+        self._far[key] = far
+        if far is None:
+            self._far_retry[key] = self._result.cycles + FAR_RETRY_CYCLES
 
     @staticmethod
     def _far_segment(t: EdgeSegment, candidates: list[np.ndarray], image: np.ndarray) -> EdgeSegment | None:
         """A second window on the edge of ``t`` at the first of ``candidates`` where it locks on the
-        same edge (its polarity, within a pixel of its line and a few degrees of its direction)."""
+        same edge (its polarity, within a pixel of its line and a few degrees of its direction),
+        searching ``FAR_SEARCH_PX`` across it."""
+        g = t.geometry
+        geometry = EdgeGeometry(g.length, min(g.search, FAR_SEARCH_PX), g.mask)
         for at in candidates:
-            seg = EdgeSegment(t.geometry, t.min_contrast, name=f"{t.name} (far window)")
+            seg = EdgeSegment(geometry, t.min_contrast, name=f"{t.name} (far window)")
             if not seg.initialise(image, at, t.state.angle):
                 continue
             if seg.polarity == t.polarity and _same_edge(t.state, seg.state):
@@ -641,6 +669,7 @@ class Executor:
         self._on_hand.clear()
         self._anchor.clear()
         self._far.clear()
+        self._far_retry.clear()
         self._outline.clear()
         self._partial, self._completed = {}, {}
         self._edge_corners = self._corners_of_edges(spec)
@@ -732,7 +761,7 @@ class Executor:
         click = f.click(cam)
         name = f"{f.name} in {cam}"
         if isinstance(f, CornerPoint):
-            t = Corner(name=name)
+            t = Corner(name=name, far_arms=still)
             return t, t.initialise(image, np.asarray(click[:2], float))
         if isinstance(f, EdgeLine):
             search = min(f.search_px or EdgeGeometry.search, NARROW_SEARCH_PX if still else EdgeGeometry.search)

@@ -121,7 +121,15 @@ def stand_off(
     height is as good as the calibration). The point is then put on that line exactly, and its match in
     the second image is where the line crosses the point's epipolar line, from ``F`` (first camera to
     second, the targets'): the two images are of one point of the line in space, whatever the
-    calibration's error."""
+    calibration's error.
+
+    F's own error is taken out where it is known: ``x`` is seen in both images, so its distance from
+    its epipolar line is F's error there, and the match is put at that distance from the point's own
+    epipolar line, a few pixels away. Left in (0.08 and 0.22 px at the floppy slot's two ends on one
+    bench seed), it matched the two images' stand-off points at different heights, differently at the
+    two ends, and the line through them (the floppy's M) left the plane of L and L2: with every feature
+    at its true image the disk ended 0.17-0.19 degrees turned about L, 0.01-0.04 with it taken out
+    (bench seeds 2 and 5)."""
     l1, l2 = (np.asarray(v, float) / np.hypot(v[0], v[1]) for v in l)
     try:
         X, d = triangulate_line(c1, c2, l1, l2)
@@ -138,6 +146,11 @@ def stand_off(
     p1 = t - (l1[:2] @ t + l1[2]) * l1[:2]  # the foot on the first image's line
     e2 = F @ np.array([p1[0], p1[1], 1.0])
     e2 = e2 / np.hypot(e2[0], e2[1])
+    ex = F @ np.array([*np.asarray(x[0], float)[:2], 1.0])
+    ex = ex / np.hypot(ex[0], ex[1])
+    if ex[:2] @ e2[:2] < 0:
+        ex = -ex
+    e2 = e2 - [0.0, 0.0, float(ex @ [*np.asarray(x[1], float)[:2], 1.0])]  # F's error at x, carried over
     if abs(l2[0] * e2[1] - l2[1] * e2[0]) < np.sin(np.radians(MIN_EPIPOLAR_ANGLE_DEG)):
         return "the line runs along the epipolar lines: its points have no single match in the other image"
     m = np.cross(l2, e2)

@@ -57,6 +57,8 @@ class Measurement:
 
     points: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
     lines: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+    # lines constructed through two of the points (the floppy's M through its stand-off points)
+    through: dict[str, tuple[str, str]] = field(default_factory=dict)
     cache: dict = field(default_factory=dict, repr=False)  # triangulations, per rig
 
 
@@ -79,11 +81,19 @@ class Rig:
         return -1.0 if self.on_hand else 0.0
 
     def line_points(self, m: Measurement, name: str) -> tuple[np.ndarray, np.ndarray]:
-        """Two world points of the line seen as ``name`` (triangulated: their images are the line)."""
+        """Two world points of the line seen as ``name`` (triangulated: their images are the line). A
+        line constructed through two points is those points: the intersection of its back-projected
+        planes, 10-12 degrees apart for the floppy's M, ran 4 to 52 cm from the points it was drawn
+        through with the default calibration errors, and the first cycle's check found M 123 mm from L
+        on one bench seed and refused the task."""
         key = (name, id(self), "line")
         if key not in m.cache:
-            X, d = triangulate_line(*self.cams, *m.lines[name])
-            m.cache[key] = (X, X + 0.05 * d)
+            ends = m.through.get(name)
+            if ends is not None and all(n in m.points for n in ends):
+                m.cache[key] = (self.point(m, ends[0]), self.point(m, ends[1]))
+            else:
+                X, d = triangulate_line(*self.cams, *m.lines[name])
+                m.cache[key] = (X, X + 0.05 * d)
         return m.cache[key]
 
     def point(self, m: Measurement, name: str) -> np.ndarray:

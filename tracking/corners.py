@@ -15,7 +15,7 @@ import numpy as np
 
 from tracking.edges import EdgeGeometry, EdgeSegment, EdgeState, track_edges
 from tracking.feature import Verdict
-from tracking.network import cross3
+from tracking.network import FarWindow, cross3
 from tracking.window import to_grey
 
 
@@ -48,6 +48,13 @@ def _towards(angle: float, previous: float) -> float:
 # How far an arm's edge may run from the direction the vertex's gradients voted for: the vote blurs over
 # the arm's short length (14 px), and a neighbouring edge leans it by up to 12 degrees on the drive's slot.
 ARM_TURN_DEG = 15.0
+# A far arm (``far_arms``): a second window this far out along an arm, searching this little across it
+# (it is put on the arm's line). An arm's one 14-row window gets its angle to a few tenths of a degree,
+# and the corner, 11 px from its centre, sat -0.10 to +0.21 px across the floppy slot's lip from its
+# true image (the drive's slot ends, five seeds, both cameras); through two windows 29 px apart on
+# the lip, +0.02 to +0.07, the same in every image.
+FAR_ARM_PX = 40.0
+FAR_ARM_SEARCH_PX = 4
 
 
 class Corner:
@@ -61,6 +68,7 @@ class Corner:
         min_opening_deg: float = 20.0,
         vertex_tol_px: float = 1.0,
         name: str = "corner",
+        far_arms: bool = False,
     ) -> None:
         self.vertex_tol = vertex_tol_px
         # Short, narrow windows: a corner's arms are often short, and the arm direction is known well
@@ -77,11 +85,18 @@ class Corner:
         # a wide angle. Losing it later costs nothing but that help.
         self.third: EdgeSegment | None = None
         self.third_arm = 0.0
+        # ``far_arms``: each arm that runs on long enough gets a second window FAR_ARM_PX out along it,
+        # and the arm's line goes through both (XVision's composite line from two basic edges). For a
+        # corner that stands still in the images (a scene corner of a fixed rig); on a moving one the
+        # far window would have to be predicted as well as the near.
+        self.far_arms = far_arms
+        self.far: list[EdgeSegment | None] = [None, None]
         self.state: CornerState | None = None
 
     # -- initialisation -------------------------------------------------------------------------------
     def initialise(self, image: np.ndarray, click: np.ndarray) -> Verdict:
         grey = to_grey(image)
+        self.far = [None, None]
         click = np.asarray(click, float)
         candidate = self._snap(grey, click)
         if candidate is None:
@@ -107,8 +122,25 @@ class Corner:
         if state.lost:
             return Verdict.reject(state.reason)
         self.state = state
+        self.far = [self._far_arm(grey, k) for k in range(2)] if self.far_arms else [None, None]
         self._reseed(state)
         return Verdict.accept()
+
+    def _far_arm(self, grey: np.ndarray, k: int) -> EdgeSegment | None:
+        """A second window on arm ``k``, FAR_ARM_PX from the vertex, if the arm's edge runs on that far:
+        the same polarity, within a pixel of the arm's line and 3 degrees of its direction."""
+        arm, theta = self.edges[k], self.arms[k]
+        g = self.geometry
+        far = EdgeSegment(EdgeGeometry(g.length, FAR_ARM_SEARCH_PX, g.mask), name=f"{self.name} edge {k + 1} (far)")
+        at = self.state.point + FAR_ARM_PX * np.array([np.cos(theta), np.sin(theta)])
+        if not far.initialise(grey, at, theta) or far.polarity != arm.polarity:
+            return None
+        return far if self._same_arm(arm.state, far.state, 1.0, 3.0) else None
+
+    @staticmethod
+    def _same_arm(near: EdgeState, far: EdgeState, off_px: float, turn_deg: float) -> bool:
+        off = abs(float(near.line @ [*far.point, 1.0]))
+        return off <= off_px and abs(math.sin(far.angle - near.angle)) <= math.sin(math.radians(turn_deg))
 
     def _lock_arms(self, grey: np.ndarray, candidate: np.ndarray) -> CornerState | Verdict:
         arms = self._arms(grey, candidate)
@@ -217,10 +249,14 @@ class Corner:
 
     @property
     def segments(self) -> list[EdgeSegment]:
-        """Every edge window the corner tracks: its two arms, and the vertex's third edge if it has one."""
+        """The edges that meet at the corner: its two arms, and the vertex's third edge if it has one."""
         if self.edges is None:
             return []
         return [*self.edges, *([self.third] if self.third is not None else [])]
+
+    def windows(self) -> list[EdgeSegment]:
+        """Every edge window the corner tracks: its edges', and its far arms' (``far_arms``)."""
+        return [*self.segments, *(f for f in self.far if f is not None)]
 
     # -- up-link and down-link ------------------------------------------------------------------------
     def _compose(self, states: list[EdgeState]) -> CornerState:
@@ -278,13 +314,32 @@ class Corner:
         u, v = state.point.tolist()
         for e, theta in zip(self.segments, arms, strict=True):
             e.predict(np.array([u + r * math.cos(theta), v + r * math.sin(theta)]))
+        for far, theta in zip(self.far, state.arms, strict=True):
+            if far is not None:
+                far.predict(np.array([u + FAR_ARM_PX * math.cos(theta), v + FAR_ARM_PX * math.sin(theta)]))
+
+    def _through_far_arms(self, states: list[EdgeState]) -> list[EdgeState]:
+        """Each arm with a far window as the line through both windows' points; a far window lost,
+        or off its arm's line (something passed in front of it), is dropped and the arm goes on alone."""
+        out = list(states)
+        for k, far in enumerate(self.far):
+            if far is None or states[k].lost:
+                continue
+            if far.state.lost or not self._same_arm(states[k], far.state, 1.0, 5.0):
+                self.far[k] = None
+                continue
+            near = states[k]
+            d = far.state.point - near.point
+            line = FarWindow.line(near.point, far.state.point, near.line)
+            out[k] = near._replace(line=line, angle=math.atan2(d[1], d[0]))
+        return out
 
     # -- tracking -------------------------------------------------------------------------------------
     def footprint(self) -> np.ndarray | None:
         """(u0, v0, u1, v1): the box around its edges' windows, what its next track reads."""
         if self.edges is None:
             return None
-        boxes = np.array([e.window.bounds() for e in self.segments])
+        boxes = np.array([e.window.bounds() for e in self.windows()])
         return np.r_[boxes[:, :2].min(0), boxes[:, 2:].max(0)]
 
     def track(self, image: np.ndarray) -> CornerState:
@@ -292,14 +347,14 @@ class Corner:
             raise RuntimeError(f"{self.name} is not initialised")
         if self.state is not None and self.state.lost:
             return self.state
-        track_edges(to_grey(image), self.segments)
+        track_edges(to_grey(image), self.windows())
         return self.edges_tracked()
 
     def edges_tracked(self) -> CornerState:
         """Up-link then down-link, once the edges have tracked (alone, or batched with a network's)."""
         if self.state is not None and self.state.lost:
             return self.state
-        self.state = self._compose([e.state for e in self.segments])
+        self.state = self._compose(self._through_far_arms([e.state for e in self.segments]))
         if not self.state.lost:
             self._reseed(self.state)
         return self.state

@@ -143,7 +143,7 @@ def bench_tracking(repeats: int = 200) -> tuple[dict, list[tuple[str, str, str]]
         images[cam_name] = to_grey(renderer.render(world.data, cam_name))
         nets.append(_network(images[cam_name], world, catalogue, cam_name))
 
-    windows = [edges + [e for c in corners for e in c.segments] for edges, corners, _ in nets]
+    windows = [edges + [e for c in corners for e in c.windows()] for edges, corners, _ in nets]
 
     def composites():
         for _, corners, net in nets:

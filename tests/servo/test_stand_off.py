@@ -87,3 +87,28 @@ def test_a_stand_off_crosses_the_link_and_its_height_is_checked():
     assert any("via_mm must be 0 to 50 mm" in p for p in high.problems())
     none = OperationSpec("positioning", feats, {"P": "X", "Q": "X"}, frame_id=3, extra={"via_mm": 20})
     assert any("has none" in p for p in none.problems())
+
+
+def test_the_epipolar_geometrys_own_error_at_the_base_point_is_taken_out():
+    """F from noisy matches misses the base point's true match by some tenths of a pixel. The stand-off's
+    match carries that miss over from the base point, a few pixels away, and stays on the true line;
+    matched on its own epipolar line, as the base point's miss is not known, it leaves the line (the two
+    images then show points of two different heights)."""
+    true, believed = _rigs()
+    X = np.random.default_rng(5).uniform([-0.2, -0.2, 0.0], [0.2, 0.1, 0.3], (12, 3))
+    noise = np.random.default_rng(6).normal(0.0, 0.4, (2, 12, 2))
+    F, _ = cv2.findFundamentalMat(true[0].project(X) + noise[0], true[1].project(X) + noise[1], cv2.FM_8POINT)
+    X0, up = np.array([0.12, -0.04, 0.15]), np.array([0.02, 0.0, 1.0]) / np.hypot(0.02, 1.0)
+    lines = tuple(c.project_line(X0, up) for c in true)
+    x = tuple(c.project(X0[None])[0] for c in true)
+    e = F @ np.array([*x[0], 1.0])
+    miss = float(e @ [*x[1], 1.0]) / np.hypot(e[0], e[1])
+    assert abs(miss) > 0.1  # the noise gave F an error worth taking out here
+    p1, p2 = stand_off(*believed, F, lines, x, 0.010)
+    off = np.linalg.norm(np.cross(_true_point(true, p1, p2) - X0, up))
+    # the base point moved onto its own epipolar line: the stand-off then has no miss to carry over
+    x_on = (x[0], x[1] - miss * e[:2] / np.hypot(e[0], e[1]))
+    q1, q2 = stand_off(*believed, F, lines, x_on, 0.010)
+    off_alone = np.linalg.norm(np.cross(_true_point(true, q1, q2) - X0, up))
+    assert off < 0.2 * off_alone, (off, off_alone, miss)
+    assert off < 5e-5

@@ -234,3 +234,41 @@ def test_monitor_with_a_mean_tolerance_waits_for_the_mean_not_the_first_quiet_wi
     outs = [m.update(bias + jitter() * 0.1, 0.1 * i) for i in range(30)]
     stalled = [o for o in outs if o]
     assert stalled and stalled[0].startswith("stalled: the image error's mean over 8 cycles stayed at 0.2")
+
+
+def test_a_line_built_through_two_points_is_triangulated_through_them():
+    """The floppy's M, the slot's line raised, seen by the external pair with the believed rig's errors:
+    its back-projected planes are 10-12 degrees apart, so their intersection runs 4 to 52 cm from the
+    points the line was drawn through (calibration seeds 1, 2, 3, 5, 7); a line the measurement says was
+    built through two points is put through their triangulations instead."""
+    from app.session.truth import feature_world
+    from sim.calibration import CalibrationError, CalibrationErrorMagnitudes, true_calibration
+    from sim.catalogue import load_catalogue
+    from sim.world import World
+
+    w = World()
+    w.reset("floppy")
+    truth = true_calibration(w.model)
+    names = truth.kinematics.joint_names
+    enc = dict(zip(names, w.joint_positions(names).tolist(), strict=True))
+    cat = load_catalogue()
+    X = [feature_world(w, cat[k])[0][0] + [0.0, 0.0, 0.01] for k in ("drive.slot.end_right", "drive.slot.end_left")]
+    rig = Rig(
+        tuple(
+            CalibrationError.sample(3, CalibrationErrorMagnitudes()).believed(truth).camera(c, enc)
+            for c in ("ext_left", "ext_right")
+        )
+    )
+    uv = [[truth.camera(c, enc).project(x[None])[0] for c in ("ext_left", "ext_right")] for x in X]
+    lines = tuple(np.cross([*uv[0][i], 1.0], [*uv[1][i], 1.0]) for i in range(2))
+    m = Measurement({"a": tuple(uv[0]), "b": tuple(uv[1])}, {"M": lines})
+    A, B = rig.point(m, "a"), rig.point(m, "b")
+
+    def miss(P, Q):  # how far the believed points lie from the line through P and Q
+        d = (Q - P) / np.linalg.norm(Q - P)
+        return max(np.linalg.norm(np.cross(x - P, d)) for x in (A, B))
+
+    planes = miss(*rig.line_points(m, "M"))
+    m2 = Measurement(m.points, m.lines, through={"M": ("a", "b")})
+    assert miss(*rig.line_points(m2, "M")) < 1e-9
+    assert planes > 0.01, planes  # 18 cm for this seed
