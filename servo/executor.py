@@ -95,6 +95,10 @@ FAR_SEARCH_PX = 4
 # leading edge ended phase 1 on its clicked windows alone on bench seeds 2 and 3, and S, 70 px along it
 # from the click, sat 0.5 px off its true image (seed 2, right camera): S holds the disk's turn about L.
 FAR_RETRY_CYCLES = 10
+# Tries in a row that find no edge there before an edge goes on without one: the label's top edge does
+# not run on beside R, and each try draws its camera's whole image. A far window dropped starts again
+# (the leading edge's, dropped on the way in, was placed again on its fourth try: seed 2).
+FAR_ATTEMPTS = 6
 GUARDED = "guarded-insertion"
 
 
@@ -168,7 +172,8 @@ class Executor:
         # a plate's outline edges (servo.outline): what moves each onto its front face's edge, per camera
         self._outline: dict[tuple[str, str], float] = {}
         self._far: dict[tuple[str, str], FarWindow | None] = {}  # edges' second windows (None: none for now)
-        self._far_retry: dict[tuple[str, str], int] = {}  # the cycle from which a missing one is tried again
+        self._far_retry: dict[tuple[str, str], float] = {}  # the cycle from which a missing one is tried again
+        self._far_tries: dict[tuple[str, str], int] = {}  # tries in a row that found no edge there
         self._edge_corners: dict[str, list[str]] = {}  # each hand edge: the meets (corners) it is in
         self._F: np.ndarray | None = None  # first camera to second, from the targets (stand-offs)
         self._via_m = 0.0  # how much higher the stand-offs stand for now (the spec's via_mm, until there)
@@ -423,7 +428,7 @@ class Executor:
             return s.line
         s2 = far.segment.track(image)
         if s2.lost or not _same_edge(s, s2, off_px=2.0, turn_deg=5.0):  # looser than at the start: both move
-            self._set_far(key, None)
+            self._set_far(key, None, dropped=True)
             return s.line
         return FarWindow.line(s.point, s2.point, s.line)
 
@@ -509,10 +514,14 @@ class Executor:
             return True
         return self._far[key] is None and self._result.cycles >= self._far_retry.get(key, 0)
 
-    def _set_far(self, key: tuple[str, str], far: FarWindow | None) -> None:
+    def _set_far(self, key: tuple[str, str], far: FarWindow | None, dropped: bool = False) -> None:
+        """A far window placed, refused where it was tried, or ``dropped`` (it lost its edge)."""
         self._far[key] = far
+        tries = 0 if far is not None or dropped else self._far_tries.get(key, 0) + 1
+        self._far_tries[key] = tries
         if far is None:
-            self._far_retry[key] = self._result.cycles + FAR_RETRY_CYCLES
+            again = tries < FAR_ATTEMPTS
+            self._far_retry[key] = self._result.cycles + FAR_RETRY_CYCLES if again else np.inf
 
     @staticmethod
     def _far_segment(t: EdgeSegment, candidates: list[np.ndarray], image: np.ndarray) -> EdgeSegment | None:
@@ -670,6 +679,7 @@ class Executor:
         self._anchor.clear()
         self._far.clear()
         self._far_retry.clear()
+        self._far_tries.clear()
         self._outline.clear()
         self._partial, self._completed = {}, {}
         self._edge_corners = self._corners_of_edges(spec)
