@@ -81,20 +81,22 @@ class Rig:
         return -1.0 if self.on_hand else 0.0
 
     def line_points(self, m: Measurement, name: str) -> tuple[np.ndarray, np.ndarray]:
-        """Two world points of the line seen as ``name`` (triangulated: their images are the line). A
-        line constructed through two points is those points: the intersection of its back-projected
-        planes, 10-12 degrees apart for the floppy's M, ran 4 to 52 cm from the points it was drawn
-        through with the default calibration errors, and the first cycle's check found M 123 mm from L
-        on one bench seed and refused the task."""
+        """Two world points of the line seen as ``name`` (triangulated: their images are the line)."""
         key = (name, id(self), "line")
         if key not in m.cache:
-            ends = m.through.get(name)
-            if ends is not None and all(n in m.points for n in ends):
-                m.cache[key] = (self.point(m, ends[0]), self.point(m, ends[1]))
-            else:
-                X, d = triangulate_line(*self.cams, *m.lines[name])
-                m.cache[key] = (X, X + 0.05 * d)
+            X, d = triangulate_line(*self.cams, *m.lines[name])
+            m.cache[key] = (X, X + 0.05 * d)
         return m.cache[key]
+
+    def built_line_points(self, m: Measurement, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """``line_points``, except that a line constructed through two points is those points
+        (``Measurement.through``): the intersection of its back-projected planes, 10-12 degrees apart
+        for the floppy's M, ran 4 to 52 cm from the points it was drawn through with the default
+        calibration errors, and the first cycle's check found M 123 mm from L on one bench seed."""
+        ends = m.through.get(name)
+        if ends is not None and all(n in m.points for n in ends):
+            return self.point(m, ends[0]), self.point(m, ends[1])
+        return self.line_points(m, name)
 
     def point(self, m: Measurement, name: str) -> np.ndarray:
         """The point's 3-D estimate, triangulated once per measurement and rig."""
@@ -300,7 +302,7 @@ class Stack(Task):
             if through.get(name) is not None:
                 A, B = (rig.point(m, n) for n in through[name])
             else:
-                A, B = rig.line_points(m, name)
+                A, B = rig.built_line_points(m, name)
             return A, B - A
 
         # a line seen from nearly within its own back-projected plane triangulates poorly (a short

@@ -268,7 +268,7 @@ def test_a_line_built_through_two_points_is_triangulated_through_them():
         d = (Q - P) / np.linalg.norm(Q - P)
         return max(np.linalg.norm(np.cross(x - P, d)) for x in (A, B))
 
-    planes = miss(*rig.line_points(m, "M"))
+    planes = miss(*rig.built_line_points(m, "M"))
     m2 = Measurement(m.points, m.lines, through={"M": ("a", "b")})
-    assert miss(*rig.line_points(m2, "M")) < 1e-9
+    assert miss(*rig.built_line_points(m2, "M")) < 1e-9
     assert planes > 0.01, planes  # 18 cm for this seed
