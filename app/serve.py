@@ -60,7 +60,8 @@ class Workstation:
         self._predicted_shown: np.ndarray | None = None  # the model's image on the page now
         # what the page took, for `teleservo bench ui`: the last few hundred of each
         self.timings: dict[str, deque] = {
-            k: deque(maxlen=500) for k in ("image_latency_ms", "overlay_ms", "overlays_drawn", "phantom_drawn")
+            k: deque(maxlen=500)
+            for k in ("image_latency_ms", "overlay_ms", "overlays_drawn", "phantom_drawn", "clicks_in", "picks_done")
         }
         self.lease = Lease()
         self.server.on_client_connect(self._connected)
@@ -201,6 +202,7 @@ class Workstation:
         self.station.velocity(twist, 0.4)
 
     def _clicked(self, c: Click) -> None:
+        self.timings["clicks_in"].append(time.perf_counter())
         if self.lease.allows(c.client_id):
             guide = next((g for g in (self.guide, self.oru_guide) if g.wants_clicks), None)
             (guide or self.panel).click(c)
@@ -213,6 +215,7 @@ class Workstation:
         self._overlays_changed()
 
     def _overlays_changed(self) -> None:
+        self.timings["picks_done"].append(time.perf_counter())
         self._overlays_dirty = True
         self._page_wake.set()
 

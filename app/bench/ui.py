@@ -4,7 +4,8 @@ The workstation runs the fixture behind a 1 s link, its remote a child process a
 it; Playwright clicks
 the left screen a few pixels off each of the fixture's targets, with real mouse events. Measured:
 - ``click_to_feature_ms``: from the mouse click to the snapped feature and its proposal drawn (the
-  overlay update sent to the page), median;
+  overlay update sent to the page), median; and its parts: the click reaching the page's server
+  (the browser's), the session's answer (the station's), the overlays drawn and sent (the page's);
 - ``overlay_ms``: computing and sending every overlay of both screens for one new image, median;
 - ``image_latency_ms``: from an image's arrival at the ground station to its screen's update, median;
 - ``ui_predicted_hz``: how often the predicted hand (the local model's) is redrawn over the images
@@ -69,6 +70,11 @@ def bench_ui() -> tuple[dict, list[tuple[str, str, str]]]:
             f"(both sites at nice 0: {out['click_to_feature_ms_nice0']:.0f} ms)",
         ),
         (
+            "  of which: browser to page, pick answered, drawn",
+            f"{out['click_in_ms']:.0f}, {out['click_answered_ms']:.0f}, {out['click_drawn_ms']:.0f} ms",
+            "medians of each part (they need not add up to the whole's median)",
+        ),
+        (
             "overlays for one new image",
             f"{out['overlay_ms']:.1f} ms",
             f"both screens, every layer; goal 30 ms (nice 0: {out['overlay_ms_nice0']:.1f} ms)",
@@ -109,6 +115,7 @@ def _run(raised: bool) -> dict:
     thread = threading.Thread(target=ws.run, daemon=True)
     thread.start()
     clicks_ms: list[float] = []
+    parts: dict[str, list[float]] = {"in": [], "answered": [], "drawn": []}
     out: dict = {}
     try:
         with sync_playwright() as p:
@@ -134,6 +141,13 @@ def _run(raised: bool) -> dict:
                     drawn = ws.timings["overlays_drawn"]
                     if _wait(lambda t=t, d=drawn: d and d[-1] > t and s.pending is not None, 5):
                         clicks_ms.append(1000 * (drawn[-1] - t))
+                        # where the time went: to the page's server, to the session's answer, to the drawing
+                        came = [x for x in ws.timings["clicks_in"] if x > t]
+                        done = [x for x in ws.timings["picks_done"] if came and x > came[0]]
+                        if came and done:
+                            parts["in"].append(1000 * (came[0] - t))
+                            parts["answered"].append(1000 * (done[0] - came[0]))
+                            parts["drawn"].append(1000 * (drawn[-1] - done[0]))
                     time.sleep(0.3)
                 # the model moving: a positioning dispatched, the predicted hand redrawn as it goes
                 ws.station.dispatch("positioning")
@@ -152,6 +166,8 @@ def _run(raised: bool) -> dict:
         child.close()
     out["click_to_feature_ms"] = statistics.median(clicks_ms) if clicks_ms else float("nan")
     out["click_to_feature_clicks"] = len(clicks_ms)
+    for k, v in parts.items():
+        out[f"click_{k}_ms"] = statistics.median(v) if v else float("nan")
     out["overlay_ms"] = statistics.median(ws.timings["overlay_ms"]) if ws.timings["overlay_ms"] else float("nan")
     lat = ws.timings["image_latency_ms"]
     out["image_latency_ms"] = statistics.median(lat) if lat else float("nan")
