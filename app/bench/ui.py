@@ -56,6 +56,28 @@ for (const P of [WebGLRenderingContext.prototype, WebGL2RenderingContext.prototy
 """
 
 
+def _first_after(times, t: float) -> float | None:
+    """The first of a deque of instants (another thread appends to it) after ``t``."""
+    while True:
+        try:
+            return next((x for x in list(times) if x > t), None)
+        except RuntimeError:  # appended to while copied
+            continue
+
+
+def _answered(timings: dict, t: float, got: list) -> bool:
+    """Whether a click made at ``t`` has reached the page's server, been answered and its overlays drawn
+    after the answer (a redraw for an image in between is not the click's); the three instants go to
+    ``got``."""
+    came = _first_after(timings["clicks_in"], t)
+    done = None if came is None else _first_after(timings["picks_done"], came)
+    drawn = None if done is None else _first_after(timings["overlays_drawn"], done)
+    if drawn is None:
+        return False
+    got.append((came, done, drawn))
+    return True
+
+
 def bench_ui() -> tuple[dict, list[tuple[str, str, str]]]:
     with station_priority():
         out = _run(raised=True)
@@ -72,7 +94,7 @@ def bench_ui() -> tuple[dict, list[tuple[str, str, str]]]:
         (
             "  of which: browser to page, pick answered, drawn",
             f"{out['click_in_ms']:.0f}, {out['click_answered_ms']:.0f}, {out['click_drawn_ms']:.0f} ms",
-            "medians of each part (they need not add up to the whole's median)",
+            "medians of each part",
         ),
         (
             "overlays for one new image",
@@ -138,16 +160,14 @@ def _run(raised: bool) -> dict:
                     )
                     t = time.perf_counter()
                     page.mouse.click(float(xy[0]), float(xy[1]))
-                    drawn = ws.timings["overlays_drawn"]
-                    if _wait(lambda t=t, d=drawn: d and d[-1] > t and s.pending is not None, 5):
-                        clicks_ms.append(1000 * (drawn[-1] - t))
+                    got: list[tuple[float, float, float]] = []
+                    if _wait(lambda t=t, got=got: _answered(ws.timings, t, got) and s.pending is not None, 5):
                         # where the time went: to the page's server, to the session's answer, to the drawing
-                        came = [x for x in ws.timings["clicks_in"] if x > t]
-                        done = [x for x in ws.timings["picks_done"] if came and x > came[0]]
-                        if came and done:
-                            parts["in"].append(1000 * (came[0] - t))
-                            parts["answered"].append(1000 * (done[0] - came[0]))
-                            parts["drawn"].append(1000 * (drawn[-1] - done[0]))
+                        came, done, drawn = got[-1]
+                        clicks_ms.append(1000 * (drawn - t))
+                        parts["in"].append(1000 * (came - t))
+                        parts["answered"].append(1000 * (done - came))
+                        parts["drawn"].append(1000 * (drawn - done))
                     time.sleep(0.3)
                 # the model moving: a positioning dispatched, the predicted hand redrawn as it goes
                 ws.station.dispatch("positioning")
@@ -168,6 +188,8 @@ def _run(raised: bool) -> dict:
     out["click_to_feature_clicks"] = len(clicks_ms)
     for k, v in parts.items():
         out[f"click_{k}_ms"] = statistics.median(v) if v else float("nan")
+    out["clicks_ms"] = [round(x, 1) for x in clicks_ms]  # each click, and its parts, in the JSON
+    out["click_parts_ms"] = {k: [round(x, 1) for x in v] for k, v in parts.items()}
     out["overlay_ms"] = statistics.median(ws.timings["overlay_ms"]) if ws.timings["overlay_ms"] else float("nan")
     lat = ws.timings["image_latency_ms"]
     out["image_latency_ms"] = statistics.median(lat) if lat else float("nan")
