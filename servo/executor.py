@@ -53,6 +53,7 @@ from tracking.network import (
     line_through,
     line_towards,
     midpoint,
+    same_edge,
     vanishing_point,
 )
 from tracking.ssd import SSDPattern
@@ -86,10 +87,6 @@ WRIST_SENSOR = "ft"  # the force-torque sensor's frame
 # happen clear of the goal's object, and the last step is a short move down the lines. Above 2 px the
 # via stage never counts as converged (the tolerances are under 1 px).
 VIA_SWITCH_PX = 2.0
-# A far window is put on the line its edge's clicked window measured, and the down-links move it with
-# the hand: it searches only what they do not predict. The default 10 px reached the floppy's back lip
-# 8 px below the disk's leading edge in one image and refused the window as ambiguous there.
-FAR_SEARCH_PX = 4
 # A far window refused or dropped (one that slid onto another edge passing behind the disk on its way
 # in) is tried again this many cycles later, on a whole image of its camera. Without it the floppy's
 # leading edge ended phase 1 on its clicked windows alone on bench seeds 2 and 3, and S, 70 px along it
@@ -100,14 +97,6 @@ FAR_RETRY_CYCLES = 10
 # (the leading edge's, dropped on the way in, was placed again on its fourth try: seed 2).
 FAR_ATTEMPTS = 6
 GUARDED = "guarded-insertion"
-
-
-def _same_edge(a: EdgeState, b: EdgeState, off_px: float = 1.0, turn_deg: float = 3.0) -> bool:
-    """Whether a far window's edge is its clicked window's: within ``off_px`` of its line and
-    ``turn_deg`` of its direction. Checked every cycle: a far window that slides onto another edge
-    passing behind the plate (the floppy's leading edge on its way in) would turn the line with it."""
-    off = abs(float(a.line @ [*b.point, 1.0]))
-    return off <= off_px and abs(np.sin(b.angle - a.angle)) <= np.sin(np.radians(turn_deg))
 
 
 def needed_features(spec: OperationSpec) -> tuple:
@@ -427,7 +416,9 @@ class Executor:
         if far is None:
             return s.line
         s2 = far.segment.track(image)
-        if s2.lost or not _same_edge(s, s2, off_px=2.0, turn_deg=5.0):  # looser than at the start: both move
+        # checked every cycle: a far window that slides onto another edge passing behind the plate (the
+        # floppy's leading edge on its way in) would turn the line with it; looser than at the start
+        if s2.lost or not same_edge(s, s2, off_px=2.0, turn_deg=5.0):
             self._set_far(key, None, dropped=True)
             return s.line
         return FarWindow.line(s.point, s2.point, s.line)
@@ -527,14 +518,14 @@ class Executor:
     def _far_segment(t: EdgeSegment, candidates: list[np.ndarray], image: np.ndarray) -> EdgeSegment | None:
         """A second window on the edge of ``t`` at the first of ``candidates`` where it locks on the
         same edge (its polarity, within a pixel of its line and a few degrees of its direction),
-        searching ``FAR_SEARCH_PX`` across it."""
+        searching ``FarWindow.SEARCH_PX`` across it."""
         g = t.geometry
-        geometry = EdgeGeometry(g.length, min(g.search, FAR_SEARCH_PX), g.mask)
+        geometry = EdgeGeometry(g.length, min(g.search, FarWindow.SEARCH_PX), g.mask)
         for at in candidates:
             seg = EdgeSegment(geometry, t.min_contrast, name=f"{t.name} (far window)")
             if not seg.initialise(image, at, t.state.angle):
                 continue
-            if seg.polarity == t.polarity and _same_edge(t.state, seg.state):
+            if seg.polarity == t.polarity and same_edge(t.state, seg.state):
                 return seg
         return None
 

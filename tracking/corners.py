@@ -15,7 +15,7 @@ import numpy as np
 
 from tracking.edges import EdgeGeometry, EdgeSegment, EdgeState, track_edges
 from tracking.feature import Verdict
-from tracking.network import FarWindow, cross3
+from tracking.network import FarWindow, cross3, same_edge
 from tracking.window import to_grey
 
 
@@ -48,13 +48,12 @@ def _towards(angle: float, previous: float) -> float:
 # How far an arm's edge may run from the direction the vertex's gradients voted for: the vote blurs over
 # the arm's short length (14 px), and a neighbouring edge leans it by up to 12 degrees on the drive's slot.
 ARM_TURN_DEG = 15.0
-# A far arm (``far_arms``): a second window this far out along an arm, searching this little across it
-# (it is put on the arm's line). An arm's one 14-row window gets its angle to a few tenths of a degree,
+# A far arm (``far_arms``): a second window this far out along an arm (searching FarWindow.SEARCH_PX:
+# it is put on the arm's line). An arm's one 14-row window gets its angle to a few tenths of a degree,
 # and the corner, 11 px from its centre, sat -0.10 to +0.21 px across the floppy slot's lip from its
 # true image (the drive's slot ends, five seeds, both cameras); through two windows 29 px apart on
 # the lip, +0.02 to +0.07, the same in every image.
 FAR_ARM_PX = 40.0
-FAR_ARM_SEARCH_PX = 4
 
 
 class Corner:
@@ -131,16 +130,11 @@ class Corner:
         the same polarity, within a pixel of the arm's line and 3 degrees of its direction."""
         arm, theta = self.edges[k], self.arms[k]
         g = self.geometry
-        far = EdgeSegment(EdgeGeometry(g.length, FAR_ARM_SEARCH_PX, g.mask), name=f"{self.name} edge {k + 1} (far)")
+        far = EdgeSegment(EdgeGeometry(g.length, FarWindow.SEARCH_PX, g.mask), name=f"{self.name} edge {k + 1} (far)")
         at = self.state.point + FAR_ARM_PX * np.array([np.cos(theta), np.sin(theta)])
         if not far.initialise(grey, at, theta) or far.polarity != arm.polarity:
             return None
-        return far if self._same_arm(arm.state, far.state, 1.0, 3.0) else None
-
-    @staticmethod
-    def _same_arm(near: EdgeState, far: EdgeState, off_px: float, turn_deg: float) -> bool:
-        off = abs(float(near.line @ [*far.point, 1.0]))
-        return off <= off_px and abs(math.sin(far.angle - near.angle)) <= math.sin(math.radians(turn_deg))
+        return far if same_edge(arm.state, far.state) else None
 
     def _lock_arms(self, grey: np.ndarray, candidate: np.ndarray) -> CornerState | Verdict:
         arms = self._arms(grey, candidate)
@@ -325,7 +319,7 @@ class Corner:
         for k, far in enumerate(self.far):
             if far is None or states[k].lost:
                 continue
-            if far.state.lost or not self._same_arm(states[k], far.state, 1.0, 5.0):
+            if far.state.lost or not same_edge(states[k], far.state, turn_deg=5.0):
                 self.far[k] = None
                 continue
             near = states[k]

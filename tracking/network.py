@@ -277,6 +277,13 @@ class EdgeAnchor:
         return corner + self.distance * self.arm
 
 
+def same_edge(a, b, off_px: float = 1.0, turn_deg: float = 3.0) -> bool:
+    """Whether edge state ``b`` (a far window's) is on ``a``'s edge: within ``off_px`` of its line and
+    ``turn_deg`` of its direction."""
+    off = abs(float(a.line @ [*b.point, 1.0]))
+    return off <= off_px and abs(math.sin(b.angle - a.angle)) <= math.sin(math.radians(turn_deg))
+
+
 class FarWindow:
     """A second window on a hand edge that a corner is built on, or on a scene edge a fixed rig sees
     (XVision's composite line from two basic edges on one contour): the line through both windows'
@@ -294,6 +301,10 @@ class FarWindow:
     """
 
     GAP_PX = 6.0
+    # It is put on the line its edge's first window measured (and moved with the hand by the down-links),
+    # so it searches only what they do not predict: the default 10 px reached the floppy's back lip 8 px
+    # below the disk's leading edge in one image and refused the window as ambiguous there.
+    SEARCH_PX = 4
 
     def __init__(self, segment, anchor: EdgeAnchor | None) -> None:
         self.segment = segment  # tracking.edges.EdgeSegment

@@ -8,7 +8,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from servo.executor import FAR_ATTEMPTS, FAR_RETRY_CYCLES, FAR_SEARCH_PX, Executor, OperationResult
+from servo.executor import FAR_ATTEMPTS, FAR_RETRY_CYCLES, Executor, OperationResult
 from sim.calibration import believed_calibration
 from sim.catalogue import load_catalogue
 from sim.meters import feature_world
@@ -16,7 +16,7 @@ from sim.remote_process import build_world
 from sim.render import mujoco_camera
 from sim.site import SiteIO
 from tracking.edges import EdgeSegment
-from tracking.network import Value
+from tracking.network import FarWindow, Value
 
 CAM = "ext_left"
 
@@ -55,7 +55,7 @@ def test_a_refused_far_window_is_placed_when_tried_again():
     e._result.cycles += 1
     e._down_link(spec, values, {CAM: image})
     far = e._far[("lead", CAM)]
-    assert far is not None and far.segment.geometry.search == FAR_SEARCH_PX
+    assert far is not None and far.segment.geometry.search == FarWindow.SEARCH_PX
     n = np.array([-d[1], d[0]])
     assert abs(float(n @ (far.segment.state.point - S))) < 0.15  # on the true edge, beside S
     assert np.linalg.norm(far.segment.state.point - S) < 40
