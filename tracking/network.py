@@ -14,9 +14,12 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from tracking.edges import EdgeState
 
 # Lines closer than this to parallel (sine of the angle between them) meet too far away for their
 # intersection to locate anything: it is reported as ill conditioned (still returned, homogeneous).
@@ -277,7 +280,7 @@ class EdgeAnchor:
         return corner + self.distance * self.arm
 
 
-def same_edge(a, b, off_px: float = 1.0, turn_deg: float = 3.0) -> bool:
+def same_edge(a: EdgeState, b: EdgeState, off_px: float = 1.0, turn_deg: float = 3.0) -> bool:
     """Whether edge state ``b`` (a far window's) is on ``a``'s edge: within ``off_px`` of its line and
     ``turn_deg`` of its direction."""
     off = abs(float(a.line @ [*b.point, 1.0]))
