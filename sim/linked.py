@@ -21,7 +21,7 @@ from sim.link.log import SessionLog
 from sim.link.protocol import Endpoint
 from sim.link.transport import ZmqCarrier, in_process
 from sim.remote import RemoteConfig, RemoteSite
-from sim.render import Renderer
+from sim.render import Renderer, camera_renderer
 from sim.site import SiteIO
 from sim.world import World
 
@@ -57,7 +57,7 @@ class LinkedSites:
         self.ground = GroundLink(Endpoint(key, self.clock, g))
         if log_path is not None:
             self.ground.log = SessionLog(log_path, {"link": link.summary()})
-        site = SiteIO(world, renderer or Renderer(world.model), believed)
+        site = SiteIO(world, renderer or camera_renderer(world.model), believed)
         self.remote = RemoteSite(site, Endpoint(key, self.clock, r), config)
         self.local = local
         self.dt = self.remote.dt

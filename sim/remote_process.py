@@ -22,7 +22,7 @@ from sim.link.protocol import Endpoint, load_key
 from sim.link.transport import ZmqCarrier
 from sim.priority import ONBOARD_NICE, raise_priority
 from sim.remote import RemoteConfig, RemoteSite, run_realtime
-from sim.render import Renderer
+from sim.render import Renderer, camera_renderer
 from sim.site import SiteIO
 from sim.world import World
 from sim.world_error import WorldError, WorldErrorMagnitudes
@@ -52,7 +52,7 @@ def build_world(scene: str, seed: int, world_error: WorldErrorMagnitudes | None 
         return ex.world, ex.renderer
     world = World(error=WorldError.sample(seed, world_error) if world_error is not None else None)
     world.reset(scene, seed=seed)
-    return world, Renderer(world.model)
+    return world, camera_renderer(world.model)
 
 
 def scene_resetter(world: World, seed: int) -> Callable[[str], str]:

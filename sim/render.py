@@ -37,21 +37,35 @@ def mujoco_camera(
     return PinholeCamera(mujoco_intrinsics(model, camera, *size), R, cam.xpos.copy())
 
 
+# The remote site's cameras: each pixel the mean of 2 x 2 multisampled renders' (16 samples). With the
+# multisampling's 4 alone, a straight edge's rows step by quarter-pixel coverage and a 14-row window put
+# the floppy slot's ends 0.13 px off along the lip (rms, both cameras and ends of the default world's
+# views), 0.04 px drawn so; at the slot's mouth the servo turns the disk 2.5-5 degrees a pixel of S off M.
+CAMERA_SUPERSAMPLE = 2
+
+
+def camera_renderer(model: mujoco.MjModel) -> Renderer:
+    """The renderer of the remote site's (the true world's) cameras."""
+    return Renderer(model, supersample=CAMERA_SUPERSAMPLE)
+
+
 # What a region costs in software (llvmpipe, measured here): each is a pass over the whole scene's
 # geometry, about 1.2 ms, as much as shading some 25,000 pixels (the whole frame, 307,200 pixels, is
 # about 15 ms; a quarter of it in 1, 2, 4, 8 and 16 regions took 6.2, 8.4, 9.6, 14.0 and 23.9 ms).
 PASS_PX = 25_000
 
 
-def region_cost(r: Region) -> float:
-    """What drawing one region costs, in pixels' worth of time: its pass, and its pixels."""
-    return PASS_PX + r[2] * r[3]
+def region_cost(r: Region, supersample: int = 1) -> float:
+    """What drawing one region costs, in pixels' worth of time: its pass, and its pixels (k x k
+    samples of each when supersampled)."""
+    return PASS_PX + supersample**2 * r[2] * r[3]
 
 
-def plan_regions(regions: Sequence[Region], size: tuple[int, int]) -> list[Region]:
+def plan_regions(regions: Sequence[Region], size: tuple[int, int], supersample: int = 1) -> list[Region]:
     """How to draw ``regions`` cheapest, each kept whole inside one drawn: any two merged while one
     pass over their union costs less than two, and the whole frame when that is cheaper still."""
     w, h = size
+    cost = lambda r: region_cost(r, supersample)  # noqa: E731
     rects = [(u0, v0, u0 + rw, v0 + rh) for u0, v0, rw, rh in regions]
     while len(rects) > 1:
         best, pair = 0.0, None
@@ -59,7 +73,7 @@ def plan_regions(regions: Sequence[Region], size: tuple[int, int]) -> list[Regio
             for j in range(i + 1, len(rects)):
                 a, b = rects[i], rects[j]
                 u = (min(a[0], b[0]), min(a[1], b[1]), max(a[2], b[2]), max(a[3], b[3]))
-                saved = region_cost(_wh(a)) + region_cost(_wh(b)) - region_cost(_wh(u))
+                saved = cost(_wh(a)) + cost(_wh(b)) - cost(_wh(u))
                 if saved > best:
                     best, pair = saved, (i, j, u)
         if pair is None:
@@ -67,7 +81,7 @@ def plan_regions(regions: Sequence[Region], size: tuple[int, int]) -> list[Regio
         i, j, u = pair
         rects = [r for k, r in enumerate(rects) if k not in (i, j)] + [u]
     out = [_wh(r) for r in rects]
-    if sum(region_cost(r) for r in out) >= region_cost((0, 0, w, h)):
+    if sum(cost(r) for r in out) >= cost((0, 0, w, h)):
         return [(0, 0, w, h)]
     return out
 
@@ -85,7 +99,9 @@ class Renderer:
     the cost of a frame in software (17 ms against 8 for 640 x 480), so ``multisample=False`` is for
     images nothing is measured on to that precision (the local model's prediction). ``supersample``
     renders k times larger and box-filters down, which keeps pixel centres where the pinhole model
-    puts them (the k-pixel block of pixel i is centred on k*i + (k-1)/2).
+    puts them (the k-pixel block of pixel i is centred on k*i + (k-1)/2): a pixel then integrates
+    4 k^2 samples of the scene, as a real sensor's area does, against the multisampling's 4, whose
+    coverage steps of a quarter put each row of a straight edge up to an eighth of a pixel off it.
     """
 
     def __init__(
@@ -132,25 +148,22 @@ class Renderer:
         flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
 
     def render(self, data: mujoco.MjData, camera: str) -> np.ndarray:
-        shift = self.principal_shift.get(camera)
-        if shift is not None and self.supersample == 1:
+        if camera in self.principal_shift:
             return self.render_regions(data, camera, [(0, 0, *self.size)])
         self._renderer.update_scene(data, camera=camera, scene_option=self._option)
-        img = self._renderer.render()
-        if self.supersample != 1:
-            img = cv2.resize(img, self.size, interpolation=cv2.INTER_AREA)
-        if shift is not None:
-            A = np.array([[1.0, 0.0, shift[0]], [0.0, 1.0, shift[1]]])
-            img = cv2.warpAffine(img, A, self.size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        return img
+        return self._downsampled(self._renderer.render())
+
+    def _downsampled(self, img: np.ndarray) -> np.ndarray:
+        """Each k x k block of a supersampled image averaged into its pixel (an integer factor: the
+        area filter is exactly the block's mean), so a region's pixels are the whole frame's."""
+        k = self.supersample
+        if k == 1:
+            return img
+        return cv2.resize(img, (img.shape[1] // k, img.shape[0] // k), interpolation=cv2.INTER_AREA)
 
     def plan_regions(self, regions: Sequence[Region]) -> list[Region]:
         """What :meth:`render_regions` should be given to draw ``regions`` cheapest (``plan_regions``)."""
-        return plan_regions(regions, self.size)
-
-    def draws_regions(self, camera: str) -> bool:
-        """Whether :meth:`render_regions` draws only the regions of this camera (else the whole)."""
-        return self.supersample == 1
+        return plan_regions(regions, self.size, self.supersample)
 
     def render_regions(self, data: mujoco.MjData, camera: str, regions: Sequence[Region]) -> np.ndarray:
         """The camera's image with only ``regions`` (u0, v0, width, height in pixels) drawn, black
@@ -161,11 +174,10 @@ class Renderer:
         rectangle, into a viewport of its size, so its pixels are the full render's own, sample for
         sample but for the frustum's single-precision rounding: an edge pixel here and there (a few in
         ten thousand) where one of its samples falls the other way (tests/sim/test_render_regions.py).
-        A shifted principal point shifts the frustum. A renderer that supersamples draws the whole
-        frame instead."""
-        if not self.draws_regions(camera):
-            return self.render(data, camera)
+        A shifted principal point shifts the frustum. A renderer that supersamples draws each region k
+        times larger, through the same frustum, and averages its blocks as the whole frame's are."""
         w, h = self.size
+        k = self.supersample
         out = np.zeros((h, w, 3), np.uint8)
         if not regions:
             return out
@@ -187,11 +199,11 @@ class Renderer:
                 left, right = -half + 2 * half * a / w, -half + 2 * half * (a + rw) / w
                 c.frustum_center, c.frustum_width = 0.5 * (left + right), 0.5 * (right - left)
                 c.frustum_top, c.frustum_bottom = top - span * b / h, top - span * (b + rh) / h
-            rect = mujoco.MjrRect(0, 0, rw, rh)
+            rect = mujoco.MjrRect(0, 0, k * rw, k * rh)
             mujoco.mjr_render(rect, scene, context)
-            part = np.empty((rh, rw, 3), np.uint8)
+            part = np.empty((k * rh, k * rw, 3), np.uint8)
             mujoco.mjr_readPixels(part, None, rect, context)
-            out[v0 : v0 + rh, u0 : u0 + rw] = part[::-1]  # GL's rows run bottom up
+            out[v0 : v0 + rh, u0 : u0 + rw] = self._downsampled(part[::-1])  # GL's rows run bottom up
         return out
 
     def render_many(self, data: mujoco.MjData, cameras: tuple[str, ...] = CAMERA_NAMES) -> dict[str, np.ndarray]:

@@ -46,12 +46,12 @@ class SiteIO:
         self, cameras: tuple[str, ...] = CAMERA_NAMES, regions: Mapping[str, Sequence[Region]] | None = None
     ) -> dict[str, Frame]:
         """Render the named cameras now; all images of one capture share a frame index. A camera named
-        in ``regions`` is rendered only there (black elsewhere), unless its renderer cannot."""
+        in ``regions`` is rendered only there (black elsewhere)."""
         self._frame_index += 1
         t, data, r = self._world.time, self._world.data, self._renderer
         out = {}
         for c in cameras:
-            if regions is not None and c in regions and r.draws_regions(c):
+            if regions is not None and c in regions:
                 drawn = tuple(r.plan_regions(regions[c]))  # each asked for lies whole in one drawn
                 out[c] = Frame(c, self._frame_index, t, r.render_regions(data, c, drawn), drawn)
             else:

@@ -23,7 +23,7 @@ from sim.experiment import crossing
 from sim.grasp_experiment import GraspError, palm_at
 from sim.grasp_experiment import grasp_error as measure_grasp
 from sim.meters import feature_world, point_line_distance
-from sim.render import Renderer
+from sim.render import Renderer, camera_renderer
 from sim.world import World
 from sim.world_error import WorldError, WorldErrorMagnitudes
 
@@ -63,7 +63,7 @@ def build_true_world(world: dict) -> TrueWorld:
     else:
         w = World(error=err)
         w.reset(scene)
-        r = Renderer(w.model)
+        r = camera_renderer(w.model)
     return TrueWorld(w, r, err, CalibrationError.sample(seed, cal))
 
 

@@ -24,13 +24,30 @@ def test_regions_are_the_whole_frames_own_pixels_and_nothing_else_is_drawn(world
     assert not renderer.render_regions(world.data, "ext_left", []).any()
 
 
-def test_a_supersampling_renderer_draws_the_whole_frame(world):
-    """Its pixels are box-filtered from k times as many: a region would need its own filter margin."""
-    r = Renderer(world.model, size=(320, 240), supersample=2)
+def test_a_supersampling_renderer_draws_regions_of_its_whole_frames_own_pixels(world):
+    """Each region drawn k times larger through its own frustum and its blocks averaged: the pixels
+    the whole supersampled frame has there, and the frame differs from the plain render's at edges."""
+    r = Renderer(world.model, supersample=2)
     try:
-        assert np.array_equal(
-            r.render_regions(world.data, "ext_left", [(0, 0, 10, 10)]), r.render(world.data, "ext_left")
-        )
+        regions = [(0, 0, 37, 29), (101, 77, 210, 150), (590, 430, 50, 50)]
+        whole = r.render(world.data, "ext_left")
+        part = r.render_regions(world.data, "ext_left", regions)
+        drawn = np.zeros(whole.shape[:2], bool)
+        for u0, v0, w, h in regions:
+            drawn[v0 : v0 + h, u0 : u0 + w] = True
+        d = np.abs(part[drawn].astype(int) - whole[drawn]).max(axis=1)
+        assert (d > 1).mean() < 0.001 and d.mean() < 0.02, ((d > 1).mean(), d.mean())
+        assert not part[~drawn].any()
+        plain = Renderer(world.model)
+        try:
+            edges = np.abs(plain.render(world.data, "ext_left").astype(int) - whole).max(axis=2)
+        finally:
+            plain.close()
+        assert (edges > 8).mean() > 0.005  # edge pixels it antialiases more finely
+        # its regions are planned with k^2 samples a pixel: two windows 80 px apart are merged into
+        # one pass at one sample a pixel, but drawn apart at four
+        apart = [(100, 100, 100, 100), (280, 100, 100, 100)]
+        assert len(plan_regions(apart, (640, 480))) == 1 and len(r.plan_regions(apart)) == 2
     finally:
         r.close()
 
