@@ -42,13 +42,19 @@ def counted_clicks(guide) -> list:
     return clicks
 
 
-def wait(cond, timeout_s: float, what: str) -> None:
+def until(cond, timeout_s: float) -> bool:
+    """Whether ``cond`` came true within ``timeout_s``."""
     end = time.monotonic() + timeout_s
     while time.monotonic() < end:
         if cond():
-            return
+            return True
         time.sleep(0.05)
-    raise AssertionError(f"timed out waiting for {what}")
+    return False
+
+
+def wait(cond, timeout_s: float, what: str) -> None:
+    if not until(cond, timeout_s):
+        raise AssertionError(f"timed out waiting for {what}")
 
 
 def click_screen(page, ws, camera, k: int, uv, size: tuple[int, int], clicks: list, shots: Path) -> None:

@@ -10,7 +10,7 @@ import time
 
 import numpy as np
 import pytest
-from screen import click_screen, counted_clicks, serving, shots_dir, wait
+from screen import click_screen, counted_clicks, serving, shots_dir, until, wait
 
 from app.demo import oru
 from app.page.browser import launch
@@ -47,9 +47,14 @@ def test_a_new_operator_is_guided_through_the_oru_grasp(free_port, tmp_path):
                 return np.abs(np.array([t["joints"][j] for j in ARM_JOINTS]) - q).max() < 2e-4
 
             wait(there, 90, "the hand above the ORU")
-            time.sleep(2.5)  # its images at rest come down
-            page.get_by_role("button", name="start the grasp", exact=True).click()
-            wait(lambda: ws.oru_guide.wants_clicks, 10, "the guide to start")
+            # its images at rest come down a link's delay and a frame later (later on a loaded machine,
+            # whose remote draws fewer frames a second): an operator presses again on the refusal
+            for _ in range(6):
+                time.sleep(2.5)
+                page.get_by_role("button", name="start the grasp", exact=True).click()
+                if until(lambda: ws.oru_guide.wants_clicks, 10):
+                    break
+            assert ws.oru_guide.wants_clicks, "the guide did not start on six presses"
             page.get_by_text("step 1 of 4").first.wait_for(timeout=10000)
             s = st.session
             world = st._remote[0].site._world  # where things truly are (the test knows; the page does not)
