@@ -100,10 +100,15 @@ class Site(Protocol):
     def time(self) -> float: ...
 
     def capture(
-        self, cameras: tuple[str, ...] = ..., regions: Mapping[str, Sequence[Region]] | None = None
+        self,
+        cameras: tuple[str, ...] = ...,
+        regions: Mapping[str, Sequence[Region]] | None = None,
+        fine: bool = True,
     ) -> dict[str, Frame]:
         """Images of the named cameras now; all images of one capture share a frame index. A camera
-        named in ``regions`` is drawn only there (a site may draw more, and says what in the frame)."""
+        named in ``regions`` is drawn only there (a site may draw more, and says what in the frame).
+        ``fine=False``: images nothing is measured on to hundredths of a pixel, which a site may draw
+        cheaper."""
         ...
 
     def encoders(self) -> dict[str, float]:

@@ -147,9 +147,11 @@ class Renderer:
         flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
         flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
 
-    def render(self, data: mujoco.MjData, camera: str) -> np.ndarray:
-        if camera in self.principal_shift:
-            return self.render_regions(data, camera, [(0, 0, *self.size)])
+    def render(self, data: mujoco.MjData, camera: str, fine: bool = True) -> np.ndarray:
+        """The camera's whole image; ``fine=False``: one multisampled pixel a pixel, not supersampled
+        (half the cost or less, for images nothing is measured on to hundredths of a pixel)."""
+        if camera in self.principal_shift or (not fine and self.supersample > 1):
+            return self.render_regions(data, camera, [(0, 0, *self.size)], fine)
         self._renderer.update_scene(data, camera=camera, scene_option=self._option)
         return self._downsampled(self._renderer.render())
 
@@ -165,7 +167,9 @@ class Renderer:
         """What :meth:`render_regions` should be given to draw ``regions`` cheapest (``plan_regions``)."""
         return plan_regions(regions, self.size, self.supersample)
 
-    def render_regions(self, data: mujoco.MjData, camera: str, regions: Sequence[Region]) -> np.ndarray:
+    def render_regions(
+        self, data: mujoco.MjData, camera: str, regions: Sequence[Region], fine: bool = True
+    ) -> np.ndarray:
         """The camera's image with only ``regions`` (u0, v0, width, height in pixels) drawn, black
         elsewhere: what a tracker reads next, at a fraction of the frame's cost (software rendering is
         paid per pixel: a quarter of the frame in a third of the time here).
@@ -175,9 +179,10 @@ class Renderer:
         sample but for the frustum's single-precision rounding: an edge pixel here and there (a few in
         ten thousand) where one of its samples falls the other way (tests/sim/test_render_regions.py).
         A shifted principal point shifts the frustum. A renderer that supersamples draws each region k
-        times larger, through the same frustum, and averages its blocks as the whole frame's are."""
+        times larger, through the same frustum, and averages its blocks as the whole frame's are (unless
+        not ``fine``: then at one multisampled pixel a pixel)."""
         w, h = self.size
-        k = self.supersample
+        k = self.supersample if fine else 1
         out = np.zeros((h, w, 3), np.uint8)
         if not regions:
             return out
@@ -203,7 +208,8 @@ class Renderer:
             mujoco.mjr_render(rect, scene, context)
             part = np.empty((k * rh, k * rw, 3), np.uint8)
             mujoco.mjr_readPixels(part, None, rect, context)
-            out[v0 : v0 + rh, u0 : u0 + rw] = self._downsampled(part[::-1])  # GL's rows run bottom up
+            part = part[::-1]  # GL's rows run bottom up
+            out[v0 : v0 + rh, u0 : u0 + rw] = part if k == 1 else self._downsampled(part)
         return out
 
     def render_many(self, data: mujoco.MjData, cameras: tuple[str, ...] = CAMERA_NAMES) -> dict[str, np.ndarray]:

@@ -43,19 +43,23 @@ class SiteIO:
         return self._world.time
 
     def capture(
-        self, cameras: tuple[str, ...] = CAMERA_NAMES, regions: Mapping[str, Sequence[Region]] | None = None
+        self,
+        cameras: tuple[str, ...] = CAMERA_NAMES,
+        regions: Mapping[str, Sequence[Region]] | None = None,
+        fine: bool = True,
     ) -> dict[str, Frame]:
         """Render the named cameras now; all images of one capture share a frame index. A camera named
-        in ``regions`` is rendered only there (black elsewhere)."""
+        in ``regions`` is rendered only there (black elsewhere). ``fine=False``: not supersampled
+        (``Renderer.render``)."""
         self._frame_index += 1
         t, data, r = self._world.time, self._world.data, self._renderer
         out = {}
         for c in cameras:
             if regions is not None and c in regions:
                 drawn = tuple(r.plan_regions(regions[c]))  # each asked for lies whole in one drawn
-                out[c] = Frame(c, self._frame_index, t, r.render_regions(data, c, drawn), drawn)
+                out[c] = Frame(c, self._frame_index, t, r.render_regions(data, c, drawn, fine), drawn)
             else:
-                out[c] = Frame(c, self._frame_index, t, r.render(data, c))
+                out[c] = Frame(c, self._frame_index, t, r.render(data, c, fine))
         return out
 
     def encoders(self) -> dict[str, float]:

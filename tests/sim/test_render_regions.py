@@ -44,6 +44,14 @@ def test_a_supersampling_renderer_draws_regions_of_its_whole_frames_own_pixels(w
         finally:
             plain.close()
         assert (edges > 8).mean() > 0.005  # edge pixels it antialiases more finely
+        # not fine (images nothing is measured on to hundredths of a pixel): the plain render's pixels
+        coarse = r.render(world.data, "ext_left", fine=False)
+        plain = Renderer(world.model)
+        try:
+            d = np.abs(coarse.astype(int) - plain.render(world.data, "ext_left")).max(axis=2)
+        finally:
+            plain.close()
+        assert (d > 0).mean() < 0.001 and d.mean() < 0.01, ((d > 0).mean(), d.mean())
         # its regions are planned with k^2 samples a pixel: two windows 80 px apart are merged into
         # one pass at one sample a pixel, but drawn apart at four
         apart = [(100, 100, 100, 100), (280, 100, 100, 100)]
