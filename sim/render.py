@@ -37,9 +37,9 @@ def mujoco_camera(
     return PinholeCamera(mujoco_intrinsics(model, camera, *size), R, cam.xpos.copy())
 
 
-# The remote site's cameras: each pixel the mean of 2 x 2 multisampled renders' (16 samples). With the
-# multisampling's 4 alone, a straight edge's rows step by quarter-pixel coverage and a 14-row window put
-# the floppy slot's ends 0.13 px off along the lip (rms, both cameras and ends of the default world's
+# The remote site's cameras: each pixel the mean of a 2 x 2 block of multisampled pixels. With the
+# multisampling alone, a straight edge's rows step by its few coverage levels and a 14-row window put the
+# floppy slot's ends 0.08-0.13 px off along the lip (rms, both cameras and ends of the default world's
 # views), 0.04 px drawn so; at the slot's mouth the servo turns the disk 2.5-5 degrees a pixel of S off M.
 CAMERA_SUPERSAMPLE = 2
 
@@ -99,9 +99,9 @@ class Renderer:
     the cost of a frame in software (17 ms against 8 for 640 x 480), so ``multisample=False`` is for
     images nothing is measured on to that precision (the local model's prediction). ``supersample``
     renders k times larger and box-filters down, which keeps pixel centres where the pinhole model
-    puts them (the k-pixel block of pixel i is centred on k*i + (k-1)/2): a pixel then integrates
-    4 k^2 samples of the scene, as a real sensor's area does, against the multisampling's 4, whose
-    coverage steps of a quarter put each row of a straight edge up to an eighth of a pixel off it.
+    puts them (the k-pixel block of pixel i is centred on k*i + (k-1)/2): a pixel then integrates k^2
+    times the multisampling's samples, as a real sensor's area does; the multisampling alone steps each
+    row of a straight edge by its few coverage levels, a tenth of a pixel and more off the edge.
     """
 
     def __init__(
