@@ -151,7 +151,7 @@ class RemoteSite:
             if self.config.render_regions and self.executor.running and not images_due:
                 regions = self.executor.regions_wanted(self.config.cameras)
             # supersampled only while an operation measures on them: the pair drawn whole each cycle of a
-            # jog or joint motion at four samples a pixel took the loop far under its rate
+            # jog or joint motion at four times the pixels took the loop far under its rate
             frames = self.site.capture(self.config.cameras + extra, regions, fine=self.executor.running)
             drawn = _drawn_fraction([frames[c] for c in self.config.cameras])
             # the ring keeps whole frames only (a spec picked on one is caught up through them), in grey

@@ -86,6 +86,14 @@ def plan_regions(regions: Sequence[Region], size: tuple[int, int], supersample: 
     return out
 
 
+def _downsampled(img: np.ndarray, k: int) -> np.ndarray:
+    """Each k x k block of a supersampled image averaged into its pixel (an integer factor: the area
+    filter is exactly the block's mean), so a region's pixels are the whole frame's."""
+    if k == 1:
+        return img
+    return cv2.resize(img, (img.shape[1] // k, img.shape[0] // k), interpolation=cv2.INTER_AREA)
+
+
 def _wh(r: tuple[int, int, int, int]) -> Region:
     return r[0], r[1], r[2] - r[0], r[3] - r[1]
 
@@ -153,19 +161,11 @@ class Renderer:
         if camera in self.principal_shift or (not fine and self.supersample > 1):
             return self.render_regions(data, camera, [(0, 0, *self.size)], fine)
         self._renderer.update_scene(data, camera=camera, scene_option=self._option)
-        return self._downsampled(self._renderer.render())
+        return _downsampled(self._renderer.render(), self.supersample)
 
-    def _downsampled(self, img: np.ndarray) -> np.ndarray:
-        """Each k x k block of a supersampled image averaged into its pixel (an integer factor: the
-        area filter is exactly the block's mean), so a region's pixels are the whole frame's."""
-        k = self.supersample
-        if k == 1:
-            return img
-        return cv2.resize(img, (img.shape[1] // k, img.shape[0] // k), interpolation=cv2.INTER_AREA)
-
-    def plan_regions(self, regions: Sequence[Region]) -> list[Region]:
+    def plan_regions(self, regions: Sequence[Region], fine: bool = True) -> list[Region]:
         """What :meth:`render_regions` should be given to draw ``regions`` cheapest (``plan_regions``)."""
-        return plan_regions(regions, self.size, self.supersample)
+        return plan_regions(regions, self.size, self.supersample if fine else 1)
 
     def render_regions(
         self, data: mujoco.MjData, camera: str, regions: Sequence[Region], fine: bool = True
@@ -208,8 +208,7 @@ class Renderer:
             mujoco.mjr_render(rect, scene, context)
             part = np.empty((k * rh, k * rw, 3), np.uint8)
             mujoco.mjr_readPixels(part, None, rect, context)
-            part = part[::-1]  # GL's rows run bottom up
-            out[v0 : v0 + rh, u0 : u0 + rw] = part if k == 1 else self._downsampled(part)
+            out[v0 : v0 + rh, u0 : u0 + rw] = _downsampled(part[::-1], k)  # GL's rows run bottom up
         return out
 
     def render_many(self, data: mujoco.MjData, cameras: tuple[str, ...] = CAMERA_NAMES) -> dict[str, np.ndarray]:

@@ -56,7 +56,7 @@ class SiteIO:
         out = {}
         for c in cameras:
             if regions is not None and c in regions:
-                drawn = tuple(r.plan_regions(regions[c]))  # each asked for lies whole in one drawn
+                drawn = tuple(r.plan_regions(regions[c], fine))  # each asked for lies whole in one drawn
                 out[c] = Frame(c, self._frame_index, t, r.render_regions(data, c, drawn, fine), drawn)
             else:
                 out[c] = Frame(c, self._frame_index, t, r.render(data, c, fine))
