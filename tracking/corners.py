@@ -100,18 +100,16 @@ class Corner:
         candidate = self._snap(grey, click)
         if candidate is None:
             return Verdict.reject(f"{self.name}: no corner within {self.radius:.0f} px of the click")
-        # Harris points sit a little inside obtuse corners: find the arms, intersect them, and look
-        # again from the intersection until it stands still.
-        for _ in range(3):
-            found = self._lock_arms(grey, candidate)
-            if isinstance(found, Verdict):
-                return found
-            moved = float(np.linalg.norm(found.point - candidate))
-            candidate = found.point
-            if moved < 0.5:
-                break
-        else:
-            return Verdict.reject(f"{self.name}: the edges near the click do not settle on one corner")
+        found = self._settle(grey, candidate)
+        if isinstance(found, Verdict) and np.linalg.norm(candidate - click) >= 1.0:
+            # The Harris point is whole-pixel and a little inside the corner; on an aliased image one
+            # pixel can put an arm's window past a short arm's end (the floppy slot's 15 px end, whose
+            # window then meets the front face's edge). A click the session has already snapped sits
+            # on the corner itself: look from there before refusing.
+            again = self._settle(grey, click)
+            found = again if not isinstance(again, Verdict) else found
+        if isinstance(found, Verdict):
+            return found
         state = found
         miss = float(np.linalg.norm(state.point - click))
         if miss > self.radius:
@@ -124,6 +122,20 @@ class Corner:
         self.far = [self._far_arm(grey, k) for k in range(2)] if self.far_arms else [None, None]
         self._reseed(state)
         return Verdict.accept()
+
+    def _settle(self, grey: np.ndarray, candidate: np.ndarray) -> CornerState | Verdict:
+        """The corner's arms locked from ``candidate``: Harris points sit a little inside obtuse corners,
+        so the arms are found, intersected, and looked for again from the intersection until it stands
+        still."""
+        for _ in range(3):
+            found = self._lock_arms(grey, candidate)
+            if isinstance(found, Verdict):
+                return found
+            moved = float(np.linalg.norm(found.point - candidate))
+            candidate = found.point
+            if moved < 0.5:
+                return found
+        return Verdict.reject(f"{self.name}: the edges near the click do not settle on one corner")
 
     def _far_arm(self, grey: np.ndarray, k: int) -> EdgeSegment | None:
         """A second window on arm ``k``, FAR_ARM_PX from the vertex, if the arm's edge runs on that far:

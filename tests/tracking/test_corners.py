@@ -42,6 +42,31 @@ def test_corner_follows_motion_and_reseeds_its_edges():
             assert (e.window.centre - s.point) @ d == pytest.approx(c.gap + c.geometry.length / 2, abs=0.5)
 
 
+def _slot_end_over_front_face(corner: np.ndarray, arm_px: float = 15.0) -> np.ndarray:
+    """The floppy slot's left end as the left camera sees it: a dark slot under a bright top face, its lip
+    at -12 degrees, its end edge at 61 degrees and only ``arm_px`` long before the slot's front edge, and
+    the drive's grey front face below that."""
+    lip, end = np.radians(-12.0), np.radians(61.0)
+    front = corner + arm_px * np.array([np.cos(end), np.sin(end)])
+    below = front + 1.5 * np.array([-np.sin(lip), np.cos(lip)])
+    slot = [(corner, lip + np.pi), (corner, end), (front, lip)]
+    return convex_image([[(below, lip + np.pi)], slot], size=(64, 64), values=[174.0, 10.0], background=240.0)
+
+
+def test_a_short_arm_is_found_from_the_click_where_the_harris_point_overshoots_it():
+    """Harris puts this corner's point 2 px inside it, and from there the short arm's window reaches past
+    the arm's end into the front face: looked for from the click (the session's snap, on the corner), it
+    is found to a tenth of a pixel."""
+    c = np.array([30.0, 26.0])
+    img = _slot_end_over_front_face(c)
+    inside = Corner().initialise(img, c + [2.0, 1.0])  # a click where the Harris point is
+    assert not inside and "runs" in inside.reason and "away from the direction given" in inside.reason
+    corner = Corner(far_arms=True)
+    v = corner.initialise(img, c)
+    assert v, v.reason
+    assert np.linalg.norm(corner.state.point - c) < 0.1
+
+
 def test_click_far_from_any_corner_is_rejected():
     v = Corner().initialise(wedge([20.0, 20.0], 0.3, 1.8), np.array([120.0, 90.0]))
     assert not v and "no corner within 12 px of the click" in v.reason
