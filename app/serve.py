@@ -192,8 +192,8 @@ class Workstation:
         self.hold.disconnected(client.client_id)
         self.lease.disconnect(client.client_id)
 
-    def _hold_said(self, text: str) -> None:
-        self.panel.answer.content = ("**refused**: " if "lease" in text else "") + text
+    def _hold_said(self, text: str, refused: bool) -> None:
+        self.panel.answer.content = ("**refused**: " if refused else "") + text
 
     def _nudge(self, sign: float) -> None:
         axis = JOG_AXES[self.jog_axis.value]

@@ -61,11 +61,12 @@ class HoldHandle:
         server: viser.ViserServer,
         send: Callable[[np.ndarray, float], None],
         allowed: Callable[[int], bool],
-        refused: Callable[[str], None],
+        said: Callable[[str, bool], None],
         speed: Callable[[], float],
         home: np.ndarray,
     ) -> None:
-        self._send, self._allowed, self._refused, self._speed = send, allowed, refused, speed
+        # said(text, refused): a refusal (no lease) or why a hold stopped, for the operator's answer line
+        self._send, self._allowed, self._said, self._speed = send, allowed, said, speed
         self._lock = threading.Lock()
         self._drag: _Drag | None = None
         self.home = tuple(map(float, home))
@@ -85,7 +86,7 @@ class HoldHandle:
             d = self._drag
             if event.phase == "start":
                 if not self._allowed(cid):
-                    self._refused("the hold handle needs the control lease")
+                    self._said("the hold handle needs the control lease", True)
                     return
                 pos, R = np.array(event.target.position), vtf.SO3(np.array(event.target.wxyz)).as_matrix()
                 self._drag = _Drag(cid, pos, R, np.zeros(6), now)
@@ -130,4 +131,4 @@ class HoldHandle:
             self._send(np.zeros(6), HOLD_S)
             self.handle.position, self.handle.wxyz = self.home, (1.0, 0.0, 0.0, 0.0)
         if why:
-            self._refused(why)
+            self._said(why, False)

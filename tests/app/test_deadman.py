@@ -13,6 +13,11 @@ class _Rec:
     def __init__(self) -> None:
         self.sent: list[tuple[np.ndarray, float]] = []
         self.said: list[str] = []
+        self.refusals: list[bool] = []
+
+    def say(self, text: str, refused: bool) -> None:
+        self.said.append(text)
+        self.refusals.append(refused)
 
 
 @pytest.fixture
@@ -24,7 +29,7 @@ def hold(free_port):
         server,
         lambda twist, s: rec.sent.append((twist, s)),
         lambda cid: cid == lease["holder"],
-        rec.said.append,
+        rec.say,
         lambda: 10.0,  # mm/s and deg/s
         np.array([0.1, -0.2, 0.3]),
     )
@@ -82,7 +87,7 @@ def test_a_page_that_closes_mid_drag_stops_the_hand(hold):
     _event(h, "update", position=np.array(h.handle.position) + [0.01, 0.0, 0.0])
     h.disconnected(1)
     assert not h.held and np.all(rec.sent[-1][0] == 0)
-    assert rec.said[-1] == "the hold handle stopped: its page closed"
+    assert rec.said[-1] == "the hold handle stopped: its page closed" and not rec.refusals[-1]
 
 
 def test_a_browser_without_the_lease_moves_nothing(hold):
@@ -90,4 +95,4 @@ def test_a_browser_without_the_lease_moves_nothing(hold):
     _event(h, "start", client_id=2)
     _event(h, "update", client_id=2, position=np.array(h.handle.position) + [0.02, 0.0, 0.0])
     assert not h.held and rec.sent == []
-    assert rec.said == ["the hold handle needs the control lease"]
+    assert rec.said == ["the hold handle needs the control lease"] and rec.refusals == [True]
