@@ -178,9 +178,8 @@
            the baseline would give the servo one constraint in place of two (both back-projected planes
            would be one plane). The slot's end walls are dark too (light, the right camera saw them
            through the slot and its left end moved along the lip), and the bezel is 10 um thin (at 0.1 mm
-           its dark end faces widened the slot's ends). The back liner stops 0.1 mm under the top face:
-           up to it, the lip sat 0.05 px nearer the true one in every image, but the left slot end of
-           bench seed 11 was refused (an arm 25 degrees off the corner's vote) -->
+           its dark end faces widened the slot's ends). The back liner runs up to the top face: 0.1 mm under
+           it, a light band under the lip put the lip 0.035-0.064 px into the slot in every image -->
       <body name="drive" pos="0.18 -0.03 0" euler="0 0 -25">
         <!-- the base is one box up to the slot's floor: a seam between two boxes at the floor let a disk
              pressed on its edge slip in between them (soft contacts resolve each box on its own) -->
@@ -193,7 +192,7 @@
         <geom name="drive_side_r" type="box" pos="0.06505 0.02 0.075" size="0.00005 0.045 0.075" material="drive_side"/>
         <geom name="slot_floor" class="marking" pos="0 0.003 0.09005" size="0.048 0.003 0.00005" material="slot"/>
         <geom name="slot_liner_f" class="marking" pos="0 0.00005 0.12" size="0.048 0.00005 0.0299" material="slot"/>
-        <geom name="slot_liner_b" class="marking" pos="0 0.00595 0.12" size="0.048 0.00005 0.0299" material="slot"/>
+        <geom name="slot_liner_b" class="marking" pos="0 0.00595 0.12" size="0.048 0.00005 0.03" material="slot"/>
         <geom name="slot_liner_l" class="marking" pos="-0.04795 0.003 0.12" size="0.00005 0.0029 0.03" material="slot"/>
         <geom name="slot_liner_r" class="marking" pos="0.04795 0.003 0.12" size="0.00005 0.0029 0.03" material="slot"/>
         <geom name="bezel" class="marking" pos="0 -0.0125 0.150005" size="0.048 0.0125 0.000005" material="slot"/>

@@ -28,10 +28,14 @@ STAND_OFF_MM = 10.0
 # The disk comes in this much above the stand-off first: its turn to parallel, the slot's weak
 # direction, happens clear of the drive (bench seed 17 turned 16 degrees on the way in and hit the lip).
 VIA_MM = 25.0
-# Converged when the image error's mean over the settle cycles is under TOLERANCE_PX, each cycle's under
-# four times that: the edge meets jitter by about 0.1 px from frame to frame, by several tenths where an edge
-# runs beside a parallel one, and 0.4 px on every sample left three seeds in twenty stalled at the mouth.
-TOLERANCE_PX = 0.2
+# Converged when every component of the image error's mean over SETTLE_CYCLES is under MEAN_TOLERANCE_PX
+# and each cycle's under SAMPLE_TOLERANCE_PX: the edge meets jitter by about 0.1 px from frame to frame,
+# by several tenths where an edge runs beside a parallel one, and 0.4 px on every sample left three seeds
+# in twenty stalled at the mouth. The mean's bound is what the angle asks: S off M by a pixel in one
+# image turns the disk 2.5-5 degrees about L, and with every feature at its true image a mean under 0.2 px
+# still stopped it up to 0.23 degrees from parallel (seeds 1-11); under 0.05 px over 12 cycles, seeds 1-20
+# gave 0.10 degrees at the median, from 0.12, none stalled.
+SAMPLE_TOLERANCE_PX, MEAN_TOLERANCE_PX, SETTLE_CYCLES = 0.8, 0.05, 12
 
 
 DISK_WIDTH_MM, DISK_THICKNESS_MM = 90.0, 0.5  # a 3.5 inch disk, thin (see the disk in assets/workcell.xml)
@@ -96,9 +100,9 @@ PHASE1 = ScriptOperation(
     0,
     preview=False,  # the local model cannot find the disk's clicked edges again on its own images
     options={
-        "tolerance_px": 4 * TOLERANCE_PX,
-        "settle_mean_px": TOLERANCE_PX,
-        "settle_cycles": 8,
+        "tolerance_px": SAMPLE_TOLERANCE_PX,
+        "settle_mean_px": MEAN_TOLERANCE_PX,
+        "settle_cycles": SETTLE_CYCLES,
         "timeout_s": 40.0,
         # the disk's sides and leading edge are its outline: one camera sees a side's back face edge
         "extra": {"via_mm": VIA_MM, "plate_mm": DISK_THICKNESS_MM, "outline": ["sb", "ld", "sa"]},
