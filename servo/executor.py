@@ -36,7 +36,7 @@ from servo.operation import (
     Vanishing,
     hand_features,
 )
-from servo.outline import outline_shifts
+from servo.outline import Face, outline_shifts
 from servo.regions import covered, regions_for
 from servo.site import TWIST_FRAME, Frame, Region, Site
 from servo.tasks import Measurement, PointToPoint, Rig, Task, alignment_4dof, regulator_6dof
@@ -350,7 +350,8 @@ class Executor:
         # parallel edge, was lost in the sixth cycle (it had held there by as little without them).
         if "plate_mm" in spec.extra and self._near_goal:
             corners = list(dict.fromkeys(c for cs in self._edge_corners.values() for c in cs))
-            shifts = outline_shifts(rig, m, spec.extra["outline"], corners, spec.extra["plate_mm"] / 1000)
+            face = Face.from_extra(spec.extra["face"])
+            shifts = outline_shifts(rig, m, spec.extra["outline"], corners, spec.extra["plate_mm"] / 1000, face)
             self._outline = {(e, spec.rig[i]): v for (e, i), v in shifts.items()}
         # remember where the hand's points are on the hand, for the down-link when one is hidden
         kin = self.site.believed.kinematics

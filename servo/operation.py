@@ -323,9 +323,10 @@ class OperationSpec:
         return []
 
     def _outline_problems(self) -> list[str]:
-        """``plate_mm`` and ``outline`` (extra): the hand is a plate that thick, and these of its edges
-        are its outline (``servo.outline``: each camera may see its back face's edge)."""
-        if "plate_mm" not in self.extra and "outline" not in self.extra:
+        """``plate_mm``, ``outline`` and ``face`` (extra): the hand is a plate that thick, these of its
+        edges are its outline (``servo.outline``: each camera may see its back face's edge), and its
+        face is known by two pairs of parallel edges and two points a width apart."""
+        if not {"plate_mm", "outline", "face"} & set(self.extra):
             return []
         t, edges = self.extra.get("plate_mm"), self.extra.get("outline")
         if not isinstance(t, int | float) or not 0 < t <= 20:
@@ -333,6 +334,23 @@ class OperationSpec:
         lines = {f.name for f in self.features if isinstance(f, EdgeLine)}
         if not isinstance(edges, list) or not edges or any(e not in lines for e in edges):
             return [f"outline must list edges of the operation (clicked edge features), not {edges!r}"]
+        face = self.extra.get("face")
+        points = {f.name for f in self.features if feature_kind(f) == "point"}
+        try:
+            (a, b), (c, d) = face["parallel"]
+            p, q = face["across"]
+            width = float(face["across_mm"])
+        except (TypeError, KeyError, ValueError):
+            return [
+                'face must be {"parallel": [[edge, edge], [edge, edge]], "across": [point, point], '
+                f'"across_mm": width}}, not {face!r}'
+            ]
+        if any(e not in lines for e in (a, b, c, d)) or len({a, b, c, d}) < 4:
+            return [f"face's parallel edges must be four different edges of the operation, not {face['parallel']!r}"]
+        if p == q or p not in points or q not in points:
+            return [f"face's across must be two points of the operation, not {face['across']!r}"]
+        if not 0 < width <= 1000:
+            return [f"face's across_mm must be over 0 and at most 1000 mm, not {width!r}"]
         return []
 
     def invariance_warnings(self) -> list[str]:

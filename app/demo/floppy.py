@@ -104,8 +104,14 @@ PHASE1 = ScriptOperation(
         "settle_mean_px": MEAN_TOLERANCE_PX,
         "settle_cycles": SETTLE_CYCLES,
         "timeout_s": 40.0,
-        # the disk's sides and leading edge are its outline: one camera sees a side's back face edge
-        "extra": {"via_mm": VIA_MM, "plate_mm": DISK_THICKNESS_MM, "outline": ["sb", "ld", "sa"]},
+        # the disk's sides and leading edge are its outline: one camera sees a side's back face edge;
+        # its face is known by its sides and its leading edge and label (parallel), and P to S its width
+        "extra": {
+            "via_mm": VIA_MM,
+            "plate_mm": DISK_THICKNESS_MM,
+            "outline": ["sb", "ld", "sa"],
+            "face": {"parallel": [["sb", "sa"], ["ld", "lb"]], "across": ["P", "S"], "across_mm": DISK_WIDTH_MM},
+        },
     },
 )
 

@@ -6,10 +6,12 @@ import pytest
 
 from servo.camera import Intrinsics, PinholeCamera, look_at
 from servo.operation import EdgeLine, Meet, OperationSpec
-from servo.outline import outline_shifts
+from servo.outline import Face, outline_shifts
 from servo.tasks import Measurement, Rig
 
 T = 0.003  # a 3 mm plate (a real 3.5 inch disk's thickness)
+OUTLINE = ["sb", "sa", "ld"]  # the plate's edges that may show its back face (lb is a line on its face)
+FACE = Face((("sb", "sa"), ("ld", "lb")), ("P", "S"), 0.09)
 
 
 def _rig(believed: bool = False) -> Rig:
@@ -37,7 +39,8 @@ def _line(cam: PinholeCamera, A: np.ndarray, B: np.ndarray) -> np.ndarray:
 def _plate(turn_deg: float):
     """A 90 x 94 mm plate standing upright at the origin, its front face towards the cameras (-y),
     turned about the vertical: corners P (leading, right), R (on the right side, higher), S (leading,
-    left); edges sb (right side), sa (left side), ld (leading edge)."""
+    left); edges sb (right side), sa (left side), ld (leading edge), and lb on the face parallel to ld
+    through R (the floppy's label's top edge)."""
     c, s = np.cos(np.radians(turn_deg)), np.sin(np.radians(turn_deg))
     along, normal = np.array([c, s, 0.0]), np.array([s, -c, 0.0])  # normal: the front face's, outwards
     up = np.array([0.0, 0.0, 1.0])
@@ -47,6 +50,7 @@ def _plate(turn_deg: float):
         "sb": ((0.045, -0.047), (0.045, 0.047)),
         "sa": ((-0.045, -0.047), (-0.045, 0.047)),
         "ld": ((-0.045, -0.047), (0.045, -0.047)),
+        "lb": ((-0.02, 0.005), (0.02, 0.005)),
     }
     return front, edges, at
 
@@ -54,10 +58,12 @@ def _plate(turn_deg: float):
 @pytest.mark.parametrize("believed", [False, True])
 @pytest.mark.parametrize("turn_deg", [-25.0, 0.0, 25.0])
 def test_each_outline_edge_is_moved_onto_the_front_face_edge(turn_deg: float, believed: bool):
-    """Measured by the true cameras, shifted by what the true or a believed rig says: onto the front
-    face's edge to a few hundredths of a pixel with the true rig; with a believed one (the default
-    errors) 40-97 % of the outline's offset from it taken out over the six lines (3 mm: about a pixel
-    where a side is seen), none left further off."""
+    """Measured by the true cameras, shifted by what the true or a believed camera says from its own
+    image of the plate (its vanishing line and width): onto the front face's edge to a few hundredths of
+    a pixel with the true one; with a believed one (the default errors: 10 % of focal length, and the
+    pose, which does not enter) 88-90 % of the outline's offset from it taken out over the six lines
+    (3 mm: about a pixel where a side is seen), none left further off. The face triangulated with the
+    believed rig took out 40-97 % line by line."""
     rig, measuring = _rig(believed), _rig()
     front, edges, at = _plate(turn_deg)
     m = Measurement()
@@ -73,10 +79,10 @@ def test_each_outline_edge_is_moved_onto_the_front_face_edge(turn_deg: float, be
             lb = lb if lb[:2] @ lf[:2] > 0 else -lb
             # the outline is whichever edge lies farther from the plate's middle in the image
             mid = np.array([*cam.project(centre), 1.0])
-            seen.append(lb if abs(lb @ mid) > abs(lf @ mid) else lf)
+            seen.append(lb if abs(lb @ mid) > abs(lf @ mid) and e in OUTLINE else lf)
             truth[(e, len(seen) - 1)] = lf
         m.lines[e] = tuple(seen)  # type: ignore[assignment]
-    shifts = outline_shifts(rig, m, list(edges), ["P", "R", "S"], T)
+    shifts = outline_shifts(rig, m, OUTLINE, ["P", "R", "S"], T, FACE)
     moved, total_before, total_after = 0, 0.0, 0.0
     for (e, i), shift in shifts.items():
         l = m.lines[e][i] + [0.0, 0.0, shift]
@@ -91,15 +97,15 @@ def test_each_outline_edge_is_moved_onto_the_front_face_edge(turn_deg: float, be
         assert abs(truth[(e, i)][:2] @ l[:2]) > 0.999
     assert len(shifts) == 6
     assert moved >= 1  # some camera sees some side from beyond it: its outline was the back edge
-    if believed:
-        assert total_after < 0.6 * total_before, (total_before, total_after)
+    if believed:  # the face's own image gives its plane: only the believed focal length's error enters
+        assert total_after < 0.15 * total_before, (total_before, total_after)
 
 
 def test_no_face_no_shift():
     rig = _rig()
     m = Measurement()
     m.points["P"] = (np.array([300.0, 200.0]), np.array([280.0, 200.0]))
-    assert outline_shifts(rig, m, ["sb"], ["P"], T) == {}
+    assert outline_shifts(rig, m, ["sb"], ["P"], T, FACE) == {}
 
 
 def _insertion_spec(extra: dict) -> OperationSpec:
@@ -111,9 +117,21 @@ def _insertion_spec(extra: dict) -> OperationSpec:
     return OperationSpec("insertion", (*edges, *meets), roles, frame_id=1, extra=extra)
 
 
+GOOD_FACE = {"parallel": [["sb", "sa"], ["ld", "lb"]], "across": ["P", "S"], "across_mm": 90}
+
+
 def test_a_plate_spec_names_its_thickness_and_its_outline_edges():
-    good = _insertion_spec({"plate_mm": 0.5, "outline": ["sb", "ld", "sa"]}).problems()
-    assert not [p for p in good if "plate" in p or "outline" in p]
+    good = _insertion_spec({"plate_mm": 0.5, "outline": ["sb", "ld", "sa"], "face": GOOD_FACE}).problems()
+    assert not [p for p in good if "plate" in p or "outline" in p or "face" in p]
+    for face, why in (
+        (None, "face must be"),
+        ({**GOOD_FACE, "parallel": [["sb", "sa"], ["ld", "L"]]}, "four different edges of the operation"),
+        ({**GOOD_FACE, "parallel": [["sb", "sa"], ["sa", "ld"]]}, "four different edges of the operation"),
+        ({**GOOD_FACE, "across": ["P", "sb"]}, "two points of the operation"),
+        ({**GOOD_FACE, "across_mm": 0}, "across_mm must be over 0"),
+    ):
+        bad = _insertion_spec({"plate_mm": 0.5, "outline": ["sb", "ld", "sa"], "face": face}).problems()
+        assert any(why in p for p in bad), (face, bad)
     bad = _insertion_spec({"plate_mm": 0.5, "outline": ["sb", "P"]}).problems()
     assert any("outline must list edges of the operation" in p and "'P'" in p for p in bad)
     thick = _insertion_spec({"plate_mm": 40, "outline": ["sb"]}).problems()
