@@ -18,6 +18,7 @@ from typing import Any, Literal
 
 from servo.grasp import GraspPlan
 from servo.guarded import InsertionPlan
+from servo.outline import Face
 
 OperationKind = Literal["positioning", "alignment", "insertion", "approach", "guarded-insertion", "grasp"]
 
@@ -335,22 +336,21 @@ class OperationSpec:
         if not isinstance(edges, list) or not edges or any(e not in lines for e in edges):
             return [f"outline must list edges of the operation (clicked edge features), not {edges!r}"]
         face = self.extra.get("face")
-        points = {f.name for f in self.features if feature_kind(f) == "point"}
         try:
-            (a, b), (c, d) = face["parallel"]
-            p, q = face["across"]
-            width = float(face["across_mm"])
+            parsed = Face.from_extra(face)
         except (TypeError, KeyError, ValueError):
             return [
                 'face must be {"parallel": [[edge, edge], [edge, edge]], "across": [point, point], '
                 f'"across_mm": width}}, not {face!r}'
             ]
-        if any(e not in lines for e in (a, b, c, d)) or len({a, b, c, d}) < 4:
+        parallel, across = parsed.names()
+        points = {f.name for f in self.features if feature_kind(f) == "point"}
+        if not parallel <= lines or len(parallel) < 4:
             return [f"face's parallel edges must be four different edges of the operation, not {face['parallel']!r}"]
-        if p == q or p not in points or q not in points:
+        if len(across) < 2 or not across <= points:
             return [f"face's across must be two points of the operation, not {face['across']!r}"]
-        if not 0 < width <= 1000:
-            return [f"face's across_mm must be over 0 and at most 1000 mm, not {width!r}"]
+        if not 0 < parsed.width_m <= 1:
+            return [f"face's across_mm must be over 0 and at most 1000 mm, not {face['across_mm']!r}"]
         return []
 
     def invariance_warnings(self) -> list[str]:

@@ -97,10 +97,14 @@ def _leads(
     def ray(p: np.ndarray) -> np.ndarray:
         return Kinv @ np.array([p[0], p[1], 1.0])
 
+    def edge_on(p: np.ndarray) -> bool:  # the face seen edge on there: its edges say nothing of its thickness
+        r = ray(p)
+        return abs(n @ r) < GRAZING * np.linalg.norm(r)
+
     if n @ ray(centre) > 0:
         n = -n  # the front face looks at the camera
-    if any(abs(n @ ray(p)) / np.linalg.norm(ray(p)) < GRAZING for p in (*across, centre)):
-        return {}  # the face seen edge on: where its edges are says nothing of its thickness
+    if any(edge_on(p) for p in (*across, centre)):
+        return {}
 
     def on_face(p: np.ndarray) -> np.ndarray:  # on the plane n . X = -1, scaled below
         r = ray(p)
@@ -117,7 +121,7 @@ def _leads(
         foot = centre - (l[:2] @ centre + l[2]) * l[:2]
         along = np.array([-l[1], l[0]])
         ends = (foot - ALONG_PX * along, foot + ALONG_PX * along)
-        if any(abs(n @ ray(p)) / np.linalg.norm(ray(p)) < GRAZING for p in ends):
+        if any(edge_on(p) for p in ends):
             out[e] = 0.0
             continue
         front = [scale * on_face(p) for p in ends]  # the line's points on the front face
