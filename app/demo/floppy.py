@@ -53,10 +53,15 @@ class Step:
 
 
 STEPS: tuple[Step, ...] = (
+    # clicked a quarter of the way down from the trailing end: the side's far window goes beside P, and
+    # the two windows 45 px apart in place of 20 give the side's angle, which tilts the disk about the
+    # slot's line (P and R on L; seeds 1-20: 0.03 degrees of tilt at the median, from 0.06)
     Step(
         "sb",
         "disk.edge.side_b",
-        "click the disk's side edge nearer the slot's right end, accept its match: P and R lie on it",
+        "click the disk's side edge nearer the slot's right end, high up (above the label), accept its "
+        "match: P and R lie on it, and its two ends far apart give its angle",
+        along=0.25,
         both=False,
     ),
     Step("ld", "disk.edge.lead", "click the disk's leading edge near that side, in both images", along=0.85),
