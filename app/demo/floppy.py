@@ -55,7 +55,7 @@ class Step:
 STEPS: tuple[Step, ...] = (
     # clicked a quarter of the way down from the trailing end: the side's far window goes beside P, and
     # the two windows 45 px apart in place of 20 give the side's angle, which tilts the disk about the
-    # slot's line (P and R on L; seeds 1-20: 0.03 degrees of tilt at the median, from 0.06)
+    # slot's line (P and R on L; seeds 1-20: 0.02 degrees of tilt at the median, from 0.05)
     Step(
         "sb",
         "disk.edge.side_b",
