@@ -11,7 +11,7 @@ from __future__ import annotations
 import time
 
 import pytest
-from screen import click_screen, counted_clicks, serving, shots_dir, wait
+from screen import click_screen, counted_clicks, serving, shots_dir, until, wait
 
 from app.demo import floppy
 from app.demo.guide import play_phase1
@@ -72,7 +72,8 @@ def test_a_new_operator_is_guided_through_the_floppy_insertion(free_port, tmp_pa
             time.sleep(1.5)  # the images of the disk at rest at the mouth come down
             page.screenshot(path=str(shots / "floppy-3-at-the-mouth.png"))
             page.get_by_role("button", name="confirm and insert", exact=True).click()
-            wait(lambda: ws.guide.guide.stage == "phase 2", 20, "phase 2 to be set up")
+            set_up = until(lambda: ws.guide.guide.stage == "phase 2", 20)
+            assert set_up, f"phase 2 not set up: {ws.panel.answer.content}"
             page.get_by_role("button", name="dispatch", exact=True).click()
             wait(lambda: sum(bool(d.result) for d in st.link.operations.values()) == 2, 240, "phase 2's result")
             second = [d.result for d in st.link.operations.values() if d.result][-1]
