@@ -69,8 +69,9 @@ def test_far_arms_hold_the_drive_slots_ends_across_its_lip(catalogue):
 
 
 def test_the_remote_cameras_put_the_slots_ends_where_they_are(catalogue):
-    """The remote site's cameras (sim.render.camera_renderer) integrate 16 samples a pixel, where the
-    multisampling alone steps a straight edge's rows by quarter-pixel coverage. Along the lip (the slot
+    """The remote site's cameras (sim.render.camera_renderer) average a 2 x 2 block of multisampled
+    pixels into each, where the multisampling alone steps a straight edge's rows by its few coverage
+    levels. Along the lip (the slot
     ends' disparity, which turns the disk about L) and across it (the lip's line, which M stands on):
     with the multisampling alone the four ends spread over several hundredths across the lip and sit up
     to 0.1 px off along it; through the remote's cameras within 0.01 px of each other across, 0.04 px rms
@@ -85,8 +86,9 @@ def test_the_remote_cameras_put_the_slots_ends_where_they_are(catalogue):
         plain.close()
         camera.close()
     rms = lambda e: float(np.sqrt(np.mean(e**2)))  # noqa: E731
-    # across, one offset common to all four at most (the light band under the lip: the drive's comment)
-    assert np.ptp(across) < 0.01 and np.abs(across).max() < 0.08, across
+    # across, 0.003 px at most with the back liner up to the top face (0.035-0.064, one offset common to
+    # all four, when a light band showed under the lip: the drive's comment)
+    assert np.ptp(across) < 0.01 and np.abs(across).max() < 0.02, across
     assert rms(along) < 0.06 and np.abs(along).max() < 0.1, along
     assert np.ptp(rough_across) > 5 * np.ptp(across), (rough_across, across)
     assert rms(rough_along) > 1.5 * rms(along), (rough_along, along)
