@@ -19,13 +19,12 @@ from pathlib import Path
 
 import numpy as np
 
-from app.session import FrameSet, Session
+from app.session import FrameSet, Reply, Session
 from app.session.preview import for_model
-from servo.operation import OperationSpec
+from servo.fixture import FIXTURE_OPERATIONS
 from servo.site import ARM_JOINTS
 from sim.calibration import believed_calibration
 from sim.catalogue import load_catalogue
-from sim.experiment import spec as fixture_spec
 from sim.link.channel import DirectionSettings, LinkSettings
 from sim.link.clock import WallClock
 from sim.link.ground import GroundLink
@@ -34,14 +33,6 @@ from sim.link.protocol import Endpoint, load_key
 from sim.link.transport import ZmqCarrier, in_process
 from sim.local import Drift, LocalModel, Preview, drift_between
 from sim.remote_process import start_in_thread
-
-# The fixture scene's operations, by the name the page lists them under.
-OPERATIONS: dict[str, Callable[[], OperationSpec]] = {
-    "positioning": lambda: fixture_spec("positioning"),
-    "alignment": lambda: fixture_spec("alignment"),
-    "alignment, the hand holding the line": lambda: fixture_spec("alignment", hand="lines"),
-    "insertion": lambda: fixture_spec("insertion"),
-}
 
 
 @dataclass(frozen=True)
@@ -163,22 +154,24 @@ class Station:
         """The newest images of both cameras of ``rig`` taken at one instant, as they came down."""
         return FrameSet.came_down(self.link.images, rig)
 
-    def dispatch_session(self, **options) -> str:
+    def dispatch_session(self, **options) -> Reply:
         """The session's operation up the link, and predicted on the local model; or why not."""
         spec = self.session.spec(**options)
         if isinstance(spec, str):
-            return spec
+            return Reply(False, spec)
         refused = [c.text for c in self.session.checks() if c.level == "refuse"]
         if refused:
-            return "refused before dispatch: " + "; ".join(refused)
+            return Reply(False, "refused before dispatch: " + "; ".join(refused))
         predicted = for_model(self.session, self.local, **options)
         if not isinstance(predicted, str):
             self.local.dispatch(*predicted)
         self._watching = self.link.dispatch(spec)
         self.drift_at_end = None
         self.dispatched_frame = self.session.frames.index  # the page shows live images again
-        return f"{spec.kind} dispatched as op {self._watching}" + (
-            f" (the model cannot predict it: {predicted})" if isinstance(predicted, str) else ""
+        return Reply(
+            True,
+            f"{spec.kind} dispatched as op {self._watching}"
+            + (f" (the model cannot predict it: {predicted})" if isinstance(predicted, str) else ""),
         )
 
     def preview_session(self, **options) -> str:
@@ -273,7 +266,7 @@ class Station:
                 return
 
     def _dispatch(self, kind: str) -> None:
-        s = OPERATIONS[kind]()
+        s = FIXTURE_OPERATIONS[kind]()
         self._watching = self.link.dispatch(s)
         self.drift_at_end = None
         if self.local is not None:
@@ -282,7 +275,7 @@ class Station:
     def _preview(self, kind: str) -> None:
         if self.local is not None:
             # at half the remote's rate: twice the sim time per rendered frame, faster than real time here
-            self.previews[kind] = self.local.preview(OPERATIONS[kind](), between=self._keep_alive, rate_hz=12.5)
+            self.previews[kind] = self.local.preview(FIXTURE_OPERATIONS[kind](), between=self._keep_alive, rate_hz=12.5)
 
     # -- what the page shows ---------------------------------------------------------------------------
     def _refresh(self) -> None:

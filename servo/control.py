@@ -26,11 +26,6 @@ def pinv_rows(J: np.ndarray, damping: float = 0.0, weights: np.ndarray | None = 
     return JW @ np.linalg.inv(J @ JW + damping**2 * np.eye(J.shape[0]))
 
 
-def null_space_projector(J: np.ndarray) -> np.ndarray:
-    """I - J+ J: what moves nothing the task constrains."""
-    return np.eye(J.shape[1]) - pinv_rows(J) @ J
-
-
 def saturate(twist: np.ndarray, max_linear: float, max_angular: float) -> tuple[np.ndarray, bool]:
     """Scale a twist down (direction kept) so neither its linear nor its angular speed exceeds a limit."""
     k = max(np.linalg.norm(twist[:3]) / max_linear, np.linalg.norm(twist[3:]) / max_angular, 1.0)
@@ -96,14 +91,13 @@ def twist_to_joints(
     upper: np.ndarray,
     damping: float = 0.01,
     margin: float = np.radians(3.0),
-) -> tuple[np.ndarray, list[int]]:
+) -> np.ndarray:
     """Joint velocities for a twist by damped least squares, with joints at their limits held.
 
-    A joint within ``margin`` of a limit and asked to go further is removed and the rest re-solved;
-    the indices of such joints are returned so the caller can report them.
+    A joint within ``margin`` of a limit and asked to go further is removed and the rest re-solved
+    (the world reports a joint stopped at its limit; nothing here needs to).
     """
     active = np.ones(J_arm.shape[1], bool)
-    held: list[int] = []
     for _ in range(J_arm.shape[1]):
         Ja = J_arm[:, active]
         qd = np.zeros(J_arm.shape[1])
@@ -114,10 +108,9 @@ def twist_to_joints(
             if (q[i] < lower[i] + margin and qd[i] < 0) or (q[i] > upper[i] - margin and qd[i] > 0)
         ]
         if not blocked:
-            return qd, held
+            return qd
         active[blocked] = False
-        held += blocked
-    return np.zeros(J_arm.shape[1]), held
+    return np.zeros(J_arm.shape[1])
 
 
 @dataclass

@@ -20,6 +20,10 @@ class Kinematics:
     def __init__(self, model: pin.Model) -> None:
         self.model = model
         self.data = model.createData()
+        # the joint vectors the scratch data holds the frames' placements, and the joint Jacobians, of:
+        # a cycle asks for several frames and Jacobians at one joint vector, computed once
+        self._placed_q: np.ndarray | None = None
+        self._jacobians_q: np.ndarray | None = None
         self.joint_names: tuple[str, ...] = tuple(model.names[1:])
         self._idx_q = {n: model.joints[model.getJointId(n)].idx_q for n in self.joint_names}
         self._idx_v = {n: model.joints[model.getJointId(n)].idx_v for n in self.joint_names}
@@ -38,9 +42,6 @@ class Kinematics:
     def columns(self, joints: Iterable[str]) -> list[int]:
         return [self._idx_v[j] for j in joints]
 
-    def has_frame(self, name: str) -> bool:
-        return self.model.existFrame(name)
-
     def carried_by(self, frame: str, joints: Iterable[str]) -> bool:
         """Whether any of ``joints`` moves ``frame`` (lies on its chain from the world)."""
         jid = self.model.frames[self.model.getFrameId(frame)].parentJoint
@@ -48,12 +49,25 @@ class Kinematics:
         return not chain.isdisjoint(joints)
 
     # --- functions over model and data -----------------------------------------------------------
+    def _placed(self, q: np.ndarray, jacobians: bool = False) -> None:
+        """The data at ``q``: every frame's placement, and the joint Jacobians when asked for; computed
+        only when the data holds another joint vector."""
+        if jacobians:
+            if self._jacobians_q is None or not np.array_equal(q, self._jacobians_q):
+                pin.computeJointJacobians(self.model, self.data, q)  # forward kinematics included
+                pin.updateFramePlacements(self.model, self.data)
+                self._jacobians_q = self._placed_q = np.array(q, float)
+        elif self._placed_q is None or not np.array_equal(q, self._placed_q):
+            pin.forwardKinematics(self.model, self.data, q)
+            pin.updateFramePlacements(self.model, self.data)
+            self._placed_q, self._jacobians_q = np.array(q, float), None
+
     def frame_pose(self, q: np.ndarray, frame: str, body: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """World position and rotation of a frame (body, site or camera); ``body`` picks the body
         where a joint has the same name."""
         fid = self.model.getFrameId(frame, pin.FrameType.BODY) if body else self.model.getFrameId(frame)
-        pin.forwardKinematics(self.model, self.data, q)
-        M = pin.updateFramePlacement(self.model, self.data, fid)
+        self._placed(q)
+        M = self.data.oMf[fid]
         return M.translation.copy(), M.rotation.copy()
 
     def point(self, q: np.ndarray, frame: str, offset: np.ndarray | None = None) -> np.ndarray:
@@ -70,8 +84,7 @@ class Kinematics:
         velocity, both in world axes, as MuJoCo's mj_jacSite does.
         """
         fid = self.model.getFrameId(frame)
-        pin.computeJointJacobians(self.model, self.data, q)
-        pin.updateFramePlacements(self.model, self.data)
+        self._placed(q, jacobians=True)
         J = pin.getFrameJacobian(self.model, self.data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
         if offset is not None:
             r = self.data.oMf[fid].rotation @ np.asarray(offset, dtype=float)

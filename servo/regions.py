@@ -2,7 +2,7 @@
 
 Rendering in software is paid per pixel, and a servo cycle reads a fraction of its frames: the
 windows of its edges, corners, markers and patterns, each with its search. A site asked for these
-regions draws only them (``Site.capture(regions=)``), and the executor checks, once the hand's motion
+regions draws only them (``Site.capture(regions=)``), and the measurement checks, once the hand's motion
 has moved its windows, that every one still lies inside what was drawn; if not, it has the frame
 drawn whole at the same instant, so a region too tight costs time, never a measurement.
 """

@@ -15,9 +15,9 @@ import pinocchio as pin
 
 from servo.calibration import Calibration
 from servo.executor import Executor, OperationResult
+from servo.fixture import PLATE, RIG, spec
 from servo.geometry import pose_onto_lines, triangulate
 from servo.kinematics import solve_ik
-from servo.operation import LineThrough, Meet, OperationSpec, TargetPoint
 from sim.calibration import CalibrationError, CalibrationErrorMagnitudes, true_calibration
 from sim.catalogue import Catalogue, load_catalogue
 from sim.draws import random_unit
@@ -28,45 +28,7 @@ from sim.world import ARM_JOINTS, World
 from tracking.targets import TargetDetector
 
 SCENARIO = "home"
-RIG = ("ext_left", "ext_right")
 HEAD_TILT_DEG = -4.0  # both heads aimed a little down, so the whole fixture is in view
-FEATURES = (
-    TargetPoint("P", 10),
-    TargetPoint("R", 12),
-    TargetPoint("S", 11),
-    TargetPoint("A", 13),
-    TargetPoint("B", 14),
-    TargetPoint("C", 15),
-    TargetPoint("D", 16),
-    LineThrough("L", "A", "B"),
-    LineThrough("M", "C", "D"),
-    Meet("Q", "L", "M"),
-)
-ROLES = {"P": "P", "R": "R", "S": "S", "Q": "Q", "L": "L", "M": "M"}
-PLATE = {"P": 10, "R": 12, "S": 11}  # R 70 mm up the plate from P, S 70 mm across
-
-
-# The roles swapped: the hand holds the line H through P and R; the fixture's A and B go onto it.
-# Its goal is the alignment's (line PR on line AB), so it is measured the same way.
-HAND_LINE_FEATURES = (
-    TargetPoint("P", 10),
-    TargetPoint("R", 12),
-    TargetPoint("A", 13),
-    TargetPoint("B", 14),
-    LineThrough("H", "P", "R"),
-)
-
-
-def spec(kind: str, hand: str = "points", **kw) -> OperationSpec:
-    kw.setdefault("tolerance_px", 0.12)
-    kw.setdefault("settle_cycles", 8)
-    if hand == "lines":
-        if kind != "alignment":
-            raise ValueError("the experiment swaps roles for the alignment only")
-        return OperationSpec(kind, HAND_LINE_FEATURES, {"P": "A", "R": "B", "L": "H"}, rig=RIG, hand="lines", **kw)
-    if kind == "alignment":
-        kw.setdefault("operator_toward", "Q")  # the operator keeps the plate near Q along L
-    return OperationSpec(kind, FEATURES, dict(ROLES), rig=RIG, **kw)
 
 
 # -- truth: where the features are -------------------------------------------------------------------

@@ -12,7 +12,6 @@ and says so; every refused command is answered with the reason.
 
 from __future__ import annotations
 
-import threading
 import time
 from collections import deque
 from collections.abc import Callable
@@ -22,10 +21,10 @@ from typing import Any
 import cv2
 import numpy as np
 
-from servo.control import twist_to_joints
 from servo.executor import Executor, OperationResult
+from servo.jog import Jog
 from servo.operation import OperationSpec
-from servo.site import TWIST_FRAME, Frame, LimitEvent
+from servo.site import Frame, LimitEvent
 from sim.link.protocol import Endpoint, Message
 from sim.site import SiteIO
 
@@ -58,12 +57,6 @@ class RemoteConfig:
 
     def summary(self) -> dict:
         return asdict(self)
-
-
-@dataclass
-class _Jog:
-    twist: np.ndarray
-    until: float
 
 
 def to_grey_u8(image: np.ndarray) -> np.ndarray:
@@ -113,10 +106,8 @@ class RemoteSite:
         self.operation_id: int | None = None
         self.results: dict[int, OperationResult] = {}
         self.notes: list[str] = []  # what the site said to the ground, in order
-        self._jog: _Jog | None = None
-        self._joint_target: np.ndarray | None = None
-        self._target_force0 = np.zeros(3)  # the wrist force (world axes) when the joint targets came
-        self._target_qdot = np.zeros(6)  # the joint speeds a joint-target move last commanded
+        # the operator's twist or joint targets between operations (and the twist for an operation's free DOF)
+        self.jog = Jog(self.site, self.executor.limits, self.config.joint_jog_gain, self.config.joint_jog_accel)
         self._limits_seen: set[LimitEvent] = set()  # the world's limit events already looked at
         self._next_telemetry = self._next_heartbeat = self._next_image = self._next_frame = 0.0
         self._image_tokens = self.config.image_budget_bytes_per_s  # a one-second burst
@@ -166,15 +157,15 @@ class RemoteSite:
         if self.estop or self.silent:
             self.site.stop()
         elif self.executor.running:
-            if self._jog is not None and now > self._jog.until:
-                self._jog = None
-            self.executor.operator_twist = None if self._jog is None else self._jog.twist
+            self.executor.operator_twist = self.jog.held_twist(now)
             self.executor.dt = hold
             done = self.executor.cycle(frames)
             if done is not None:
                 self._finished(done)
         else:
-            self._apply_jog(now, hold)
+            said = self.jog.step(now, hold or self.dt)
+            if said:
+                self._say(said, about="joints")
         t3 = time.perf_counter()
         self._report_limits()
         self._telemetry(now, frames, images_due)
@@ -211,7 +202,7 @@ class RemoteSite:
     def _finished(self, result: OperationResult) -> None:
         op = self.operation_id
         self.operation_id = None
-        self._jog = None  # the operator's input steered that operation: it does not outlive it
+        self.jog.twist = None  # the operator's input steered that operation: it does not outlive it
         self._report(op, result)
 
     def _report(self, op: int, result: OperationResult) -> None:
@@ -219,9 +210,11 @@ class RemoteSite:
         self.results[op] = result
         self.link.send("result", {"op": op, **_result_body(result), "joints": self.site.encoders()})
 
-    def _say(self, text: str) -> None:
+    def _say(self, text: str, about: str = "") -> None:
+        """A note to the ground; ``about`` names what it ends, for a caller that waits on it ("joints":
+        joint targets refused or stopped)."""
         self.notes.append(text)
-        self.link.send("note", {"text": text, "sim_time_s": self.site.time})
+        self.link.send("note", {"text": text, "sim_time_s": self.site.time, **({"about": about} if about else {})})
 
     # -- commands -------------------------------------------------------------------------------------
     def _handle(self, m: Message, now: float) -> None:
@@ -230,8 +223,7 @@ class RemoteSite:
             if m.kind == "dispatch":
                 self._dispatch(int(b["op"]), b["spec"], now)
             elif m.kind == "abort":
-                self._jog = None
-                self._joint_target = None
+                self.jog.clear()
                 if self.executor.running:
                     self._finished(self.executor.abort("aborted by the operator"))
                 else:
@@ -267,8 +259,7 @@ class RemoteSite:
             return self._say(f"scene {name!r} refused: this site cannot change its scene")
         if self.executor.running:
             self._finished(self.executor.abort(f"aborted: the scene changes to {name}"))
-        self._jog = None
-        self._joint_target = None
+        self.jog.clear()
         why = self.reset_scene(name)
         if why:
             return self._say(f"scene {name!r} refused: {why}")
@@ -289,7 +280,7 @@ class RemoteSite:
         history: list[dict[str, Frame]] = []
         if spec.frame_id is not None:
             history = [f for f in self.ring if next(iter(f.values())).index >= spec.frame_id]
-        self._jog = None
+        self.jog.twist = None
         rejected = self.executor.begin(spec, history)
         if rejected is not None:
             return self._report(op, rejected)
@@ -302,8 +293,7 @@ class RemoteSite:
 
     def _halt(self, cause: str, reason: str, now: float) -> None:
         """Every motion commanded to rest now: the operation aborted, jogs and joint targets dropped."""
-        self._jog = None
-        self._joint_target = None
+        self.jog.clear()
         self.site.stop()
         self.stopped_at[cause] = now
         if self.executor.running:
@@ -324,59 +314,19 @@ class RemoteSite:
             raise ValueError("the twist is not finite")
         lim = self.config.max_jog_speed
         twist = np.clip(twist, -lim, lim)
-        self._jog = _Jog(twist, now + min(float(b.get("duration_s", 0.5)), 2.0))
+        self.jog.move(twist, now + min(float(b.get("duration_s", 0.5)), 2.0))
         return None
 
     def _joints(self, b: dict) -> None:
         if self.estop or self.silent:
-            return self._say("joint targets ignored: motion is stopped (e-stop or lost link)")
+            return self._say("joint targets ignored: motion is stopped (e-stop or lost link)", about="joints")
         if self.executor.running:
-            return self._say("joint targets refused: an operation is servoing the arm (abort it first)")
+            return self._say("joint targets refused: an operation is servoing the arm (abort it first)", about="joints")
         q = np.asarray(b["q"], float)
         if q.shape != (len(self.site.arm_joints),) or not np.all(np.isfinite(q)):
             raise ValueError(f"joint targets must be {len(self.site.arm_joints)} finite numbers")
-        self._jog = None
-        self._joint_target = q
-        self._target_force0 = self.executor.wrist_force(self.site.encoders())
-        self._target_qdot = np.zeros(len(q))  # from rest, building up at joint_jog_accel
+        self.jog.go_to(q)  # from rest, building up at joint_jog_accel
         return None
-
-    def _apply_jog(self, now: float, hold_s: float | None = None) -> None:
-        if self._joint_target is not None and self._jog is None:
-            # joint targets go through the same speed and position limits as any controller's command,
-            # and stop as an operation does when the wrist force changes by the contact limit (so also,
-            # cautiously, when they pull the hand off something it was pressed against)
-            enc = self.site.encoders()
-            push = float(np.linalg.norm(self.executor.wrist_force(enc) - self._target_force0))
-            if push > self.executor.contact_limit_n:
-                self._joint_target = None
-                self.site.stop()
-                return self._say(
-                    f"joint targets stopped: the hand met an obstacle (the wrist force rose by {push:.0f} N, over "
-                    f"the {self.executor.contact_limit_n:.0f} N contact limit)"
-                )
-            q = np.array([enc[j] for j in self.site.arm_joints])
-            gap = self._joint_target - q
-            if np.abs(gap).max() < 1e-4:
-                self._joint_target = None
-                self.site.stop()
-            else:
-                # speeding up is limited, slowing down is not (the speed falls with the gap, smoothly)
-                top = np.abs(self._target_qdot) + self.config.joint_jog_accel * (hold_s or self.dt)
-                want = np.clip(self.config.joint_jog_gain * gap, -top, top)
-                self._target_qdot = self.site.command_joint_velocity(want).applied
-            return
-        if self._jog is None or now > self._jog.until:
-            if self._jog is not None:
-                self.site.stop()
-            self._jog = None
-            return
-        kin = self.site.believed.kinematics
-        enc = self.site.encoders()
-        q_arm = np.array([enc[j] for j in self.site.arm_joints])
-        J = kin.jacobian(kin.q(enc), TWIST_FRAME, self.site.arm_joints)
-        qdot, _ = twist_to_joints(J, self._jog.twist, q_arm, *self.executor.limits)
-        self.site.command_joint_velocity(qdot)
 
     def _aim(self, b: dict) -> None:
         head = str(b["head"])
@@ -408,7 +358,7 @@ class RemoteSite:
     # -- telemetry ---------------------------------------------------------------------------------------
     def _camera_due(self, now: float) -> bool:
         """Whether the pair is rendered this cycle: every cycle while anything is commanded to move."""
-        if self.executor.running or self._jog is not None or self._joint_target is not None:
+        if self.executor.running or self.jog.moving:
             return True
         if now < self._next_frame:
             return False
@@ -516,35 +466,3 @@ def _result_body(r: OperationResult) -> dict[str, Any]:
         "warnings": r.warnings,
         "measured": r.measured,
     }
-
-
-MAX_HOLD_S = 0.25  # a cycle that ran this long holds its command no longer: the world then falls behind
-
-
-def run_realtime(remote: RemoteSite, stop: threading.Event, window: int = 50) -> None:
-    """Run the site in real time until ``stop`` is set: the world keeps the wall clock.
-
-    The control loop runs at the rate the machine sustains, up to its configured rate. Each cycle's
-    command is held until the next cycle starts: one period when the cycle fits in it, and when it
-    overran, as long as it took, so the world's time catches up with the wall clock instead of the
-    world waiting for its computer (a robot does not stop while its controller thinks). Only a cycle
-    longer than ``MAX_HOLD_S`` leaves the world behind; ``realtime_factor`` (site seconds per wall
-    second over the last ``window`` cycles) and ``loop_hz`` say how it went.
-    """
-    marks: deque[tuple[float, float]] = deque(maxlen=window)
-    wall0, sim0 = time.monotonic(), remote.site.time
-    while not stop.is_set():
-        start = time.monotonic()
-        # where the world should be when this cycle's command ends: a period from now, on the wall clock
-        behind = (start - wall0) - (remote.site.time - sim0)
-        hold = min(max(remote.dt, behind + remote.dt), MAX_HOLD_S)
-        remote.tick(hold)
-        now = time.monotonic()
-        marks.append((now, remote.site.time))
-        if len(marks) > 1:
-            (w0, s0), (w1, s1) = marks[0], marks[-1]
-            remote.realtime_factor = (s1 - s0) / (w1 - w0)
-            remote.loop_hz = (len(marks) - 1) / (w1 - w0)
-        wait = start + remote.dt - now
-        if wait > 0:
-            time.sleep(wait)

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import signal
 import threading
+import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,7 +23,7 @@ from sim.link.clock import WallClock
 from sim.link.protocol import Endpoint, load_key
 from sim.link.transport import ZmqCarrier
 from sim.priority import ONBOARD_NICE, raise_priority
-from sim.remote import RemoteConfig, RemoteSite, run_realtime
+from sim.remote import RemoteConfig, RemoteSite
 from sim.render import Renderer, camera_renderer
 from sim.site import SiteIO
 from sim.world import World
@@ -141,3 +143,35 @@ def start_in_thread(
     thread = threading.Thread(target=main, name="remote site", daemon=True)
     thread.start()
     return thread, built
+
+
+MAX_HOLD_S = 0.25  # a cycle that ran this long holds its command no longer: the world then falls behind
+
+
+def run_realtime(remote: RemoteSite, stop: threading.Event, window: int = 50) -> None:
+    """Run the site in real time until ``stop`` is set: the world keeps the wall clock.
+
+    The control loop runs at the rate the machine sustains, up to its configured rate. Each cycle's
+    command is held until the next cycle starts: one period when the cycle fits in it, and when it
+    overran, as long as it took, so the world's time catches up with the wall clock instead of the
+    world waiting for its computer (a robot does not stop while its controller thinks). Only a cycle
+    longer than ``MAX_HOLD_S`` leaves the world behind; ``realtime_factor`` (site seconds per wall
+    second over the last ``window`` cycles) and ``loop_hz`` say how it went.
+    """
+    marks: deque[tuple[float, float]] = deque(maxlen=window)
+    wall0, sim0 = time.monotonic(), remote.site.time
+    while not stop.is_set():
+        start = time.monotonic()
+        # where the world should be when this cycle's command ends: a period from now, on the wall clock
+        behind = (start - wall0) - (remote.site.time - sim0)
+        hold = min(max(remote.dt, behind + remote.dt), MAX_HOLD_S)
+        remote.tick(hold)
+        now = time.monotonic()
+        marks.append((now, remote.site.time))
+        if len(marks) > 1:
+            (w0, s0), (w1, s1) = marks[0], marks[-1]
+            remote.realtime_factor = (s1 - s0) / (w1 - w0)
+            remote.loop_hz = (len(marks) - 1) / (w1 - w0)
+        wait = start + remote.dt - now
+        if wait > 0:
+            time.sleep(wait)

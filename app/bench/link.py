@@ -28,7 +28,8 @@ from sim.link.transport import in_process
 from sim.linked import LinkedSites
 from sim.local import LocalModel, drift_between
 from sim.priority import station_priority
-from sim.remote import RemoteConfig, RemoteSite, run_realtime
+from sim.remote import RemoteConfig, RemoteSite
+from sim.remote_process import run_realtime
 from sim.site import SiteIO
 
 FIXTURE = ("target_13", "target_14", "target_15", "target_16")
@@ -151,8 +152,12 @@ def bench_link() -> tuple[dict, list[tuple[str, str, str]]]:
         out.update(_child_remote(page=True, raised=False))
     out["cycle_ms"] = out.get("cycle_ms_child", {})
     out["cycle_ms_p95"] = out.get("cycle_ms_p95_child", {})
+    return out, _rows(out, match, mismatch)
+
+
+def _rows(out: dict, match: str, mismatch: str) -> list[tuple[str, str, str]]:
     parts = lambda d: ", ".join(f"{k} {v:.1f}" for k, v in d.items() if k != "total")  # noqa: E731
-    rows = [
+    return [
         (
             "remote as a child process, servoing",
             f"{out['remote_loop_hz_child']:.1f} Hz",
@@ -234,7 +239,6 @@ def bench_link() -> tuple[dict, list[tuple[str, str, str]]]:
             f"{out['prediction_drift_mismatch_deg']:.2f} deg ({mismatch})",
         ),
     ]
-    return out, rows
 
 
 def _child_remote(
@@ -281,25 +285,7 @@ def _child_remote(
                 stdout=subprocess.DEVNULL,
                 stderr=subprocess.DEVNULL,
             )
-        st = ws.station
-        end = time.monotonic() + 30.0
-        while st.link.telemetry is None and time.monotonic() < end:
-            time.sleep(0.1)
-        time.sleep(idle_s)
-        idle = dict(st.link.telemetry or {})
-        st.dispatch("positioning")
-        samples = []
-        end = time.monotonic() + timeout_s
-        status = "timed out"
-        while time.monotonic() < end:
-            t = st.link.telemetry
-            if t is not None and t.get("operation") is not None and t.get("loop_hz"):
-                samples.append(t)
-            done = [d.result for d in st.link.operations.values() if d.result is not None]
-            if done:
-                status = done[-1]["status"]
-                break
-            time.sleep(0.2)
+        idle, samples, status = _watch_positioning(ws.station, idle_s, timeout_s)
         half = samples[len(samples) // 2 :] or samples
         key = ("_with_page" if page else "_child") + ("" if raised else "_nice0") + ("_whole" if whole else "")
         out[f"remote_loop_hz{key}"] = statistics.median([t["loop_hz"] for t in half]) if half else float("nan")
@@ -320,6 +306,30 @@ def _child_remote(
         child.close()
         shutil.rmtree(profile, ignore_errors=True)
     return out
+
+
+def _watch_positioning(st, idle_s: float, timeout_s: float) -> tuple[dict, list[dict], str]:
+    """The remote idle for ``idle_s`` once its telemetry comes, then a positioning dispatched and its
+    telemetry kept until its result: (the idle telemetry, the servoing telemetry, its status)."""
+    end = time.monotonic() + 30.0
+    while st.link.telemetry is None and time.monotonic() < end:
+        time.sleep(0.1)
+    time.sleep(idle_s)
+    idle = dict(st.link.telemetry or {})
+    st.dispatch("positioning")
+    samples = []
+    end = time.monotonic() + timeout_s
+    status = "timed out"
+    while time.monotonic() < end:
+        t = st.link.telemetry
+        if t is not None and t.get("operation") is not None and t.get("loop_hz"):
+            samples.append(t)
+        done = [d.result for d in st.link.operations.values() if d.result is not None]
+        if done:
+            status = done[-1]["status"]
+            break
+        time.sleep(0.2)
+    return idle, samples, status
 
 
 def _rate_accuracy(ex: Experiment, seeds: tuple[int, ...] = (0, 1, 2)) -> dict:

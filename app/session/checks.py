@@ -13,9 +13,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from servo.executor import MIN_CONDITIONING, build_task
+from servo.executor import MIN_CONDITIONING
 from servo.guarded import InsertionPlan, measured_axis
 from servo.operation import basics_under
+from servo.operations import build_task
 from servo.site import ARM_JOINTS, TWIST_FRAME
 from servo.tasks import Measurement, Rig
 from tracking.network import finite
@@ -34,7 +35,7 @@ def check_operation(s: Session) -> list[Check]:
     if out:
         return out
     out += [Check("warn", w) for w in spec.invariance_warnings()]
-    out += [Check("warn", f"{f.name}: {f.note}") for f in s.features.values() if f.note.startswith("a midpoint")]
+    out += [Check("warn", f"{f.name}: {f.note}") for f in s.features.values() if f.type == "midpoint"]
     if spec.kind == "approach":
         return out + [Check("ok", f"ready: {len(spec.features)} taught targets seen by {spec.rig[0]}")]
     out += _sides(s, spec)

@@ -99,13 +99,13 @@ class ScriptedSession:
         from servo.site import ARM_JOINTS
 
         g = self.sites.ground
-        heard = len(g.notes)
+        heard = len(g.joint_stops)
         start = np.array([g.telemetry["joints"][j] for j in ARM_JOINTS])
         began: list[float] = []
         g.joints(q)
 
         def stopped() -> str:
-            return next((t for _, t in g.notes[heard:] if t.startswith("joint targets")), "")
+            return g.joint_stops[heard] if len(g.joint_stops) > heard else ""
 
         def there() -> bool:
             t = g.telemetry
@@ -162,15 +162,7 @@ class ScriptedSession:
         t0 = time.perf_counter()
         s = self.session
         if op.kind == "teach":
-            fs = self.frames(("palm_left", "palm_right"))
-            r = s.teach(fs)
-            if r.ok:
-                self.meter.teach()
-                s.model_goal_image = model_goal(s, self.local)
-            status = "converged" if r.ok else "rejected"
-            return OperationReport(
-                "teach", status, "" if r.ok else r.text, op.expect, status == op.expect, wall_s=time.perf_counter() - t0
-            )
+            return self._teach(op, t0)
         if op.kind == "jog":
             return self._jog(op, t0)
         from app.session.operations import OPERATIONS
@@ -203,37 +195,56 @@ class ScriptedSession:
         if predicted is not None:
             self.local.dispatch(*predicted)
         oru0 = oru_pose(self.truth.world) if spec.kind == "grasp" else None  # the meter's, before it is touched
+        res = self._dispatched(op, spec)
+        if isinstance(res, str):
+            rep.status, rep.reason = "failed", res
+            return self._end(rep, op, t0)
+        self._remote_report(rep, res, oru0)
+        return self._end(rep, op, t0)
+
+    def _teach(self, op: ScriptOperation, t0: float) -> OperationReport:
+        """The palm image kept as the approach's goal (and the model's own view of it)."""
+        s = self.session
+        r = s.teach(self.frames(("palm_left", "palm_right")))
+        if r.ok:
+            self.meter.teach()
+            s.model_goal_image = model_goal(s, self.local)
+        status = "converged" if r.ok else "rejected"
+        return OperationReport(
+            "teach", status, "" if r.ok else r.text, op.expect, status == op.expect, wall_s=time.perf_counter() - t0
+        )
+
+    def _dispatched(self, op: ScriptOperation, spec) -> dict | str:
+        """``spec`` up the link with the script's operator inputs at their times, until its result comes
+        down (a progress line every 2 s of link time); why not, once it has been aborted."""
         opn = self.sites.ground.dispatch(spec)
         start = self.sites.clock.now()
         pending = sorted(op.operator, key=lambda u: u.at_s)
         timeout = spec.timeout_s + 2 * (self.link.uplink.delay_s + self.link.downlink.delay_s) + 10.0
-
-        def done() -> bool:
-            while pending and self.sites.clock.now() - start >= pending[0].at_s:
-                u = pending.pop(0)
-                # the operation's own input: the remote drops it once the operation has ended
-                self.sites.ground.velocity(np.array(u.twist), u.for_s, op=opn)
-            return self.sites.ground.result(opn) is not None
-
         last = [0.0]
 
         def progress() -> bool:
-            finished = done()
             now = self.sites.clock.now()
+            while pending and now - start >= pending[0].at_s:
+                u = pending.pop(0)
+                # the operation's own input: the remote drops it once the operation has ended
+                self.sites.ground.velocity(np.array(u.twist), u.for_s, op=opn)
             t = self.sites.ground.telemetry
             if now - last[0] >= 2.0 and t is not None:
                 last[0] = now
                 err = t["image_error_px"][-1] if t["image_error_px"] else float("nan")
                 self.log(f"  t={now - start:5.1f} s  remote cycle {t['cycles']:4d}  image error {err:7.2f} px")
-            return finished
+            return self.sites.ground.result(opn) is not None
 
         if not self.sites.run_until(progress, timeout):
             self.sites.ground.abort()
             self.sites.run_for(2 * self.link.uplink.delay_s + 1.0)
-            rep.status, rep.reason = "failed", f"no result from the remote within {timeout:.0f} s of link time: aborted"
-            return self._end(rep, op, t0)
-        res = self.sites.ground.result(opn)
-        mm, deg, note = self.meter.task_error(s)
+            return f"no result from the remote within {timeout:.0f} s of link time: aborted"
+        return self.sites.ground.result(opn)
+
+    def _remote_report(self, rep: OperationReport, res: dict, oru0) -> None:
+        """The remote's result into the report, its task error measured in the true world."""
+        mm, deg, note = self.meter.task_error(self.session)
         if oru0 is not None:  # the grasp: the true palm at the remote's touchdown against the true handle
             g = grasp_error(self.truth.world, res.get("measured", {}).get("touchdown_joints"), oru0)
             mm, deg = (g.mm, g.angle_deg) if g is not None else (float("nan"), float("nan"))
@@ -257,7 +268,6 @@ class ScriptedSession:
                 "tool_plate"
             ]
             rep.remote["predicted_error_history_px"] = lr.error_history
-        return self._end(rep, op, t0)
 
     def _jog(self, op: ScriptOperation, t0: float) -> OperationReport:
         """The operator's twists with nothing running (a jog), then time for them to reach the ground."""

@@ -74,6 +74,8 @@ class GroundLink:
     images: dict[str, RemoteImage] = field(default_factory=dict)
     operations: dict[int, Dispatched] = field(default_factory=dict)
     notes: list[tuple[float, str]] = field(default_factory=list)
+    # the notes that ended joint targets (refused or stopped), as the remote marked them
+    joint_stops: list[str] = field(default_factory=list)
     uplink_delay_s: float | None = None
 
     def __post_init__(self) -> None:
@@ -162,6 +164,8 @@ class GroundLink:
             d.result, d.result_arrived = b, m.received
         elif m.kind == "note":
             self.notes.append((m.received, b["text"]))
+            if b.get("about") == "joints":
+                self.joint_stops.append(b["text"])
 
     def result(self, op: int) -> dict[str, Any] | None:
         return self.operations[op].result

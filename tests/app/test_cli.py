@@ -2,11 +2,11 @@
 
 import json
 import threading
-import time
 
 import cv2
 import numpy as np
 import pytest
+from waiting import until
 
 from app.camera_check import TRUE_BGR, write_camera_check
 from app.cli import main
@@ -71,22 +71,13 @@ def test_unknown_bench_section_is_refused(capsys):
     assert "invalid choice" in capsys.readouterr().err
 
 
-def _wait(cond, timeout_s: float) -> bool:
-    end = time.time() + timeout_s
-    while time.time() < end:
-        if cond():
-            return True
-        time.sleep(0.1)
-    return False
-
-
 def test_the_workstation_commands_the_remote_over_the_link_and_shows_what_comes_back(free_port):
     ws = Workstation("127.0.0.1", free_port, StationConfig(scene="home", delay_s=0.3))
     thread = threading.Thread(target=ws.run, daemon=True)
     thread.start()
     st = ws.station
     try:
-        assert _wait(lambda: st.link.telemetry is not None and ws._synced_controls, 60)
+        assert until(lambda: st.link.telemetry is not None and ws.arm.synced, 60)
         start = np.array([st.link.telemetry["joints"][j] for j in ARM_JOINTS])
         # the operator drags j1's slider by 10 degrees and j4's far beyond its limit
         target = start.copy()
@@ -98,17 +89,17 @@ def test_the_workstation_commands_the_remote_over_the_link_and_shows_what_comes_
             q = st.link.telemetry["joints"]
             return abs(np.degrees(q["j1"] - start[0]) - 10.0) < 0.2
 
-        assert _wait(j1_there, 60)
-        assert _wait(lambda: "j4 at its upper position limit" in ws.notes_md.content, 30), (
+        assert until(j1_there, 60)
+        assert until(lambda: "j4 at its upper position limit" in ws.notes_md.content, 30), (
             ws.notes_md.content,
             st.link.notes,
         )
         assert "link up" in ws.link_md.content and "downlink 0.3" in ws.link_md.content
         # the remote's images arrived on the page's screens
-        assert _wait(lambda: ws._shown.get("ext_left", ("", -1))[0] == "live", 30)
+        assert until(lambda: ws._shown.get("ext_left", ("", -1))[0] == "live", 30)
         assert ws.screens._images[0].image.mean() > 20
         st.estop()
-        assert _wait(lambda: "E-STOP" in ws.remote_md.content, 30)
+        assert until(lambda: "E-STOP" in ws.remote_md.content, 30)
     finally:
         ws.close()
         thread.join(timeout=10)
@@ -117,9 +108,9 @@ def test_the_workstation_commands_the_remote_over_the_link_and_shows_what_comes_
 def test_every_operation_the_page_offers_is_a_well_formed_spec():
     """The page's list: each entry builds a spec the remote will take (an approach, which needs a
     taught goal image, is not among them in the fixture scene), the swapped roles included."""
-    from app.station import OPERATIONS
+    from servo.fixture import FIXTURE_OPERATIONS
 
-    for name, build in OPERATIONS.items():
+    for name, build in FIXTURE_OPERATIONS.items():
         s = build()
         assert s.problems() == [], (name, s.problems())
-    assert OPERATIONS["alignment, the hand holding the line"]().hand == "lines"
+    assert FIXTURE_OPERATIONS["alignment, the hand holding the line"]().hand == "lines"

@@ -206,7 +206,7 @@ def test_drawing_only_the_trackers_regions_servoes_as_whole_frames_do(ex, believ
         servoing = [t["drawn"] for t in ls.remote.timings if t["servoing"]]
         assert len(servoing) == r["cycles"]
         partial = sum(d < 1.0 for d in servoing)
-        out[mode] = (r["cycles"], ex.world.body_pose("palm")[0], np.median(servoing), ex_.redrawn, partial)
+        out[mode] = (r["cycles"], ex.world.body_pose("palm")[0], np.median(servoing), ex_.measure.redrawn, partial)
         ls.close()
     cycles, palm, drawn, redrawn, _ = out["whole"]
     assert drawn == 1.0 and redrawn == 0

@@ -185,20 +185,20 @@ def test_the_first_cycle_searches_each_whole_image_once_for_all_of_its_targets(e
     ex.reset(start)
     e = Executor(SiteIO(ex.world, ex.renderer, believed))
     whole: list[tuple[int, ...]] = []
-    detect = e._detector.detect
+    detect = e.measure.occlusion.detector.detect
 
     def counted(image, *a, **k):
         if image.shape[:2] == (480, 640):
             whole.append(image.shape)
         return detect(image, *a, **k)
 
-    e._detector.detect = counted
+    e.measure.occlusion.detector.detect = counted
     s = spec("positioning")
     assert e.begin(s, ()) is None
     assert e.cycle() is None
     assert len(whole) == 2  # one search per camera
     # ... and every target the task needs, in both images, is tracked from it
-    tracked = [t for t in e._trackers.values() if isinstance(t, Target)]
+    tracked = [t for t in e.measure.trackers.values() if isinstance(t, Target)]
     assert len(tracked) >= 2 * 4
     assert all(not t.state.lost for t in tracked)
 

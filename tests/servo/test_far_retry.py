@@ -4,17 +4,13 @@ FAR_ATTEMPTS tries in a row that find nothing there the edge goes on without one
 
 from __future__ import annotations
 
-from types import SimpleNamespace
-
 import numpy as np
 
-from servo.executor import FAR_ATTEMPTS, FAR_RETRY_CYCLES, Executor, OperationResult
-from sim.calibration import believed_calibration
+from servo.far_windows import FAR_ATTEMPTS, FAR_RETRY_CYCLES, FarWindows
 from sim.catalogue import load_catalogue
 from sim.meters import feature_world
 from sim.remote_process import build_world
 from sim.render import mujoco_camera
-from sim.site import SiteIO
 from tracking.edges import EdgeSegment
 from tracking.network import FarWindow, Value
 
@@ -23,8 +19,6 @@ CAM = "ext_left"
 
 def _leading_edge():
     world, renderer = build_world("floppy", 0)
-    site = SiteIO(world, renderer, believed_calibration(0))
-    e = Executor(site)
     cat = load_catalogue()
     cam = mujoco_camera(world.model, world.data, CAM)
     ends = cam.project(feature_world(world, cat["disk.edge.lead"])[0][:2])  # S's end first, then P's
@@ -33,28 +27,29 @@ def _leading_edge():
     image = renderer.render(world.data, CAM)
     lead = EdgeSegment(name=f"lead in {CAM}")
     assert lead.initialise(image, S + 0.85 * (ends[1] - S), float(np.arctan2(d[1], d[0])))  # clicked near P
-    e._trackers[("lead", CAM)] = lead
-    e._edge_corners = {"lead": ["S"]}
-    e._result = OperationResult("insertion", "failed")
-    spec = SimpleNamespace(rig=(CAM,))
+    trackers = {("lead", CAM): lead}
     values = {("S", CAM): Value("point", np.array([*S, 1.0]))}
     # the edge beside S hidden on the first image: a patch of the disk's own grey over it
     hidden = image.copy()
     u, v = (S + 20 * d).astype(int)
     hidden[v - 16 : v + 16, u - 16 : u + 16] = image[int(S[1]) - 12, int(S[0]) + 4]
-    return e, spec, values, image, hidden, S, d
+    return trackers, values, image, hidden, S, d
+
+
+def _down_link(far: FarWindows, trackers, values, image, cycle: int) -> None:
+    """The down-link of the leading edge, whose one corner is S, on ``image`` at ``cycle``."""
+    far.down_link({"lead": ["S"]}, (CAM,), trackers, values, lambda _cam: image, cycle)
 
 
 def test_a_refused_far_window_is_placed_when_tried_again():
-    e, spec, values, image, hidden, S, d = _leading_edge()
-    e._down_link(spec, values, {CAM: hidden})
-    assert ("lead", CAM) in e._far and e._far[("lead", CAM)] is None  # refused
-    e._result.cycles += FAR_RETRY_CYCLES - 1
-    e._down_link(spec, values, {CAM: image})
-    assert e._far[("lead", CAM)] is None  # not tried again yet
-    e._result.cycles += 1
-    e._down_link(spec, values, {CAM: image})
-    far = e._far[("lead", CAM)]
+    trackers, values, image, hidden, S, d = _leading_edge()
+    far = FarWindows()
+    _down_link(far, trackers, values, hidden, 0)
+    assert far.tried(("lead", CAM)) and far.windows[("lead", CAM)] is None  # refused
+    _down_link(far, trackers, values, image, FAR_RETRY_CYCLES - 1)
+    assert far.windows[("lead", CAM)] is None  # not tried again yet
+    _down_link(far, trackers, values, image, FAR_RETRY_CYCLES)
+    far = far.windows[("lead", CAM)]
     assert far is not None and far.segment.geometry.search == FarWindow.SEARCH_PX
     n = np.array([-d[1], d[0]])
     assert abs(float(n @ (far.segment.state.point - S))) < 0.15  # on the true edge, beside S
@@ -62,11 +57,13 @@ def test_a_refused_far_window_is_placed_when_tried_again():
 
 
 def test_an_edge_that_never_runs_on_there_stops_being_tried():
-    e, spec, values, _, hidden, _, _ = _leading_edge()
+    trackers, values, _, hidden, _, _ = _leading_edge()
+    far = FarWindows()
+    cycle = 0
     for _ in range(FAR_ATTEMPTS):
-        assert e._far_due(("lead", CAM))
-        e._down_link(spec, values, {CAM: hidden})
-        assert e._far[("lead", CAM)] is None
-        e._result.cycles += FAR_RETRY_CYCLES
-    e._result.cycles += 1000
-    assert not e._far_due(("lead", CAM))
+        assert far.due(("lead", CAM), cycle)
+        _down_link(far, trackers, values, hidden, cycle)
+        assert far.windows[("lead", CAM)] is None
+        assert not far.due(("lead", CAM), cycle + FAR_RETRY_CYCLES - 1)  # not before its retry
+        cycle += FAR_RETRY_CYCLES
+    assert not far.due(("lead", CAM), cycle + 1000)

@@ -4,8 +4,6 @@ finds the edge where it truly is, and the one left where it was does not."""
 
 from __future__ import annotations
 
-from types import SimpleNamespace
-
 import numpy as np
 
 from servo.executor import Executor
@@ -51,8 +49,9 @@ def test_a_hand_edge_window_moved_by_the_hand_finds_the_edge_where_one_left_in_p
     kin = believed.kinematics
     p0, R0 = kin.frame_pose(kin.q(enc0), TWIST_FRAME)
     X = feature_world(world, corner)[0][0]
-    e._on_hand["P"] = (R0.T @ (X - p0), dict(enc0), None)
-    e._edge_corners = {"lead": ["P"]}
+    measure = e.measure
+    measure.occlusion.on_hand["P"] = (R0.T @ (X - p0), dict(enc0), None)
+    measure.edge_corners = {"lead": ["P"]}
     followed, left = {}, {}
     for c in RIG:
         p, d = lines0[c]
@@ -62,7 +61,7 @@ def test_a_hand_edge_window_moved_by_the_hand_finds_the_edge_where_one_left_in_p
             assert seg.initialise(images0[c], on, float(np.arctan2(d[1], d[0])))
             assert _off(seg.state.point, lines0[c]) < 0.3
             out[c] = seg
-        e._trackers[("lead", c)] = followed[c]
+        measure.trackers[("lead", c)] = followed[c]
     # the arm moves: the shoulder and elbow lift the disk
     world.place_arm(world.arm_q + np.array([0.0, 0.07, -0.05, 0.0, 0.0, 0.0]))
     enc1 = site.encoders()
@@ -70,7 +69,7 @@ def test_a_hand_edge_window_moved_by_the_hand_finds_the_edge_where_one_left_in_p
     moved = [_off(followed[c].state.point, lines1[c]) for c in RIG]
     assert min(moved) > NARROW_SEARCH_PX + 1, moved  # farther across than the window searches
     rig = Rig(tuple(believed.camera(c, enc1) for c in RIG), RIG, False)
-    e._follow_hand(SimpleNamespace(rig=RIG), enc1, rig)
+    measure.follow_hand(enc1, rig)
     for c in RIG:
         img = renderer.render(world.data, c)
         s = followed[c].track(img)

@@ -2,10 +2,11 @@
 
 import numpy as np
 import pytest
+from pinocchio import skew
 
 from servo.camera import Intrinsics, PinholeCamera, look_at
-from servo.control import Monitor, PIRegulator, null_space_projector, pinv_rows, twist_to_joints
-from servo.geometry import E_matrix, h, skew
+from servo.control import Monitor, PIRegulator, pinv_rows, twist_to_joints
+from servo.geometry import E_matrix, h
 from servo.tasks import Measurement, PointOnLine, PointToPoint, Rig, alignment_4dof, regulator_6dof
 
 K = Intrinsics.from_fovy(50.0, 640, 480)
@@ -117,7 +118,7 @@ def test_shared_control_moves_only_the_free_degrees_of_freedom():
     u = reg(np.zeros(4), J, 0.04, operator=u_op)
     assert np.linalg.norm(u) > 1e-3  # the operator's command does something...
     assert np.abs(J @ u).max() < 1e-9  # ...and nothing the task constrains moves
-    N = null_space_projector(J)
+    N = np.eye(6) - pinv_rows(J) @ J  # the null space the law puts the operator's command in
     assert np.allclose(N @ N, N) and np.linalg.matrix_rank(N, tol=1e-6) == 2
 
 
@@ -191,8 +192,12 @@ def test_joints_at_their_limits_are_held_and_reported():
     q = np.zeros(6)
     q[2] = 0.99  # within the margin of its upper limit
     twist = J @ np.array([0, 0, 1.0, 0, 0, 0])  # asks joint 3 to go up
-    qd, held = twist_to_joints(J, twist, q, lo, hi)
-    assert held == [2] and qd[2] == 0.0
+    qd = twist_to_joints(J, twist, q, lo, hi)
+    assert qd[2] == 0.0
+    # the other five re-solved without it (damped least squares over their columns)
+    rest = [0, 1, 3, 4, 5]
+    Ja = J[:, rest]
+    assert np.allclose(qd[rest], Ja.T @ np.linalg.solve(Ja @ Ja.T + 0.01**2 * np.eye(6), twist))
 
 
 def test_monitor_reports_each_outcome_in_a_sentence():
