@@ -177,7 +177,8 @@ class Corner:
                 if abs(x[2]) > 1e-9 and np.linalg.norm(x[:2] / x[2] - state.point) > self.vertex_tol:
                     return Verdict.reject(
                         f"{self.name}: ambiguous: the edges meeting near the click do not meet in one point "
-                        f"({np.linalg.norm(x[:2] / x[2] - state.point):.1f} px apart): pick a corner standing alone"
+                        f"({np.linalg.norm(x[:2] / x[2] - state.point):.1f} px apart): pick a corner standing alone",
+                        ambiguous=True,
                     )
         if len(edges) > 2:
             self.third = edges[2]

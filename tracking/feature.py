@@ -15,14 +15,16 @@ class Verdict:
 
     accepted: bool
     reason: str = ""
+    # rejected for another feature of its kind close beside it (a narrower search may tell them apart)
+    ambiguous: bool = False
 
     @classmethod
     def accept(cls) -> Verdict:
         return cls(True)
 
     @classmethod
-    def reject(cls, reason: str) -> Verdict:
-        return cls(False, reason)
+    def reject(cls, reason: str, ambiguous: bool = False) -> Verdict:
+        return cls(False, reason, ambiguous)
 
     def __bool__(self) -> bool:
         return self.accepted

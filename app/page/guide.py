@@ -77,11 +77,10 @@ class GuidePanel:
             return
 
         def send() -> Reply:
-            text = self.station.dispatch_session(**FloppyGuide.options(stage))
-            ok = " dispatched as op " in text
-            if ok:
+            sent = self.station.dispatch_session(**FloppyGuide.options(stage))
+            if sent.ok:
                 self.guide.dispatched()
-            return Reply(ok, text)
+            return sent
 
         self._call(send)
 
@@ -160,11 +159,10 @@ class OruGuidePanel(GuidePanel):
             return
 
         def send() -> Reply:
-            text = self.station.dispatch_session(**OruGuide.options())
-            ok = " dispatched as op " in text
-            if ok:
+            sent = self.station.dispatch_session(**OruGuide.options())
+            if sent.ok:
                 self.guide.dispatched()
-            return Reply(ok, text)
+            return sent
 
         self._call(send)
 

@@ -64,7 +64,7 @@ class SessionPanel:
             preview = gui.add_button("preview on the local model")
             preview.on_click(guard(lambda _: self._run(lambda: self.station.preview_session())))
             dispatch = gui.add_button("dispatch to the remote")
-            dispatch.on_click(guard(lambda _: self._run(lambda: self.station.dispatch_session())))
+            dispatch.on_click(guard(lambda _: self._run(lambda: self.station.dispatch_session().text)))
             abort = gui.add_button("abort")
             abort.on_click(guard(lambda _: self.station.abort()))
         self._labels_filled = False

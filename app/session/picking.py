@@ -15,7 +15,7 @@ import numpy as np
 from tracking.corners import Corner
 from tracking.edges import NARROW_SEARCH_PX, EdgeGeometry, EdgeSegment
 from tracking.ssd import SSDPattern
-from tracking.targets import Target, TargetDetection, TargetDetector
+from tracking.targets import TargetDetection, TargetDetector
 
 PICK_TYPES: tuple[str, ...] = ("target", "corner", "edge", "pattern", "fixed")
 POINT_TYPES: tuple[str, ...] = ("target", "corner", "pattern", "fixed")
@@ -95,37 +95,7 @@ def snap(
             quality={"opening_deg": s.opening_deg, "row_agreement": float(s.quality)},
         )
     if kind == "edge":
-        e = EdgeSegment(name=f"edge in {camera}")
-        v = e.at_click(image, click, radius_px)
-        search = None
-        if v:
-            # the remote starts its window at the edge's foot, not at the click: it must accept it there
-            foot = click - (e.state.line[:2] @ click + e.state.line[2]) * e.state.line[:2]
-            again = EdgeSegment(name=f"edge in {camera}").initialise(image, foot, e.state.angle)
-            v = v if again or "ambiguous" not in again.reason else again
-        if not v and "ambiguous" in v.reason:
-            e = EdgeSegment(EdgeGeometry(search=NARROW_SEARCH_PX), name=f"edge in {camera}")
-            narrow = e.at_click(image, click, radius_px)
-            v, search = (narrow, NARROW_SEARCH_PX) if narrow else (v, None)
-        if not v:
-            return v.reason
-        s = e.state
-        # the point of the edge nearest the click: where the operator meant it
-        foot = click - (s.line[:2] @ click + s.line[2]) * s.line[:2]
-        return Snapped(
-            "edge",
-            camera,
-            foot,
-            click,
-            angle_deg=float(np.degrees(s.angle)),
-            line=s.line.copy(),
-            quality={
-                "contrast": abs(float(s.contrast)),
-                "residual_px": float(s.residual_px),
-                "row_agreement": float(s.quality),
-            },
-            search_px=search,
-        )
+        return _snap_edge(camera, image, click, radius_px)
     if kind == "pattern":
         p = SSDPattern(levels=2, name=f"pattern in {camera}")
         v = p.initialise(image, click)
@@ -135,6 +105,42 @@ def snap(
     if kind == "fixed":
         return Snapped("fixed", camera, click.copy(), click)
     return f"unknown feature type {kind!r}; known: {', '.join(PICK_TYPES)}"
+
+
+def _snap_edge(camera: str, image: np.ndarray, click: np.ndarray, radius_px: float) -> Snapped | str:
+    """The edge nearest the click, snapped with the remote's own window at its foot; one with a second
+    edge beside it tried with the narrow search before it is refused as ambiguous."""
+    e = EdgeSegment(name=f"edge in {camera}")
+    v = e.at_click(image, click, radius_px)
+    search = None
+    if v:
+        # the remote starts its window at the edge's foot, not at the click: it must accept it there
+        foot = click - (e.state.line[:2] @ click + e.state.line[2]) * e.state.line[:2]
+        again = EdgeSegment(name=f"edge in {camera}").initialise(image, foot, e.state.angle)
+        v = v if again or not again.ambiguous else again
+    if not v and v.ambiguous:
+        e = EdgeSegment(EdgeGeometry(search=NARROW_SEARCH_PX), name=f"edge in {camera}")
+        narrow = e.at_click(image, click, radius_px)
+        v, search = (narrow, NARROW_SEARCH_PX) if narrow else (v, None)
+    if not v:
+        return v.reason
+    s = e.state
+    # the point of the edge nearest the click: where the operator meant it
+    foot = click - (s.line[:2] @ click + s.line[2]) * s.line[:2]
+    return Snapped(
+        "edge",
+        camera,
+        foot,
+        click,
+        angle_deg=float(np.degrees(s.angle)),
+        line=s.line.copy(),
+        quality={
+            "contrast": abs(float(s.contrast)),
+            "residual_px": float(s.residual_px),
+            "row_agreement": float(s.quality),
+        },
+        search_px=search,
+    )
 
 
 def target_by_id(
@@ -153,17 +159,3 @@ def target_by_id(
                 quality={"residual_px": float(d.residual_px)},
             )
     return f"target {target_id} is not seen in {camera}"
-
-
-def tracks_forward(s: Snapped, image: np.ndarray) -> bool:
-    """Whether the remote's tracker would accept this pick as given (the same initialisation)."""
-    if s.type == "target":
-        return bool(Target().initialise(image, s.uv, 2.0))
-    if s.type == "corner":
-        return bool(Corner(click_radius_px=4.0).initialise(image, s.uv))
-    if s.type == "edge":
-        geometry = EdgeGeometry(search=s.search_px) if s.search_px else None
-        return bool(EdgeSegment(geometry).initialise(image, s.uv, np.radians(s.angle_deg)))
-    if s.type == "pattern":
-        return bool(SSDPattern(levels=2).initialise(image, s.uv))
-    return True

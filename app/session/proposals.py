@@ -11,14 +11,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
 from app.session.model import segment_distance
 from app.session.picking import Snapped, snap
-from tracking.stereo import EpipolarMatcher, epipolar_line, fundamental_from_targets
+from tracking.stereo import EpipolarMatcher, epipolar_line, fundamental_from_targets, pattern_peaks
 from tracking.targets import TargetDetection
-from tracking.window import to_grey
 
 BELIEVED_BAND_PX = (
     60.0  # the believed line is up to ~50 px off at the default calibration errors (3 deg, 30 mm a camera)
@@ -109,7 +107,7 @@ def propose(
             if isinstance(got, Snapped) and _turned_deg(got.angle_deg, s.angle_deg) < 30.0:
                 found.append(got)
     elif s.type == "pattern":
-        for q in _pattern_peaks(image_first, image_second, s.uv, line, band_px):
+        for q in pattern_peaks(image_first, image_second, s.uv, line, band_px, PATCH_PX):
             got = snap("pattern", second, image_second, q)
             if isinstance(got, Snapped):
                 found.append(got)
@@ -159,23 +157,3 @@ def _unique(found: list[Snapped], tol_px: float = 1.5) -> list[Snapped]:
         if all(np.linalg.norm(f.uv - g.uv) > tol_px for g in out):
             out.append(f)
     return out
-
-
-def _pattern_peaks(
-    image1: np.ndarray, image2: np.ndarray, p: np.ndarray, line: np.ndarray, band: float, count: int = 5
-) -> list[np.ndarray]:
-    """Where the pattern around p looks most alike in the second image, within the band of the line:
-    normalised cross-correlation over the band's bounding box, its local maxima best first."""
-    g1, g2 = to_grey(image1), to_grey(image2)
-    half = PATCH_PX // 2
-    if not (half <= p[0] < g1.shape[1] - half and half <= p[1] < g1.shape[0] - half):
-        return []
-    tpl = cv2.getRectSubPix(g1, (PATCH_PX, PATCH_PX), (float(p[0]), float(p[1])))
-    score = cv2.matchTemplate(g2, tpl, cv2.TM_CCOEFF_NORMED)  # score[y, x] for the patch centred (x+half, y+half)
-    vv, uu = np.mgrid[0 : score.shape[0], 0 : score.shape[1]]
-    dist = np.abs((uu + half) * line[0] + (vv + half) * line[1] + line[2])
-    score = np.where(dist <= band, score, -1.0)
-    peaks = (score == cv2.dilate(score, np.ones((7, 7), np.uint8))) & (score > 0.5)
-    ys, xs = np.nonzero(peaks)
-    order = np.argsort(-score[ys, xs])[:count]
-    return [np.array([xs[i] + half, ys[i] + half], float) for i in order]

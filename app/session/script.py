@@ -1,44 +1,10 @@
 """Session scripts (TOML): everything an operator does in the page, said in a file.
 
-```toml
-[world]                       # the true world: scene, seed, calibration errors, world errors
-scene = "fixture"             # fixture | home | floppy | oru
-seed = 0
-calibration_scale = 1.0       # times the default calibration errors
-object_mm = 0.0               # the drive and the ORU off their modelled poses
-object_deg = 0.0
-grasp_mm = 0.0                # the disk off its modelled grasp
-grasp_deg = 0.0
-
-[link]
-delay_s = 1.0                 # each way (or uplink_delay_s / downlink_delay_s)
-jitter_s = 0.0
-loss = 0.0
-
-[[operation]]
-kind = "positioning"          # positioning | alignment | insertion | approach | manipulator-aligned approach,
-                              # or teach (keep the palm image as the approach's goal) | jog (operator twists)
-[[operation.pick]]            # in order: picks, then constructions
-name = "P"
-label = "target.10"           # from the model, or ...
-[[operation.pick]]
-name = "A"
-type = "target"               # target | corner | edge | pattern | fixed
-at = { ext_left = [350, 36] } # ... by pixels in one camera (the match is proposed in the other: `accept`
-accept = 0                    #     takes candidate N, best first), or in both cameras
-[[operation.construct]]
-name = "Q"
-kind = "intersection"         # line-through | intersection | vanishing-point | towards | parallel-line | midpoint
-of = ["L", "M"]
-[operation.roles]             # role = feature (by default a feature named after a role fills it)
-[operation.register]          # label = feature, kept for later operations (`[[operation.use]]`)
-[[operation.operator]]        # operator inputs for the free DOF: a twist (m/s, rad/s) held for a while
-at_s = 0.0
-for_s = 2.0
-twist = [0.0, 0.0, 0.01, 0.0, 0.0, 0.0]
-```
-
-Errors name the file, the line, the key and the reason; nothing is dispatched from a script with one.
+A script has a ``[world]`` (scene, seed, calibration and world errors), a ``[link]`` (delays, jitter,
+loss) and an ordered list of ``[[operation]]`` tables, each with its picks (by catalogue label or by
+pixels), constructions, roles, registered features and operator inputs; docs/session-scripts.md has the
+whole format. Errors name the file, the line, the key and the reason; nothing is dispatched from a
+script with one.
 """
 
 from __future__ import annotations
@@ -47,7 +13,7 @@ import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 from app.session.constructions import INPUT_KINDS, OUTPUT_KIND
 from app.session.operations import OPERATIONS
@@ -322,33 +288,70 @@ def _operation(path, lines, op, start, end, n, catalogue, registered, before=Non
     # the session keeps only the scene's, and says so for a role given one of the hand's)
     kinds: dict[str, str] = dict(before) if o.follow_on else {}
     o.built = kinds
+    at = _At(path, lines, op, start, end, where)
     cams = OPERATIONS[kind].cameras if kind in OPERATIONS else ()
-    for m, p in enumerate(_list(path, lines, op, "pick", start, where)):
-        pl = lines.header("operation.pick", m, start - 1, end)
-        d = _table(path, lines, p, _PICK, pl, f"{where}.pick[{m + 1}]")
-        pick = _pick(path, lines, d, pl, f"{where}.pick[{m + 1}]", catalogue, cams)
+    _picks(at, o, kinds, catalogue, cams)
+    _uses(at, o, kinds, registered)
+    _constructs(at, o, kinds)
+    _roles_and_registered(at, t, o, kinds, registered)
+    _operator_inputs(at, o)
+    if o.operator_toward is not None and o.operator_toward not in kinds:
+        raise ScriptError(
+            path,
+            lines.key("operator_toward", start),
+            f"{where}.operator_toward",
+            f"{o.operator_toward!r} is not picked or built here",
+        )
+    return o
+
+
+class _At(NamedTuple):
+    """Where in the script an operation's tables are: for the error that names file, line and key."""
+
+    path: Path
+    lines: _Lines
+    op: dict
+    start: int
+    end: int
+    where: str
+
+    def items(self, key: str) -> list[tuple[int, int, dict]]:
+        """The operation's ``[[operation.key]]`` tables: (index, first line, table)."""
+        got = _list(self.path, self.lines, self.op, key, self.start, self.where)
+        return [(m, self.lines.header(f"operation.{key}", m, self.start - 1, self.end), d) for m, d in enumerate(got)]
+
+
+def _picks(at: _At, o: ScriptOperation, kinds: dict[str, str], catalogue, cams) -> None:
+    for m, pl, p in at.items("pick"):
+        d = _table(at.path, at.lines, p, _PICK, pl, f"{at.where}.pick[{m + 1}]")
+        pick = _pick(at.path, at.lines, d, pl, f"{at.where}.pick[{m + 1}]", catalogue, cams)
         if pick.name in kinds:
             raise ScriptError(
-                path, lines.key("name", pl), f"{where}.pick[{m + 1}].name", f"{pick.name} is picked twice"
+                at.path, at.lines.key("name", pl), f"{at.where}.pick[{m + 1}].name", f"{pick.name} is picked twice"
             )
         kinds[pick.name] = _pick_kind(pick, catalogue)
         o.picks.append(pick)
-    for m, u in enumerate(_list(path, lines, op, "use", start, where)):
-        ul = lines.header("operation.use", m, start - 1, end)
-        d = _table(path, lines, u, _USE, ul, f"{where}.use[{m + 1}]")
+
+
+def _uses(at: _At, o: ScriptOperation, kinds: dict[str, str], registered: dict[str, str]) -> None:
+    for m, ul, u in at.items("use"):
+        d = _table(at.path, at.lines, u, _USE, ul, f"{at.where}.use[{m + 1}]")
         if d.get("label") not in registered:
             raise ScriptError(
-                path,
-                lines.key("label", ul),
-                f"{where}.use[{m + 1}].label",
+                at.path,
+                at.lines.key("label", ul),
+                f"{at.where}.use[{m + 1}].label",
                 f"no earlier operation registers {d.get('label')!r}",
             )
         name = d.get("name", d["label"])
         kinds[name] = registered[d["label"]]
         o.uses.append((d["label"], name))
-    for m, c in enumerate(_list(path, lines, op, "construct", start, where)):
-        cl = lines.header("operation.construct", m, start - 1, end)
-        key = f"{where}.construct[{m + 1}]"
+
+
+def _constructs(at: _At, o: ScriptOperation, kinds: dict[str, str]) -> None:
+    path, lines = at.path, at.lines
+    for m, cl, c in at.items("construct"):
+        key = f"{at.where}.construct[{m + 1}]"
         d = _table(path, lines, c, _CONSTRUCT, cl, key)
         for k in ("name", "kind", "of"):
             if k not in d:
@@ -381,7 +384,13 @@ def _operation(path, lines, op, start, end, n, catalogue, registered, before=Non
                 )
         kinds[d["name"]] = OUTPUT_KIND[d["kind"]]
         o.constructs.append(Construct(d["name"], d["kind"], list(of), cl, d.get("height_mm")))
-    roles_line = lines.key("roles", start)
+
+
+def _roles_and_registered(
+    at: _At, t: dict, o: ScriptOperation, kinds: dict[str, str], registered: dict[str, str]
+) -> None:
+    path, lines, where = at.path, at.lines, at.where
+    roles_line = lines.key("roles", at.start)
     for role, name in t.get("roles", {}).items():
         if not isinstance(name, str) or name not in kinds:
             raise ScriptError(path, roles_line, f"{where}.roles.{role}", f"{name!r} is not picked or built here")
@@ -393,28 +402,22 @@ def _operation(path, lines, op, start, end, n, catalogue, registered, before=Non
     for label, name in t.get("register", {}).items():
         if name not in kinds:
             raise ScriptError(
-                path, lines.key("register", start), f"{where}.register.{label}", f"{name!r} is not picked here"
+                path, lines.key("register", at.start), f"{where}.register.{label}", f"{name!r} is not picked here"
             )
         o.register[label] = name
         registered[label] = kinds[name]
-    for m, u in enumerate(_list(path, lines, op, "operator", start, where)):
-        ol = lines.header("operation.operator", m, start - 1, end)
-        key = f"{where}.operator[{m + 1}]"
-        d = _table(path, lines, u, _OPERATOR, ol, key)
+
+
+def _operator_inputs(at: _At, o: ScriptOperation) -> None:
+    for m, ol, u in at.items("operator"):
+        key = f"{at.where}.operator[{m + 1}]"
+        d = _table(at.path, at.lines, u, _OPERATOR, ol, key)
         tw = d.get("twist", [])
         if len(tw) != 6 or not all(isinstance(x, int | float) and not isinstance(x, bool) for x in tw):
             raise ScriptError(
-                path, lines.key("twist", ol), f"{key}.twist", "six numbers: (vx, vy, vz) m/s, (wx, wy, wz) rad/s"
+                at.path, at.lines.key("twist", ol), f"{key}.twist", "six numbers: (vx, vy, vz) m/s, (wx, wy, wz) rad/s"
             )
         o.operator.append(OperatorInput(d.get("at_s", 0.0), d.get("for_s", 0.5), tuple(float(x) for x in tw)))
-    if o.operator_toward is not None and o.operator_toward not in kinds:
-        raise ScriptError(
-            path,
-            lines.key("operator_toward", start),
-            f"{where}.operator_toward",
-            f"{o.operator_toward!r} is not picked or built here",
-        )
-    return o
 
 
 def _list(path, lines, op, key, start, where) -> list[dict]:

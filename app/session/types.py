@@ -1,0 +1,133 @@
+"""The operator session's types: what a pick, a construction or a check gives back, and the session's
+own records (features, the pick awaiting its match, the undo steps)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from app.session.picking import Snapped
+from app.session.proposals import Proposal
+from tracking.network import Value
+
+PickType = Literal["target", "corner", "edge", "pattern", "fixed"]
+ConstructionKind = Literal[
+    "line-through", "intersection", "vanishing-point", "towards", "midpoint", "parallel-line", "stand-off"
+]
+FeatureKind = Literal["point", "line"]
+CheckLevel = Literal["refuse", "warn", "ok"]
+Awaiting = Literal["pick", "match", "checks", "idle"]
+
+
+@dataclass(frozen=True)
+class FrameSet:
+    """The images of one instant (a delayed frame of the remote), with the encoders they were taken at."""
+
+    index: int
+    time: float
+    images: Mapping[str, np.ndarray]
+    joints: Mapping[str, float]
+
+    @staticmethod
+    def pair_arrived(images: Mapping[str, object], rig: tuple[str, str]) -> bool:
+        """Whether both cameras' images of one frame have come down (nothing decoded to tell)."""
+        ims = [images.get(c) for c in rig]
+        return all(i is not None for i in ims) and ims[0].frame == ims[1].frame
+
+    @classmethod
+    def came_down(cls, images: Mapping[str, object], rig: tuple[str, str]) -> FrameSet | None:
+        """The newest images of both cameras of ``rig`` taken at one instant, as the link delivered
+        them (its ``RemoteImage``s by camera); None until both cameras' images of one frame are there."""
+        if not cls.pair_arrived(images, rig):
+            return None
+        ims = [images[c] for c in rig]
+        first = ims[0]
+        return cls(
+            first.frame, first.sim_time_s, {c: i.decode() for c, i in zip(rig, ims, strict=True)}, first.joints or {}
+        )
+
+
+@dataclass
+class Feature:
+    """A feature of the operation being built: picked in both images, from the model, or constructed."""
+
+    name: str
+    type: PickType | ConstructionKind
+    kind: FeatureKind
+    values: dict[str, Value]  # its image value in each camera of the rig
+    picks: dict[str, Snapped] = field(default_factory=dict)  # basic features: the snap in each camera
+    of: tuple[str, ...] = ()  # constructions: what it is built on
+    label: str | None = None  # the model feature it is, when known
+    body: str | None = None
+    note: str = ""  # what the pick or construction said besides yes
+    point3d: np.ndarray | None = None  # triangulated with the believed calibration (points)
+    height_mm: float | None = None  # a stand-off's height up its line
+
+
+@dataclass(frozen=True)
+class Prompt:
+    """What the session asks for next, for a person (``text``) and for a machine (the rest)."""
+
+    text: str
+    role: str | None = None
+    kind: FeatureKind | None = None
+    camera: str | None = None
+    types: tuple[str, ...] = ()
+    awaiting: Awaiting = "pick"  # pick (a first camera), match (the other camera), checks (all filled), idle
+
+
+@dataclass(frozen=True)
+class Reply:
+    """The answer to a pick, a construction or a dispatch: ``ok`` says whether it was taken, ``text``
+    says what it became or why not; a caller acts on ``ok`` and the fields, never on the text."""
+
+    ok: bool
+    text: str
+    feature: Feature | None = None
+    snapped: Snapped | None = None
+    proposal: Proposal | None = None
+
+
+@dataclass(frozen=True)
+class Check:
+    level: CheckLevel
+    text: str
+
+
+@dataclass(frozen=True)
+class Offer:
+    kind: str
+    available: bool
+    why: str
+    summary: str
+
+
+@dataclass
+class Pending:
+    """A pick in its first camera, awaiting its match in the other."""
+
+    name: str
+    first: Snapped
+    proposal: Proposal
+    named: bool  # the operator (or script) named it: it fills only the slot of that name
+
+
+@dataclass(frozen=True)
+class AddedFeature:
+    """Undo: the feature ``name`` was picked or constructed."""
+
+    name: str
+
+
+@dataclass(frozen=True)
+class AssignedRole:
+    """Undo: the role was given to a feature; ``before`` is what held it ("" for none)."""
+
+    role: str
+    before: str
+
+
+UndoStep = AddedFeature | AssignedRole
