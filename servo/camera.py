@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from tracking.network import normalise_line
+
 
 @dataclass(frozen=True)
 class Intrinsics:
@@ -33,13 +35,6 @@ class Intrinsics:
         """A MuJoCo camera's intrinsics: f = (H/2) / tan(fovy/2), principal point at the image centre."""
         f = 0.5 * height / np.tan(0.5 * np.radians(fovy_deg))
         return cls(f, f, width / 2 - 0.5, height / 2 - 0.5, width, height)
-
-
-def normalize_line(l: np.ndarray) -> np.ndarray:
-    """Scale homogeneous line(s) so that (a, b) has unit norm, keeping their orientation."""
-    l = np.asarray(l, dtype=float)
-    n = np.linalg.norm(l[..., :2], axis=-1, keepdims=True)
-    return l / n
 
 
 def look_at(centre: np.ndarray, target: np.ndarray, up: tuple[float, float, float] = (0.0, 0.0, 1.0)) -> np.ndarray:
@@ -106,7 +101,7 @@ class PinholeCamera:
         """
         l_norm = (np.cross(np.asarray(Lv, float), np.asarray(Ld, float) - self.c)) @ self.R
         l_pix = np.linalg.solve(self.K.T, l_norm.T).T
-        return normalize_line(l_pix)
+        return normalise_line(l_pix)
 
     def backproject(self, uv: np.ndarray) -> np.ndarray:
         """Unit ray directions in the world (..., 3) through pixels (..., 2); rays start at c."""

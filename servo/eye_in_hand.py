@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import pinocchio as pin
 
 
 @dataclass(frozen=True)
@@ -87,9 +88,8 @@ def camera_to_frame_twist(R_c: np.ndarray, c: np.ndarray, p: np.ndarray) -> np.n
     """M with u_camera = M u_frame: a frame's world-aligned twist (velocity of its point p, angular
     velocity) as the twist of a camera at c with rotation R_c rigidly attached to it."""
     r = c - p
-    skew_r = np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
     M = np.zeros((6, 6))
     M[:3, :3] = R_c.T
-    M[:3, 3:] = -R_c.T @ skew_r
+    M[:3, 3:] = -R_c.T @ pin.skew(r)
     M[3:, 3:] = R_c.T
     return M

@@ -13,10 +13,6 @@ import pinocchio as pin
 from servo.camera import PinholeCamera
 
 
-def skew(v: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-
-
 def g(cam: PinholeCamera, P: np.ndarray) -> np.ndarray:
     """Eq. (2): the pixel (u, v) of world point P."""
     return cam.project(np.asarray(P, float)[None])[0]

@@ -30,7 +30,9 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import pinocchio as pin
 
+from servo.control import saturate
 from servo.site import TWIST_FRAME, Frame, Site
 from tracking.edges import EdgeGeometry, EdgeSegment, track_edges
 from tracking.window import to_grey
@@ -147,8 +149,7 @@ def point_rows(R: np.ndarray, c: np.ndarray, K: np.ndarray, X: np.ndarray, p: np
     x, y, z = Xc
     D = np.array([[K[0, 0] / z, 0.0, -K[0, 0] * x / z**2], [0.0, K[1, 1] / z, -K[1, 1] * y / z**2]])
     r = X - p
-    skew = np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
-    return D @ np.hstack([-R.T, R.T @ skew])
+    return D @ np.hstack([-R.T, R.T @ pin.skew(r)])
 
 
 def _meet(a: np.ndarray, b: np.ndarray) -> np.ndarray | None:
@@ -373,17 +374,15 @@ class Grasp:
         if np.isfinite(near):
             b[0] = min(b[0], max(0.004, 0.5 * near))
         a = np.linalg.solve(A, -GAIN * e - B @ b)
-        u = S_v @ a + S_o @ b
-        lin, ang = np.linalg.norm(u[:3]), np.linalg.norm(u[3:])
-        scale = min(1.0, MAX_LINEAR / max(lin, 1e-12), MAX_ANGULAR / max(ang, 1e-12))
+        u, _ = saturate(S_v @ a + S_o @ b, MAX_LINEAR, MAX_ANGULAR)
         # every scene edge's predicted motion across itself this cycle within what its window can follow
         # (a turn about the axis sweeps the windows far from P2 faster than the error rows show)
         across = max(
             abs(float(s.line[:2] @ self._window_rows(cam, p, w) @ u)) for s, w in zip(states, self.scene, strict=True)
         )
-        if across * scale * dt > STEP_PX:
-            scale = STEP_PX / (across * dt)
-        self._last_twist = u * scale
+        if across * dt > STEP_PX:
+            u = u * (STEP_PX / (across * dt))
+        self._last_twist = u
         self._last_motion = self._last_twist * dt
         return self._last_twist
 

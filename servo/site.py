@@ -32,10 +32,6 @@ class Frame:
     image: np.ndarray
     regions: tuple[Region, ...] | None = None
 
-    @property
-    def whole(self) -> bool:
-        return self.regions is None
-
 
 @dataclass(frozen=True)
 class LimitEvent:

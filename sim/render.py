@@ -44,6 +44,16 @@ def mujoco_camera(
 CAMERA_SUPERSAMPLE = 2
 
 
+def _contexts(r: mujoco.Renderer) -> tuple[mujoco.MjrContext, object]:
+    """The renderer's MjrContext and its GL context: the one place this module reaches into
+    ``mujoco.Renderer``. Its public API renders the whole viewport only; a region is drawn with
+    ``mjr_render`` into a viewport of its own size, which needs the context that Renderer keeps
+    private (MuJoCo 3-4 have no accessor). Making our own GL context, MjrContext and MjvScene instead
+    would copy Renderer's setup of the offscreen buffer and its multisampling, which the whole-frame
+    path must share sample for sample with the regions."""
+    return r._mjr_context, r._gl_context
+
+
 def camera_renderer(model: mujoco.MjModel) -> Renderer:
     """The renderer of the remote site's (the true world's) cameras."""
     return Renderer(model, supersample=CAMERA_SUPERSAMPLE)
@@ -188,12 +198,12 @@ class Renderer:
             return out
         r = self._renderer
         r.update_scene(data, camera=camera, scene_option=self._option)
-        scene, context = r.scene, r._mjr_context
+        scene, (context, gl) = r.scene, _contexts(r)
         # the whole image's frustum, as mjv_updateScene set it (its half-width follows the aspect)
         cams = [scene.camera[i] for i in range(2)]
         whole = [(c.frustum_top, c.frustum_bottom) for c in cams]
         dx, dy = self.principal_shift.get(camera, (0.0, 0.0))
-        r._gl_context.make_current()
+        gl.make_current()
         for u0, v0, rw, rh in regions:
             if rw <= 0 or rh <= 0:
                 continue
@@ -210,9 +220,6 @@ class Renderer:
             mujoco.mjr_readPixels(part, None, rect, context)
             out[v0 : v0 + rh, u0 : u0 + rw] = _downsampled(part[::-1], k)  # GL's rows run bottom up
         return out
-
-    def render_many(self, data: mujoco.MjData, cameras: tuple[str, ...] = CAMERA_NAMES) -> dict[str, np.ndarray]:
-        return {c: self.render(data, c) for c in cameras}
 
     def close(self) -> None:
         self._renderer.close()

@@ -271,10 +271,6 @@ class World:
         m = self.model
         return np.array([self.data.qpos[m.jnt_qposadr[m.joint(n).id]] for n in names])
 
-    def joint_velocities(self, names: tuple[str, ...] | list[str]) -> np.ndarray:
-        m = self.model
-        return np.array([self.data.qvel[m.jnt_dofadr[m.joint(n).id]] for n in names])
-
     @property
     def arm_q(self) -> np.ndarray:
         return self.data.qpos[self._arm_qadr].copy()

@@ -5,15 +5,14 @@ Everything here is homogeneous: image points are 3-vectors (u, v, w) and lines 3
 divides: two parallel lines meet in a point at infinity (w = 0), which is a perfectly good
 vanishing point, and every composite says whether it is well conditioned and, if not, why.
 
-A composite's state comes up from its children (up-links); ``FeatureNetwork`` evaluates them in the
-order they were added, after the basic features have tracked, so a composite may use composites.
+A composite's state comes up from its children (up-links), through ``construct``, in the order the
+spec lists them, after the basic features have tracked, so a composite may use composites.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
@@ -43,6 +42,11 @@ def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def normalise_line(l: np.ndarray) -> np.ndarray:
+    """A homogeneous line (or an array of them, ..., 3) scaled so that (a, b) has unit norm, keeping its
+    orientation: p . l is then the signed distance in pixels from p to l."""
+    if np.ndim(l) > 1:
+        l = np.asarray(l, float)
+        return l / np.linalg.norm(l[..., :2], axis=-1, keepdims=True)
     a, b, c = _f3(l)
     n = math.hypot(a, b)
     if n < 1e-12:
@@ -173,43 +177,23 @@ def parallel_line(l1: Value, l2: Value, p: Value) -> Value:
     return Value("line", out.h, out.ok and v.ok, v.reason or out.reason)
 
 
-# -- the network --------------------------------------------------------------------------------------
-@dataclass
-class Node:
-    name: str
-    compute: Callable[[dict[str, Value]], Value]
-    value: Value | None = None
+# -- the one evaluator ---------------------------------------------------------------------------------
+# The paper's constructions by the names the spec and the session give them. The remote's loop, the
+# local model's and the operator's session all evaluate a construction through ``construct``, so a
+# construction checked at the pick is the one the loop computes every frame.
+CONSTRUCT: dict[str, Callable[..., Value]] = {
+    "line-through": line_through,
+    "intersection": intersection,
+    "vanishing-point": lambda a, b: vanishing_point([a, b]),
+    "towards": line_towards,
+    "midpoint": midpoint,
+    "parallel-line": parallel_line,
+}
 
 
-class FeatureNetwork:
-    """Basic features (read through a function of their state) and composites, evaluated in order."""
-
-    def __init__(self) -> None:
-        self.nodes: dict[str, Node] = {}
-
-    def add_basic(self, name: str, read: Callable[[], Value]) -> str:
-        return self._add(name, lambda _: read())
-
-    def add(self, name: str, construction: Callable[..., Value], *inputs: str) -> str:
-        missing = [i for i in inputs if i not in self.nodes]
-        if missing:
-            raise KeyError(f"{name}: unknown inputs {missing}")
-        if construction is vanishing_point:
-            return self._add(name, lambda v: vanishing_point([v[i] for i in inputs]))
-        return self._add(name, lambda v: construction(*(v[i] for i in inputs)))
-
-    def _add(self, name: str, fn: Callable[[dict[str, Value]], Value]) -> str:
-        if name in self.nodes:
-            raise ValueError(f"{name!r} is already in the network")
-        self.nodes[name] = Node(name, fn)
-        return name
-
-    def evaluate(self) -> dict[str, Value]:
-        values: dict[str, Value] = {}
-        for n in self.nodes.values():
-            n.value = n.compute(values)
-            values[n.name] = n.value
-        return values
+def construct(kind: str, inputs: Sequence[Value]) -> Value:
+    """The construction ``kind`` (a key of ``CONSTRUCT``) on its inputs' values in one image."""
+    return CONSTRUCT[kind](*inputs)
 
 
 class RigidGroup:

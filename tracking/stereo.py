@@ -77,17 +77,6 @@ def epipolar_line(F: np.ndarray, p: np.ndarray) -> np.ndarray:
     return l / np.hypot(l[0], l[1])
 
 
-def epipolar_distance(F: np.ndarray, x1: np.ndarray, x2: np.ndarray) -> np.ndarray:
-    """Symmetric distance (px) of correspondences from each other's epipolar lines."""
-    a = np.c_[x1, np.ones(len(x1))]
-    b = np.c_[x2, np.ones(len(x2))]
-    l2 = a @ F.T
-    l1 = b @ F
-    d2 = np.abs(np.sum(l2 * b, 1)) / np.hypot(l2[:, 0], l2[:, 1])
-    d1 = np.abs(np.sum(l1 * a, 1)) / np.hypot(l1[:, 0], l1[:, 1])
-    return (d1 + d2) / 2
-
-
 @dataclass(frozen=True)
 class Candidate:
     point: np.ndarray  # (2,) px in the second image
@@ -226,3 +215,29 @@ def _ncc(a: np.ndarray | None, b: np.ndarray | None) -> float | None:
     b = b - b.mean()
     den = np.sqrt((a * a).sum() * (b * b).sum())
     return float((a * b).sum() / den) if den > 1e-6 else None
+
+
+def pattern_peaks(
+    image1: np.ndarray,
+    image2: np.ndarray,
+    p: np.ndarray,
+    line: np.ndarray,
+    band: float,
+    patch_px: int = 25,
+    count: int = 5,
+) -> list[np.ndarray]:
+    """Where the pattern around p looks most alike in the second image, within the band of the line:
+    normalised cross-correlation over the band's bounding box, its local maxima best first."""
+    g1, g2 = to_grey(image1), to_grey(image2)
+    half = patch_px // 2
+    if not (half <= p[0] < g1.shape[1] - half and half <= p[1] < g1.shape[0] - half):
+        return []
+    tpl = cv2.getRectSubPix(g1, (patch_px, patch_px), (float(p[0]), float(p[1])))
+    score = cv2.matchTemplate(g2, tpl, cv2.TM_CCOEFF_NORMED)  # score[y, x] for the patch centred (x+half, y+half)
+    vv, uu = np.mgrid[0 : score.shape[0], 0 : score.shape[1]]
+    dist = np.abs((uu + half) * line[0] + (vv + half) * line[1] + line[2])
+    score = np.where(dist <= band, score, -1.0)
+    peaks = (score == cv2.dilate(score, np.ones((7, 7), np.uint8))) & (score > 0.5)
+    ys, xs = np.nonzero(peaks)
+    order = np.argsort(-score[ys, xs])[:count]
+    return [np.array([xs[i] + half, ys[i] + half], float) for i in order]

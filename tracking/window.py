@@ -39,16 +39,6 @@ class Window(NamedTuple):
         """Window coordinates of the sample centres along x (width,) and y (height,)."""
         return np.arange(self.width) - (self.width - 1) / 2, np.arange(self.height) - (self.height - 1) / 2
 
-    def to_image(self, xy: np.ndarray) -> np.ndarray:
-        ex, ey = self.axes()
-        xy = np.asarray(xy, float)
-        return self.centre + xy[..., :1] * ex + xy[..., 1:2] * ey
-
-    def to_window(self, uv: np.ndarray) -> np.ndarray:
-        ex, ey = self.axes()
-        d = np.asarray(uv, float) - self.centre
-        return np.stack([d @ ex, d @ ey], axis=-1)
-
     def moved(self, centre: np.ndarray | None = None, angle: float | None = None) -> Window:
         return Window(
             self.centre if centre is None else np.asarray(centre, float),

@@ -129,12 +129,11 @@ def _other_rows(swapped: list[Trial], hand: list[HandTrial]) -> list[tuple[str, 
     return rows
 
 
-def bench_servo(
-    seeds: int = 10, magnitudes: tuple[float, ...] = (0.0, 1.0, 2.0), plot_path: Path | None = None, log=print
-) -> tuple[dict, list[tuple[str, str, str]]]:
+def _trials(seeds: int, magnitudes: tuple[float, ...], log) -> tuple[list[Trial], list[Trial], list[HandTrial]]:
+    """The fixture's tasks at each calibration-error magnitude, the alignment with the roles swapped,
+    and the palm cameras' tasks above the ORU."""
     ex = Experiment()
     trials: list[Trial] = []
-    t0 = time.time()
     for mag in magnitudes:
         kinds = KINDS if mag == 1.0 else ("positioning",)
         for seed in range(seeds if mag == 1.0 else max(3, seeds // 3)):
@@ -159,6 +158,14 @@ def bench_servo(
             hand_trials.append(tr)
             log(json.dumps(tr.__dict__))
     hx.close()
+    return trials, swapped, hand_trials
+
+
+def bench_servo(
+    seeds: int = 10, magnitudes: tuple[float, ...] = (0.0, 1.0, 2.0), plot_path: Path | None = None, log=print
+) -> tuple[dict, list[tuple[str, str, str]]]:
+    t0 = time.time()
+    trials, swapped, hand_trials = _trials(seeds, magnitudes, log)
     at1 = [t for t in trials if t.magnitude == 1.0]
     ok = [t for t in at1 if t.status == "converged"]
 

@@ -17,7 +17,7 @@ from sim.render import Renderer, mujoco_camera
 from sim.world import World
 from tracking.corners import Corner
 from tracking.edges import EdgeGeometry, EdgeSegment, measure_edges, track_edges_in
-from tracking.network import FeatureNetwork, Value, line_through, line_towards, vanishing_point
+from tracking.network import Value, construct
 from tracking.ssd import SSDPattern
 from tracking.window import to_grey
 
@@ -56,7 +56,7 @@ def _edge_windows(world: World, catalogue, cam_name: str, geometry: EdgeGeometry
     return (wins * (n // max(len(wins), 1) + 1))[:n]
 
 
-def _network(grey: np.ndarray, world: World, catalogue, cam_name: str) -> tuple[list, list, FeatureNetwork]:
+def _network(grey: np.ndarray, world: World, catalogue, cam_name: str) -> tuple[list, list, list]:
     """About a dozen basic features of the floppy insertion and the constructions of the paper's fig. 3."""
     cam = mujoco_camera(world.model, world.data, cam_name)
     edges, corners = [], []
@@ -81,18 +81,23 @@ def _network(grey: np.ndarray, world: World, catalogue, cam_name: str) -> tuple[
         c = Corner(name=f.label)
         if len(corners) < 3 and c.initialise(grey, cam.project(feature_world(world, f)[0])[0]):
             corners.append(c)
-    net = FeatureNetwork()
-    for i, e in enumerate(edges):
-        net.add_basic(f"e{i}", lambda e=e: Value("line", e.state.line))
-    for i, c in enumerate(corners):
-        net.add_basic(f"c{i}", lambda c=c: Value("point", np.array([*c.state.point, 1.0])))
+    composites = []  # (name, construction, inputs), in order
     if len(edges) >= 2:
-        net.add("V1", vanishing_point, "e0", "e1")
+        composites.append(("V1", "vanishing-point", ("e0", "e1")))
         if corners:
-            net.add("L", line_towards, "c0", "V1")
+            composites.append(("L", "towards", ("c0", "V1")))
     if len(corners) >= 2:
-        net.add("M", line_through, "c0", "c1")
-    return edges, corners, net
+        composites.append(("M", "line-through", ("c0", "c1")))
+    return edges, corners, composites
+
+
+def _evaluate(edges: list, corners: list, composites: list) -> dict[str, Value]:
+    """The composites' values from the basic features' states (up-links), as the executor's are."""
+    values = {f"e{i}": Value("line", e.state.line) for i, e in enumerate(edges)}
+    values.update({f"c{i}": Value("point", np.array([*c.state.point, 1.0])) for i, c in enumerate(corners)})
+    for name, kind, inputs in composites:
+        values[name] = construct(kind, [values[i] for i in inputs])
+    return values
 
 
 def bench_tracking(repeats: int = 200) -> tuple[dict, list[tuple[str, str, str]]]:
@@ -109,9 +114,21 @@ def bench_tracking(repeats: int = 200) -> tuple[dict, list[tuple[str, str, str]]
     pol = np.ones(n)
     batch_us = _median_us(lambda: measure_edges(grey, paper, wins, pol), repeats) / n
     single_us = _median_us(lambda: measure_edges(grey, paper, wins[:1], pol[:1]), repeats)
+    ssd = _ssd_against_klt(world, catalogue, grey, repeats)
+    network = _stereo_network(world, renderer, catalogue, repeats)
+    accuracy = _accuracy(world, renderer, catalogue)
+    renderer.close()
+    result = {
+        "edge_window_us": batch_us,
+        "edge_window_single_call_us": single_us,
+        **{k: v for k, v in {**ssd, **network, **accuracy}.items() if not k.startswith("_")},
+    }
+    return result, _rows(result, ssd, network, accuracy)
 
-    # SSD against KLT on the same patch and the same sub-pixel shifts of the rendered frame: timed on
-    # one shift, their errors compared over many (at one shift either can be the luckier).
+
+def _ssd_against_klt(world: World, catalogue, grey: np.ndarray, repeats: int) -> dict:
+    """SSD against KLT on the same patch and the same sub-pixel shifts of the rendered frame: timed on
+    one shift, their errors compared over many (at one shift either can be the luckier)."""
     centre = mujoco_camera(world.model, world.data, "ext_left").project(feature_world(world, catalogue.target(2))[0])[0]
     s = SSDPattern(size=20, warp="translation", levels=1)
     if not s.initialise(grey, centre):
@@ -133,10 +150,18 @@ def bench_tracking(repeats: int = 200) -> tuple[dict, list[tuple[str, str, str]]
     moved8 = [np.rint(m).astype(np.uint8) for m in moved]
     shift_ssd = [float(np.linalg.norm(ssd_once(m) - (centre + d))) for m, d in zip(moved, shifts, strict=True)]
     shift_klt = [float(np.linalg.norm(klt_once(m) - (centre + d))) for m, d in zip(moved8, shifts, strict=True)]
-    ssd_us = _median_us(lambda: ssd_once(moved[0]), repeats)
-    klt_us = _median_us(lambda: klt_once(moved8[0]), repeats)
+    return {
+        "ssd_20x20_us": _median_us(lambda: ssd_once(moved[0]), repeats),
+        "klt_20x20_us": _median_us(lambda: klt_once(moved8[0]), repeats),
+        "ssd_shift_median_px": float(np.median(shift_ssd)),
+        "klt_shift_median_px": float(np.median(shift_klt)),
+        "_ssd_worst_px": max(shift_ssd),
+        "_klt_worst_px": max(shift_klt),
+    }
 
-    # The stereo network of the floppy insertion.
+
+def _stereo_network(world: World, renderer: Renderer, catalogue, repeats: int) -> dict:
+    """The floppy insertion's network in both images, batched, beside each edge window in a call of its own."""
     nets = []
     images = {}
     for cam_name in ("ext_left", "ext_right"):
@@ -146,10 +171,10 @@ def bench_tracking(repeats: int = 200) -> tuple[dict, list[tuple[str, str, str]]
     windows = [edges + [e for c in corners for e in c.windows()] for edges, corners, _ in nets]
 
     def composites():
-        for _, corners, net in nets:
+        for edges, corners, net in nets:
             for c in corners:
                 c.edges_tracked()
-            net.evaluate()
+            _evaluate(edges, corners, net)
 
     def network_once():
         # both images' windows in one batch per geometry, then each image's composites
@@ -163,11 +188,15 @@ def bench_tracking(repeats: int = 200) -> tuple[dict, list[tuple[str, str, str]]
                 e.track(images[cam_name])
         composites()
 
-    network_ms = _median_us(network_once, max(20, repeats // 4)) / 1000
-    one_by_one_ms = _median_us(network_one_by_one, max(20, repeats // 4)) / 1000
-    basics = [len(e) + len(c) for e, c, _ in nets]
+    return {
+        "stereo_network_ms": _median_us(network_once, max(20, repeats // 4)) / 1000,
+        "stereo_network_one_by_one_ms": _median_us(network_one_by_one, max(20, repeats // 4)) / 1000,
+        "_basics": [len(e) + len(c) for e, c, _ in nets],
+    }
 
-    # Accuracy on rendered images against the true projections.
+
+def _accuracy(world: World, renderer: Renderer, catalogue) -> dict:
+    """Accuracy on rendered images against the true projections."""
     edge_rows = [
         r[4]
         for r in rendered_edge_errors(world, renderer, catalogue, EdgeGeometry(length=40))
@@ -178,23 +207,22 @@ def bench_tracking(repeats: int = 200) -> tuple[dict, list[tuple[str, str, str]]
         [r[3] for r in rendered_corner_errors(world, renderer, catalogue) if not isinstance(r[3], str)]
     )
     ssd_errs, _ = rendered_ssd_errors(world, renderer, catalogue)
-    renderer.close()
-
-    result = {
-        "edge_window_us": batch_us,
-        "edge_window_single_call_us": single_us,
-        "ssd_20x20_us": ssd_us,
-        "klt_20x20_us": klt_us,
-        "ssd_shift_median_px": float(np.median(shift_ssd)),
-        "klt_shift_median_px": float(np.median(shift_klt)),
-        "stereo_network_ms": network_ms,
-        "stereo_network_one_by_one_ms": one_by_one_ms,
+    return {
         "edge_rms_px": float(np.sqrt(np.mean(edge_pos**2))),
         "edge_angle_rms_deg": float(np.sqrt(np.mean(edge_ang**2))),
         "corner_rms_px": float(np.sqrt(np.mean(corner_errs**2))),
         "ssd_rms_px": float(np.sqrt(np.mean(np.square(ssd_errs)))),
+        "_edges": len(edge_pos),
+        "_corners": len(corner_errs),
     }
-    rows = [
+
+
+def _rows(result: dict, ssd: dict, network: dict, accuracy: dict) -> list[tuple[str, str, str]]:
+    batch_us, single_us = result["edge_window_us"], result["edge_window_single_call_us"]
+    ssd_us, klt_us = ssd["ssd_20x20_us"], ssd["klt_20x20_us"]
+    network_ms, one_by_one_ms = network["stereo_network_ms"], network["stereo_network_one_by_one_ms"]
+    basics = network["_basics"]
+    return [
         (
             "edge window (20 px, +-10, mask 15)",
             f"{batch_us:.1f} us",
@@ -209,9 +237,9 @@ def bench_tracking(repeats: int = 200) -> tuple[dict, list[tuple[str, str, str]]
         ),
         (
             f"SSD vs KLT error, {SHIFTS} shifts of up to 2 px",
-            f"{np.median(shift_ssd):.3f} px",
-            f"median; worst {max(shift_ssd):.3f} px; "
-            f"KLT median {np.median(shift_klt):.3f}, worst {max(shift_klt):.3f} px",
+            f"{ssd['ssd_shift_median_px']:.3f} px",
+            f"median; worst {ssd['_ssd_worst_px']:.3f} px; "
+            f"KLT median {ssd['klt_shift_median_px']:.3f}, worst {ssd['_klt_worst_px']:.3f} px",
         ),
         (
             "stereo network, floppy insertion",
@@ -222,9 +250,8 @@ def bench_tracking(repeats: int = 200) -> tuple[dict, list[tuple[str, str, str]]
         (
             "edge accuracy (40-row windows)",
             f"{result['edge_rms_px']:.3f} px RMS",
-            f"angle {result['edge_angle_rms_deg']:.3f} deg RMS over {len(edge_pos)} windows; goal 0.1 px, 0.1 deg",
+            f"angle {result['edge_angle_rms_deg']:.3f} deg RMS over {accuracy['_edges']} windows; goal 0.1 px, 0.1 deg",
         ),
-        ("corner accuracy", f"{result['corner_rms_px']:.3f} px RMS", f"{len(corner_errs)} corners; goal 0.15 px"),
+        ("corner accuracy", f"{result['corner_rms_px']:.3f} px RMS", f"{accuracy['_corners']} corners; goal 0.15 px"),
         ("SSD accuracy, panning camera", f"{result['ssd_rms_px']:.3f} px RMS", "goal 0.1 px"),
     ]
-    return result, rows

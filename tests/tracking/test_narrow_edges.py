@@ -3,7 +3,14 @@
 import numpy as np
 from synthetic import convex_image
 
-from app.session.picking import NARROW_SEARCH_PX, snap, tracks_forward
+from app.session.picking import NARROW_SEARCH_PX, snap
+from tracking.edges import EdgeGeometry, EdgeSegment
+
+
+def _tracks_forward(s, image: np.ndarray) -> bool:
+    """Whether the remote's edge tracker accepts this pick as given (the same initialisation)."""
+    geometry = EdgeGeometry(search=s.search_px) if s.search_px else None
+    return bool(EdgeSegment(geometry).initialise(image, s.uv, np.radians(s.angle_deg)))
 
 
 def _stripe(width: float) -> np.ndarray:
@@ -18,7 +25,7 @@ def test_a_neighbour_beyond_the_narrow_search_is_cleared_by_it():
     assert not isinstance(got, str), got
     assert got.search_px == NARROW_SEARCH_PX
     assert abs(got.line[:2] @ np.array([80.3, 60.0]) + got.line[2]) < 0.05  # the edge clicked, not its neighbour
-    assert tracks_forward(got, img)  # the remote's tracker accepts it with the same search
+    assert _tracks_forward(got, img)  # the remote's tracker accepts it with the same search
 
 
 def test_an_edge_standing_alone_keeps_the_full_search():

@@ -7,8 +7,8 @@ from synthetic import convex_image
 
 from tracking.edges import EdgeSegment
 from tracking.network import (
-    FeatureNetwork,
     Value,
+    construct,
     finite,
     intersection,
     line_through,
@@ -104,13 +104,12 @@ def test_network_builds_the_slot_line_from_tracked_edges():
     e1, e2 = EdgeSegment(name="upper side"), EdgeSegment(name="lower side")
     assert e1.initialise(img, np.array([60.0, 33.0]), 0.15)
     assert e2.initialise(img, np.array([60.0, 87.0]), -0.15)
-    net = FeatureNetwork()
-    net.add_basic("upper", lambda: Value("line", e1.state.line))
-    net.add_basic("lower", lambda: Value("line", e2.state.line))
-    net.add_basic("slot_point", lambda: P(np.array([40.0, 60.0])))
-    net.add("V1", vanishing_point, "upper", "lower")
-    net.add("L", line_towards, "slot_point", "V1")
-    values = net.evaluate()
+    values = {"upper": Value("line", e1.state.line), "lower": Value("line", e2.state.line)}
+    values["V1"] = construct("vanishing-point", [values["upper"], values["lower"]])
+    values["L"] = construct("towards", [P(np.array([40.0, 60.0])), values["V1"]])
+    # the one evaluator gives what the constructions themselves give
+    assert np.allclose(values["V1"].h, vanishing_point([values["upper"], values["lower"]]).h)
+    assert np.allclose(values["L"].h, line_towards(P(np.array([40.0, 60.0])), values["V1"]).h)
     # the sides meet on the axis of symmetry v = 60, at u = 40 + 30 / tan(0.15), 200 px beyond the
     # edge windows: 0.05 degrees of edge angle is 0.2 px there
     assert np.allclose(values["V1"].uv, [40 + 30 / np.tan(0.15), 60.0], atol=0.5)

@@ -11,11 +11,21 @@ from tracking.corners import Corner
 from tracking.stereo import (
     EpipolarMatcher,
     eight_point,
-    epipolar_distance,
     fundamental_from_projections,
     fundamental_from_targets,
 )
 from tracking.targets import TargetDetector
+
+
+def epipolar_distance(F: np.ndarray, x1: np.ndarray, x2: np.ndarray) -> np.ndarray:
+    """Symmetric distance (px) of correspondences from each other's epipolar lines."""
+    a = np.c_[x1, np.ones(len(x1))]
+    b = np.c_[x2, np.ones(len(x2))]
+    l2 = a @ F.T
+    l1 = b @ F
+    d2 = np.abs(np.sum(l2 * b, 1)) / np.hypot(l2[:, 0], l2[:, 1])
+    d1 = np.abs(np.sum(l1 * a, 1)) / np.hypot(l1[:, 0], l1[:, 1])
+    return (d1 + d2) / 2
 
 
 def same_up_to_scale(A, B):
