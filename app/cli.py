@@ -14,10 +14,17 @@ WORLD_ERROR_HELP = (
 )
 
 
-def main(argv: list[str] | None = None) -> int:
+def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="teleservo", description="Operator workstation for feature-based visual servoing")
     sub = p.add_subparsers(dest="command", required=True)
+    _serve_args(sub)
+    _cameras_args(sub)
+    _remote_args(sub)
+    _other_args(sub)
+    return p
 
+
+def _serve_args(sub) -> None:
     s = sub.add_parser("serve", help="start the workstation in the browser")
     s.add_argument("--host", default="127.0.0.1")
     s.add_argument("--port", type=int, default=8080)
@@ -36,11 +43,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     s.add_argument("--world-error", default=None, help=WORLD_ERROR_HELP)
 
-    c = sub.add_parser("cameras", help="write every camera's image with the feature catalogue drawn on top")
-    c.add_argument("--out", type=Path, required=True)
-    c.add_argument("--scenario", choices=tuple(SCENARIOS), default="floppy")
-    c.add_argument("--believed-seed", type=int, default=None, help="also draw a believed calibration (default errors)")
 
+def _remote_args(sub) -> None:
     r = sub.add_parser("remote", help="run the remote site in its own process, listening for a ground station")
     r.add_argument("--listen", required=True, help="ZeroMQ address, e.g. tcp://127.0.0.1:5555")
     r.add_argument("--key-file", type=Path, default=None, help="shared link key (default: $TELESERVO_LINK_KEY)")
@@ -63,6 +67,15 @@ def main(argv: list[str] | None = None) -> int:
         help="render the whole pair every servo cycle, not only where the trackers read (about 1.4x the render time)",
     )
 
+
+def _cameras_args(sub) -> None:
+    c = sub.add_parser("cameras", help="write every camera's image with the feature catalogue drawn on top")
+    c.add_argument("--out", type=Path, required=True)
+    c.add_argument("--scenario", choices=tuple(SCENARIOS), default="floppy")
+    c.add_argument("--believed-seed", type=int, default=None, help="also draw a believed calibration (default errors)")
+
+
+def _other_args(sub) -> None:
     ru = sub.add_parser("run", help="a scripted headless session (TOML): exit 0 when every operation ends as expected")
     ru.add_argument("script", type=Path)
     ru.add_argument("--report", type=Path, default=None, help="write the JSON report here")
@@ -94,81 +107,114 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--json", type=Path, default=None)
     b.add_argument("--seeds", type=int, default=10, help="servo: seeds at the default calibration error")
 
+
+def main(argv: list[str] | None = None) -> int:
+    p = _parser()
     args = p.parse_args(argv)
-    if args.command == "serve":
-        import time
+    return COMMANDS[args.command](p, args) or 0
 
-        from app.serve import serve
 
-        if args.delay < 0 or args.jitter < 0:
-            p.error("--delay and --jitter must be >= 0 s")
-        if not 0 <= args.loss < 1:
-            p.error("--loss must be a probability in [0, 1)")
-        log = args.log or Path("sessions") / time.strftime("%Y%m%d-%H%M%S.log")
-        try:
-            serve(
-                args.host,
-                args.port,
-                args.scenario,
-                args.delay,
-                args.remote,
-                args.seed,
-                args.key_file,
-                log,
-                jitter_s=args.jitter,
-                loss=args.loss,
-                in_process=args.in_process,
-                world_error=str(WorldErrorMagnitudes.parse(args.world_error)) if args.world_error else None,
-            )
-        except ValueError as e:
-            p.error(str(e))
-    elif args.command == "remote":
-        from sim.link.channel import DirectionSettings
-        from sim.remote import RemoteConfig
-        from sim.remote_process import RemoteSetup, serve_remote
+def _serve(p: argparse.ArgumentParser, args: argparse.Namespace) -> int | None:
+    import time
 
-        try:
-            uplink = DirectionSettings(args.uplink_delay, args.uplink_jitter, args.uplink_loss)
-            setup = RemoteSetup(
-                args.listen,
-                args.scene,
-                args.seed,
-                uplink=uplink,
-                key_file=args.key_file,
-                config=RemoteConfig(rate_hz=args.rate, render_regions=not args.whole_frames),
-                world_error=WorldErrorMagnitudes.parse(args.world_error) if args.world_error else None,
-                **({"nice": args.nice} if args.nice is not None else {}),
-            )
-            serve_remote(setup)
-        except ValueError as e:
-            p.error(str(e))
-    elif args.command == "run":
-        from app.session.run import run
+    from app.serve import serve
 
-        return run(args.script, args.report, args.plot)
-    elif args.command == "demo":
-        from app.demo.run import main as demo
+    if args.delay < 0 or args.jitter < 0:
+        p.error("--delay and --jitter must be >= 0 s")
+    if not 0 <= args.loss < 1:
+        p.error("--loss must be a probability in [0, 1)")
+    log = args.log or Path("sessions") / time.strftime("%Y%m%d-%H%M%S.log")
+    try:
+        serve(
+            args.host,
+            args.port,
+            args.scenario,
+            args.delay,
+            args.remote,
+            args.seed,
+            args.key_file,
+            log,
+            jitter_s=args.jitter,
+            loss=args.loss,
+            in_process=args.in_process,
+            world_error=str(WorldErrorMagnitudes.parse(args.world_error)) if args.world_error else None,
+        )
+    except ValueError as e:
+        p.error(str(e))
+    return None
 
-        if args.delay < 0:
-            p.error("--delay must be >= 0 s")
-        return demo(args.demo, args.headless, args.seed, args.delay, args.report, args.phase1, port=args.port)
-    elif args.command == "replay":
-        from app.replay import replay
 
-        try:
-            replay(args.log, args.images, args.telemetry)
-        except (OSError, ValueError) as e:
-            print(f"teleservo replay: {e}")
-            return 2
-    elif args.command == "cameras":
-        from app.camera_check import write_camera_check
+def _remote(p: argparse.ArgumentParser, args: argparse.Namespace) -> int | None:
+    from sim.link.channel import DirectionSettings
+    from sim.remote import RemoteConfig
+    from sim.remote_process import RemoteSetup, serve_remote
 
-        for path in write_camera_check(args.out, args.scenario, args.believed_seed):
-            print(path)
-    elif args.command == "bench":
-        from app.bench import run_bench
+    try:
+        uplink = DirectionSettings(args.uplink_delay, args.uplink_jitter, args.uplink_loss)
+        setup = RemoteSetup(
+            args.listen,
+            args.scene,
+            args.seed,
+            uplink=uplink,
+            key_file=args.key_file,
+            config=RemoteConfig(rate_hz=args.rate, render_regions=not args.whole_frames),
+            world_error=WorldErrorMagnitudes.parse(args.world_error) if args.world_error else None,
+            **({"nice": args.nice} if args.nice is not None else {}),
+        )
+        serve_remote(setup)
+    except ValueError as e:
+        p.error(str(e))
+    return None
 
-        if args.seeds < 1:
-            p.error("--seeds must be at least 1")
-        run_bench(list(args.sections), args.json, seeds=args.seeds)
-    return 0
+
+def _run(p: argparse.ArgumentParser, args: argparse.Namespace) -> int | None:
+    from app.session.run import run
+
+    return run(args.script, args.report, args.plot)
+
+
+def _demo(p: argparse.ArgumentParser, args: argparse.Namespace) -> int | None:
+    from app.demo.run import main as demo
+
+    if args.delay < 0:
+        p.error("--delay must be >= 0 s")
+    return demo(args.demo, args.headless, args.seed, args.delay, args.report, args.phase1, port=args.port)
+
+
+def _replay(p: argparse.ArgumentParser, args: argparse.Namespace) -> int | None:
+    from app.replay import replay
+
+    try:
+        replay(args.log, args.images, args.telemetry)
+    except (OSError, ValueError) as e:
+        print(f"teleservo replay: {e}")
+        return 2
+    return None
+
+
+def _cameras(p: argparse.ArgumentParser, args: argparse.Namespace) -> int | None:
+    from app.camera_check import write_camera_check
+
+    for path in write_camera_check(args.out, args.scenario, args.believed_seed):
+        print(path)
+    return None
+
+
+def _bench(p: argparse.ArgumentParser, args: argparse.Namespace) -> int | None:
+    from app.bench import run_bench
+
+    if args.seeds < 1:
+        p.error("--seeds must be at least 1")
+    run_bench(list(args.sections), args.json, seeds=args.seeds)
+    return None
+
+
+COMMANDS = {
+    "serve": _serve,
+    "remote": _remote,
+    "run": _run,
+    "demo": _demo,
+    "replay": _replay,
+    "cameras": _cameras,
+    "bench": _bench,
+}

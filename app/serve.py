@@ -18,6 +18,7 @@ import viser
 from viser import uplot
 
 from app.page import overlays
+from app.page.arm import ArmControls
 from app.page.deadman import HoldHandle
 from app.page.guide import GuidePanel, OruGuidePanel
 from app.page.lease import Lease
@@ -29,7 +30,6 @@ from app.session.operations import RIGS
 from app.station import Station, StationConfig
 from sim.assets import load_model
 from sim.priority import STATION_NICE, raise_priority
-from sim.world import ARM_JOINTS, HEADS
 
 PHANTOM_PERIOD_S = 0.07  # the predicted hand over the images up to 14 times a second, while it moves
 TEXT_PERIOD_S = 0.5
@@ -70,7 +70,6 @@ class Workstation:
         # set when the overlays change (a pick answered, a guide's step): the page's loop wakes and draws
         # them at once instead of at its next image tick (up to 60 ms of a click's 70-160)
         self._page_wake = threading.Event()
-        self._synced_controls = False
         self._build_gui(config, guided)
 
     # --- GUI -------------------------------------------------------------------------------------
@@ -96,6 +95,16 @@ class Workstation:
         self.guide = GuidePanel(self.server, self.station, self._guide_said, self._guard, open_=guided and not oru)
         self.oru_guide = OruGuidePanel(self.server, self.station, self._guide_said, self._guard, open_=oru)
         self.panel = SessionPanel(self.server, self.station, self._overlays_changed, self._guard)
+        self._build_operator(gui)
+        self._build_result(gui)
+        self.scene_menu = gui.add_dropdown("scene", ("fixture", "floppy", "oru", "home"), initial_value=config.scene)
+        self.scene_menu.on_update(self._guard(lambda _: self.station.scene(self.scene_menu.value)))
+        self._build_cameras(gui, config)
+        self.arm = ArmControls(gui, self.station, self._guard)
+        self.notes_md = gui.add_markdown("")
+
+    def _build_operator(self, gui) -> None:
+        """The operator's input for the free DOF: the hold handle, and presses that move for 0.4 s."""
         with gui.add_folder("Operator (free DOF)"):
             gui.add_markdown(
                 "hold the gizmo under the camera screens and pull or turn it (its axes are the world's): "
@@ -117,6 +126,9 @@ class Workstation:
             lambda: float(self.jog_speed.value),
             self.screens.below(0.12),
         )
+
+    def _build_result(self, gui) -> None:
+        """The operation's words and its plot of image error against time, remote and predicted."""
         self.operation_md = gui.add_markdown("")
         self.error_plot = gui.add_uplot(
             (np.zeros(1), np.full(1, np.nan), np.full(1, np.nan)),
@@ -131,8 +143,8 @@ class Workstation:
         )
         self._error_series: dict[float, float] = {}  # remote sim time -> error, for operation _error_op
         self._error_op: int | None = None
-        self.scene_menu = gui.add_dropdown("scene", ("fixture", "floppy", "oru", "home"), initial_value=config.scene)
-        self.scene_menu.on_update(self._guard(lambda _: self.station.scene(self.scene_menu.value)))
+
+    def _build_cameras(self, gui, config: StationConfig) -> None:
         with gui.add_folder("Cameras"):
             # the ORU is grasped on the palm cameras' images: its scene opens on them
             self.rig = gui.add_dropdown(
@@ -147,26 +159,6 @@ class Workstation:
             cell.on_click(lambda e: self._view_cell(e.client))
             blank = np.zeros((480, 640, 3), np.uint8)
             self.predicted = gui.add_image(blank, label="external left (local prediction)", format="jpeg")
-        kin = self.station.believed.kinematics
-        cols = kin.columns(ARM_JOINTS)
-        lower, upper = kin.model.lowerPositionLimit[cols], kin.model.upperPositionLimit[cols]
-        self.joint_sliders = []
-        with gui.add_folder("Arm joints (deg)"):
-            for i, j in enumerate(ARM_JOINTS):
-                s = gui.add_slider(j, float(np.degrees(lower[i])), float(np.degrees(upper[i])), 0.5, 0.0)
-                s.on_update(self._guard(lambda _: self._send_joints()))
-                self.joint_sliders.append(s)
-            g = gui.add_slider("gripper opening (mm)", 0.0, 40.0, 0.5, 30.0)
-            g.on_update(self._guard(lambda _: self.station.gripper(g.value / 1000.0)))
-        self.head_sliders: dict[str, list[viser.GuiSliderHandle]] = {}
-        with gui.add_folder("Camera heads (deg)"):
-            for head in HEADS:
-                pan = gui.add_slider(f"{head} pan", -60.0, 60.0, 0.5, 0.0)
-                tilt = gui.add_slider(f"{head} tilt", -45.0, 45.0, 0.5, 0.0)
-                self.head_sliders[head] = [pan, tilt]
-                for s in (pan, tilt):
-                    s.on_update(self._guard(self._head_callback(head)))
-        self.notes_md = gui.add_markdown("")
 
     def _connected(self, client: viser.ClientHandle) -> None:
         self.lease.connect(client.client_id)
@@ -281,7 +273,7 @@ class Workstation:
         """While the remote servoes: what it tracks and the error it closes, as its telemetry says."""
         st = self.station
         t = st.link.telemetry
-        d = st.link.operations.get(st._watching) if st._watching is not None else None
+        d = st.link.operations.get(st.watching) if st.watching is not None else None
         key = (t or {}).get("sim_time_s")
         if key == self._running_drawn:
             return
@@ -336,27 +328,6 @@ class Workstation:
             if p is not None:
                 self.scene3d.path(p.path)
 
-    def _send_joints(self) -> None:
-        if self._synced_controls:
-            self.station.joints(np.radians([s.value for s in self.joint_sliders]))
-
-    def _head_callback(self, head: str):
-        def cb(_: viser.GuiEvent) -> None:
-            if self._synced_controls:
-                pan, tilt = self.head_sliders[head]
-                self.station.aim(head, np.radians(pan.value), np.radians(tilt.value))
-
-        return cb
-
-    def _sync_controls(self, joints: dict[str, float]) -> None:
-        """Once, at the first telemetry: the sliders start where the remote is, not at zero."""
-        for s, j in zip(self.joint_sliders, ARM_JOINTS, strict=True):
-            s.value = float(np.degrees(joints[j]))
-        for head, (pan, tilt) in HEADS.items():
-            self.head_sliders[head][0].value = float(np.degrees(joints[pan]))
-            self.head_sliders[head][1].value = float(np.degrees(joints[tilt]))
-        self._synced_controls = True
-
     # --- loop ------------------------------------------------------------------------------------
     def run(self) -> None:
         """The station's loop, with the page refreshed from it at its own rates."""
@@ -398,8 +369,8 @@ class Workstation:
                     md.content = text
             self.oru_guide.poll()
         t = st.link.telemetry
-        if t is not None and not self._synced_controls:
-            self._sync_controls(t["joints"])
+        if t is not None and not self.arm.synced:
+            self.arm.sync(t["joints"])
         if now >= next_image or self._overlays_dirty:
             if now >= next_image:
                 next_image = now + IMAGE_PERIOD_S

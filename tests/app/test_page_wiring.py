@@ -3,23 +3,14 @@ registered and used again from the panel, the scene menu resets both sites over 
 screens map pixels to the 3-D view and back."""
 
 import threading
-import time
 
 import numpy as np
+from waiting import until
 
 from app.page.screens import Click, pixel_to_world, ray_to_pixel, to_screen
 from app.serve import Workstation
 from app.station import StationConfig
 from tracking.targets import TargetDetector
-
-
-def wait(cond, timeout_s: float) -> bool:
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if cond():
-            return True
-        time.sleep(0.05)
-    return False
 
 
 def test_a_pixel_goes_to_the_screen_and_a_ray_through_it_comes_back_to_the_same_pixel():
@@ -74,31 +65,31 @@ def test_the_lease_registered_features_and_the_scene_menu(free_port):
     thread.start()
     st = ws.station
     try:
-        assert wait(lambda: st.held_frames(("ext_left", "ext_right")) is not None, 60)
+        assert until(lambda: st.held_frames(("ext_left", "ext_right")) is not None, 60)
         ws.lease.connect(7)  # browser 7 came first: it holds the lease
         ws.lease.connect(8)
         ws.panel._begin()
         s = st.session
-        assert wait(lambda: s.operation is not None, 10)
+        assert until(lambda: s.operation is not None, 10)
         uv = next(d.centre for d in TargetDetector().detect(s.frames.images["ext_left"]) if d.target_id == 10)
         ws._clicked(Click("ext_left", s.frames.index, float(uv[0]), float(uv[1]), client_id=8))
         assert "browser #7 holds the control lease" in ws.panel.answer.content and s.pending is None
         ws._clicked(Click("ext_left", s.frames.index, float(uv[0]) + 2, float(uv[1]), client_id=7))
-        assert wait(lambda: s.pending is not None, 10)
+        assert until(lambda: s.pending is not None, 10)
         st.call(lambda: s.accept()).result(10)
         ws.panel.reg_feature.value = "P"
         ws.panel.reg_label.value = "plate.P"
         ws.panel._register()
-        assert wait(lambda: "plate.P" in s.registered and "plate.P" in ws.panel.registered.content, 10)
+        assert until(lambda: "plate.P" in s.registered and "plate.P" in ws.panel.registered.content, 10)
         ws.panel.kind.value = "alignment"
         ws.panel._begin()
-        assert wait(lambda: s.operation is not None and s.operation.kind == "alignment", 10)
+        assert until(lambda: s.operation is not None and s.operation.kind == "alignment", 10)
         ws.panel.reg_use.value = "plate.P"
         ws.panel._use()
-        assert wait(lambda: "plate.P" in s.features, 10)
+        assert until(lambda: "plate.P" in s.features, 10)
         # the scene menu: both sites to the floppy scene, the session's operation dropped
         st.scene("floppy")
-        assert wait(lambda: any("scene floppy: the site is reset to it" in t for _, t in st.link.notes), 30)
+        assert until(lambda: any("scene floppy: the site is reset to it" in t for _, t in st.link.notes), 30)
         assert s.operation is None and s.scene == "floppy"
     finally:
         ws.close()
@@ -115,22 +106,22 @@ def test_the_guided_floppy_takes_the_clicks_while_it_asks_for_picks(free_port):
     thread.start()
     st = ws.station
     try:
-        assert wait(lambda: st.held_frames(("ext_left", "ext_right")) is not None and st._remote, 60)
+        assert until(lambda: st.held_frames(("ext_left", "ext_right")) is not None and st._remote, 60)
         ws.lease.connect(7)
         assert not ws.guide.wants_clicks
         ws.guide._start()
-        assert wait(lambda: ws.guide.wants_clicks, 10)
-        assert wait(lambda: "step 1 of 8" in ws.guide.prompt.content, 5)
+        assert until(lambda: ws.guide.wants_clicks, 10)
+        assert until(lambda: "step 1 of 8" in ws.guide.prompt.content, 5)
         s = st.session
         eye = OperatorEye(st._remote[0].site._world, load_catalogue(), 0)  # a test may look at the truth
         sb = floppy.STEPS[0]
         ws._clicked(Click("ext_right", s.frames.index, *eye.click(sb.label, "ext_right"), client_id=7))
-        assert wait(lambda: "left image first" in ws.panel.answer.content, 10)
+        assert until(lambda: "left image first" in ws.panel.answer.content, 10)
         ws._clicked(Click("ext_left", s.frames.index, *eye.click(sb.label, "ext_left"), client_id=7))
-        assert wait(lambda: s.pending is not None, 10)  # the guide's pick: named, as an edge
+        assert until(lambda: s.pending is not None, 10)  # the guide's pick: named, as an edge
         assert s.pending_pick.type == "edge"
         # the prompt follows on the page's own thread, a moment after the pick (it lagged once under load)
-        assert wait(lambda: "now the same feature in the right image" in ws.guide.prompt.content, 5)
+        assert until(lambda: "now the same feature in the right image" in ws.guide.prompt.content, 5)
     finally:
         ws.close()
         thread.join(timeout=10)

@@ -5,12 +5,12 @@ from __future__ import annotations
 
 import os
 import threading
-import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
+from waiting import wait
 
 from app.page.screens import pixel_to_world, to_screen
 
@@ -40,21 +40,6 @@ def counted_clicks(guide) -> list:
     click = guide.click
     guide.click = lambda c: (clicks.append(c), click(c))
     return clicks
-
-
-def until(cond, timeout_s: float) -> bool:
-    """Whether ``cond`` came true within ``timeout_s``."""
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if cond():
-            return True
-        time.sleep(0.05)
-    return False
-
-
-def wait(cond, timeout_s: float, what: str) -> None:
-    if not until(cond, timeout_s):
-        raise AssertionError(f"timed out waiting for {what}")
 
 
 def click_screen(page, ws, camera, k: int, uv, size: tuple[int, int], clicks: list, shots: Path) -> None:

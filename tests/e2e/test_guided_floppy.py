@@ -11,7 +11,8 @@ from __future__ import annotations
 import time
 
 import pytest
-from screen import click_screen, counted_clicks, serving, shots_dir, until, wait
+from screen import click_screen, counted_clicks, serving, shots_dir
+from waiting import until, wait
 
 from app.demo import floppy
 from app.demo.guide import play_phase1

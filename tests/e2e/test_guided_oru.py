@@ -10,7 +10,8 @@ import time
 
 import numpy as np
 import pytest
-from screen import click_screen, counted_clicks, serving, shots_dir, until, wait
+from screen import click_screen, counted_clicks, serving, shots_dir
+from waiting import until, wait
 
 from app.demo import oru
 from app.page.browser import launch

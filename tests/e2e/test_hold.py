@@ -7,7 +7,8 @@ import time
 
 import numpy as np
 import pytest
-from screen import serving, shots_dir, wait
+from screen import serving, shots_dir
+from waiting import wait
 
 from app.page.browser import launch
 from app.page.deadman import HOLD_S, SCALE_M

@@ -11,7 +11,8 @@ import threading
 
 import numpy as np
 import pytest
-from screen import click_screen, counted_clicks, screen_xy, shots_dir, wait
+from screen import click_screen, counted_clicks, screen_xy, shots_dir
+from waiting import wait
 
 from app.page.browser import launch
 from app.serve import Workstation
