@@ -62,6 +62,12 @@ def _remote_args(sub) -> None:
         help="the on-board loop's scheduling priority (default -10, where the system allows; 0 leaves it)",
     )
     r.add_argument(
+        "--parent",
+        type=int,
+        default=None,
+        help="end when the process with this id has ended, however it ended (the workstation that started it)",
+    )
+    r.add_argument(
         "--whole-frames",
         action="store_true",
         help="render the whole pair every servo cycle, not only where the trackers read (about 1.4x the render time)",
@@ -159,6 +165,7 @@ def _remote(p: argparse.ArgumentParser, args: argparse.Namespace) -> int | None:
             key_file=args.key_file,
             config=RemoteConfig(rate_hz=args.rate, render_regions=not args.whole_frames),
             world_error=WorldErrorMagnitudes.parse(args.world_error) if args.world_error else None,
+            parent=args.parent,
             **({"nice": args.nice} if args.nice is not None else {}),
         )
         serve_remote(setup)

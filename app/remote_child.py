@@ -1,10 +1,11 @@
 """The remote site as a child process of `teleservo serve` (the default): one command for the user, and
 no interpreter lock shared between the remote's control loop and the page and the station.
 
-The child is `teleservo remote` on a free loopback port with a fresh link key (a file only this user can
-read, removed when the child ends); it prints its address when it listens, and the station connects to
-it. The uplink's delay, jitter and loss are the child's (it holds commands for them); the downlink's are
-the station's.
+The child is `teleservo remote` on a free loopback port with a fresh link key, handed over in its
+environment (no file is left behind, however either process ends); it prints its address when it listens,
+and the station connects to it. It watches this process and ends itself when this process has gone, by
+whatever means (``--parent``). The uplink's delay, jitter and loss are the child's (it holds commands
+for them); the downlink's are the station's.
 """
 
 from __future__ import annotations
@@ -13,9 +14,9 @@ import os
 import secrets
 import subprocess
 import sys
-import tempfile
 from dataclasses import dataclass
-from pathlib import Path
+
+from sim.link.protocol import KEY_ENV
 
 READY_PREFIX = "teleservo remote site on "
 
@@ -24,7 +25,7 @@ READY_PREFIX = "teleservo remote site on "
 class RemoteChild:
     process: subprocess.Popen
     address: str
-    key_file: Path
+    key: bytes  # the link's key, for the station
 
     def close(self, timeout_s: float = 10.0) -> None:
         if self.process.poll() is None:
@@ -34,7 +35,6 @@ class RemoteChild:
             except subprocess.TimeoutExpired:
                 self.process.kill()
                 self.process.wait(timeout_s)
-        self.key_file.unlink(missing_ok=True)
 
 
 def start_remote_child(
@@ -49,10 +49,7 @@ def start_remote_child(
     whole_frames: bool = False,
 ) -> RemoteChild:
     """Start `teleservo remote` and wait until it listens; ValueError with its last words if it does not."""
-    fd, name = tempfile.mkstemp(prefix="teleservo-key-")
-    with os.fdopen(fd, "wb") as fh:  # mkstemp makes it readable by this user only
-        fh.write(secrets.token_hex(32).encode())
-    key = Path(name)
+    key = secrets.token_hex(32).encode()
     cmd = [
         sys.executable,
         "-m",
@@ -60,8 +57,8 @@ def start_remote_child(
         "remote",
         "--listen",
         "tcp://127.0.0.1:*",
-        "--key-file",
-        str(key),
+        "--parent",
+        str(os.getpid()),
         "--scene",
         scene,
         "--seed",
@@ -78,7 +75,8 @@ def start_remote_child(
         *(["--nice", str(nice)] if nice is not None else []),
         *(["--whole-frames"] if whole_frames else []),
     ]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1)
+    env = {**os.environ, KEY_ENV: key.decode()}
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1, env=env)
     said = []
     for line in proc.stdout:
         said.append(line.rstrip())
@@ -87,7 +85,6 @@ def start_remote_child(
             _drain(proc)
             return RemoteChild(proc, address, key)
     proc.wait()
-    key.unlink(missing_ok=True)
     raise ValueError("the remote site did not start: " + " / ".join(said[-5:]))
 
 

@@ -8,6 +8,7 @@ action (callbacks only queue); the station's loop sends it over the link.
 
 from __future__ import annotations
 
+import signal
 import threading
 import time
 from collections import deque
@@ -418,6 +419,10 @@ class Workstation:
         self.server.stop()
 
 
+def _interrupt(signum: int, _frame) -> None:
+    raise KeyboardInterrupt(signal.Signals(signum).name)
+
+
 def serve(
     host: str = "127.0.0.1",
     port: int = 8080,
@@ -436,29 +441,46 @@ def serve(
     """The workstation. The remote site runs as a child process (its own interpreter, so the page and
     the station never hold up its control loop), or in a thread of this one with ``in_process``, or is
     another machine's (``remote``)."""
+    # a service manager's stop (SIGTERM) or a closed terminal (SIGHUP) ends it as Ctrl-C does, from the
+    # start: the page closed, the child remote stopped (a SIGKILL, which no handler sees, the child
+    # notices by itself)
+    if threading.current_thread() is threading.main_thread():  # only the main thread may set handlers
+        for sig in (signal.SIGTERM, signal.SIGHUP):
+            signal.signal(sig, _interrupt)
     child = None
-    if remote is None and not in_process:
-        from app.remote_child import start_remote_child
-
-        child = start_remote_child(scene, seed, delay_s, jitter_s, loss, world_error=world_error)
-        remote, key_file = child.address, child.key_file
-    where = "in this process" if remote is None else ("a child process at " if child else "") + remote
-    # after the child has started (it sets its own), before this process's threads do
-    _, priority = raise_priority(STATION_NICE, "station")
-    config = StationConfig(
-        scene, seed, delay_s, remote, key_file, log_path, jitter_s=jitter_s, loss=loss, world_error=world_error
-    )
-    ws = Workstation(host, port, config, guided=guided)
-    print(
-        f"teleservo workstation on http://{host}:{port}  (scene {scene}, delay {delay_s:.2f} s each way, "
-        f"remote {where}; {priority}; session log {log_path}; Ctrl-C to stop)",
-        flush=True,
-    )
     try:
-        ws.run()
+        if remote is None and not in_process:
+            from app.remote_child import start_remote_child
+
+            child = start_remote_child(scene, seed, delay_s, jitter_s, loss, world_error=world_error)
+            remote = child.address
+        where = "in this process" if remote is None else ("a child process at " if child else "") + remote
+        # after the child has started (it sets its own), before this process's threads do
+        _, priority = raise_priority(STATION_NICE, "station")
+        config = StationConfig(
+            scene,
+            seed,
+            delay_s,
+            remote,
+            key_file,
+            log_path,
+            jitter_s=jitter_s,
+            loss=loss,
+            world_error=world_error,
+            link_key=child.key if child is not None else None,
+        )
+        ws = Workstation(host, port, config, guided=guided)
+        print(
+            f"teleservo workstation on http://{host}:{port}  (scene {scene}, delay {delay_s:.2f} s each way, "
+            f"remote {where}; {priority}; session log {log_path}; Ctrl-C to stop)",
+            flush=True,
+        )
+        try:
+            ws.run()
+        finally:
+            ws.close()
     except KeyboardInterrupt:
         pass
     finally:
-        ws.close()
         if child is not None:
             child.close()

@@ -49,6 +49,7 @@ class StationConfig:
     # an in-process remote's world off its model, as the command line gives it (sim.world_error parses it:
     # the station itself never holds the truth)
     world_error: str | None = None
+    link_key: bytes | None = None  # the link's key itself (a child remote's), in place of ``key_file``
 
 
 @dataclass
@@ -79,7 +80,7 @@ class Station:
             )
             self._carrier = None
         else:
-            key = load_key(config.key_file)
+            key = config.link_key or load_key(config.key_file)
             down = DirectionSettings(config.delay_s, config.jitter_s, config.loss)
             g = self._carrier = ZmqCarrier(config.remote, False, down, self.clock)
             self._remote_thread, self._remote = None, []

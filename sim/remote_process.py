@@ -7,6 +7,7 @@ station uses), and a socket end of the link; then runs the site in real time unt
 
 from __future__ import annotations
 
+import os
 import signal
 import threading
 import time
@@ -43,6 +44,7 @@ class RemoteSetup:
     key_file: Path | None = None
     world_error: WorldErrorMagnitudes | None = None  # the true world off its model (drawn from the seed)
     nice: int = ONBOARD_NICE  # the loop's scheduling priority, where the system allows it
+    parent: int | None = None  # a process whose end ends this site (the workstation that started it)
 
 
 def build_world(scene: str, seed: int, world_error: WorldErrorMagnitudes | None = None) -> tuple[World, Renderer]:
@@ -100,7 +102,10 @@ def serve_remote(setup: RemoteSetup, stop: threading.Event | None = None) -> Non
     )
     remote.nice = nice
     stop = stop or threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, lambda *_: stop.set())
+    if setup.parent is not None:
+        watch_parent(setup.parent, stop)
     where = f"scene {setup.scene}, seed {setup.seed}; {priority}"
     print(f"teleservo remote site on {carrier.address} ({where})", flush=True)
     try:
@@ -110,6 +115,30 @@ def serve_remote(setup: RemoteSetup, stop: threading.Event | None = None) -> Non
     finally:
         remote.site.stop()
         carrier.close()
+
+
+PARENT_POLL_S = 0.2
+
+
+def watch_parent(pid: int, stop: threading.Event) -> threading.Thread:
+    """Set ``stop`` once the process ``pid`` has ended, by any means (SIGKILL included, which it cannot
+    announce): this process is then re-parented, and ``os.getppid`` no longer names it. Polled every
+    ``PARENT_POLL_S``, so the site stops well within a second of its workstation."""
+
+    def watch() -> None:
+        while not stop.is_set():
+            if os.getppid() != pid:
+                stop.set()
+                try:  # its output went to the workstation, whose end may have closed it
+                    print(f"the workstation (process {pid}) has ended: the remote site stops", flush=True)
+                except OSError:
+                    pass
+                return
+            time.sleep(PARENT_POLL_S)
+
+    t = threading.Thread(target=watch, name="parent watch", daemon=True)
+    t.start()
+    return t
 
 
 def start_in_thread(

@@ -264,7 +264,7 @@ def _child_remote(
     with socket.socket() as sk:
         sk.bind(("127.0.0.1", 0))
         port = sk.getsockname()[1]
-    ws = Workstation("127.0.0.1", port, StationConfig("fixture", 0, 0.5, child.address, child.key_file))
+    ws = Workstation("127.0.0.1", port, StationConfig("fixture", 0, 0.5, child.address, link_key=child.key))
     thread = threading.Thread(target=ws.run, daemon=True)
     thread.start()
     browser, profile = None, tempfile.mkdtemp(prefix="teleservo-bench-chromium-")

@@ -133,7 +133,7 @@ def _run(raised: bool) -> dict:
     # as `teleservo serve` runs it: the remote in a child process (no interpreter lock shared with the
     # page), each site at its priority
     child = start_remote_child("fixture", 0, 1.0, nice=ONBOARD_NICE if raised else 0)
-    ws = Workstation("127.0.0.1", port, StationConfig("fixture", 0, 1.0, child.address, child.key_file))
+    ws = Workstation("127.0.0.1", port, StationConfig("fixture", 0, 1.0, child.address, link_key=child.key))
     thread = threading.Thread(target=ws.run, daemon=True)
     thread.start()
     clicks_ms: list[float] = []
