@@ -15,7 +15,7 @@ import numpy as np
 from servo.camera import PinholeCamera
 from servo.geometry import stand_off, triangulate_line
 from servo.operation import LineThrough, Meet, Midpoint, Towards, Vanishing
-from tracking.network import Value, finite, intersection, line_through, line_towards, midpoint, vanishing_point
+from tracking.network import CONSTRUCT, Value, construct, finite
 
 # Triangulated with the believed calibration, directions are off by a few degrees and lines by some
 # millimetres: the checks leave room for that and refuse only what no calibration error explains.
@@ -74,23 +74,12 @@ def evaluate(
     judges, with room for its error."""
     if kind == "stand-off":
         return _stand_off(inputs, cams, F_targets, height_mm)
+    if kind not in CONSTRUCT:
+        return f"unknown construction {kind!r}"
     out: dict[str, Value] = {}
     for cam in cams:
         v = [x[cam] for x in inputs]
-        if kind == "line-through":
-            r = line_through(v[0], v[1])
-        elif kind == "intersection":
-            r = intersection(v[0], v[1])
-        elif kind == "vanishing-point":
-            r = vanishing_point([v[0], v[1]])
-        elif kind == "towards":
-            r = line_towards(v[0], v[1])
-        elif kind == "midpoint":
-            r = midpoint(v[0], v[1])
-        elif kind == "parallel-line":
-            r = line_towards(v[2], vanishing_point([v[0], v[1]]))
-        else:
-            return f"unknown construction {kind!r}"
+        r = construct(kind, v)  # as the remote's loop computes it every frame
         if kind in ("vanishing-point", "parallel-line") and _one_line(v[0].h, v[1].h):
             return (
                 f"{kind}: the two edges are one line in the {cam.replace('_', ' ')} image (an edge picked twice?): "
