@@ -31,6 +31,7 @@ from app.session.operations import RIGS
 from app.station import Station, StationConfig
 from sim.assets import load_model
 from sim.priority import STATION_NICE, raise_priority
+from sim.world import HEADS
 
 PHANTOM_PERIOD_S = 0.07  # the predicted hand over the images up to 14 times a second, while it moves
 TEXT_PERIOD_S = 0.5
@@ -101,7 +102,7 @@ class Workstation:
         self.scene_menu = gui.add_dropdown("scene", ("fixture", "floppy", "oru", "home"), initial_value=config.scene)
         self.scene_menu.on_update(self._guard(lambda _: self.station.scene(self.scene_menu.value)))
         self._build_cameras(gui, config)
-        self.arm = ArmControls(gui, self.station, self._guard)
+        self.arm = ArmControls(gui, self.station, self._guard, HEADS)
         self.notes_md = gui.add_markdown("")
 
     def _build_operator(self, gui) -> None:

@@ -7,6 +7,7 @@ station uses), and a socket end of the link; then runs the site in real time unt
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import threading
@@ -129,10 +130,8 @@ def watch_parent(pid: int, stop: threading.Event) -> threading.Thread:
         while not stop.is_set():
             if os.getppid() != pid:
                 stop.set()
-                try:  # its output went to the workstation, whose end may have closed it
+                with contextlib.suppress(OSError):  # its output went to the workstation, which may have closed it
                     print(f"the workstation (process {pid}) has ended: the remote site stops", flush=True)
-                except OSError:
-                    pass
                 return
             time.sleep(PARENT_POLL_S)
 

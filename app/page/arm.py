@@ -6,18 +6,23 @@ until the first telemetry has put them there, so a page that opens does not comm
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 
 import numpy as np
 import viser
 
 from app.station import Station
-from sim.world import ARM_JOINTS, HEADS
+from servo.site import ARM_JOINTS
 
 
 class ArmControls:
-    def __init__(self, gui: viser.GuiApi, station: Station, guard: Callable) -> None:
+    """``heads``: each camera head's pan and tilt joints, by name."""
+
+    def __init__(
+        self, gui: viser.GuiApi, station: Station, guard: Callable, heads: Mapping[str, tuple[str, str]]
+    ) -> None:
         self.station = station
+        self.heads = heads
         self.synced = False
         kin = station.believed.kinematics
         cols = kin.columns(ARM_JOINTS)
@@ -32,7 +37,7 @@ class ArmControls:
             g.on_update(guard(lambda _: station.gripper(g.value / 1000.0)))
         self.head_sliders: dict[str, list[viser.GuiSliderHandle]] = {}
         with gui.add_folder("Camera heads (deg)"):
-            for head in HEADS:
+            for head in heads:
                 pan = gui.add_slider(f"{head} pan", -60.0, 60.0, 0.5, 0.0)
                 tilt = gui.add_slider(f"{head} tilt", -45.0, 45.0, 0.5, 0.0)
                 self.head_sliders[head] = [pan, tilt]
@@ -55,7 +60,7 @@ class ArmControls:
         """Once, at the first telemetry: the sliders start where the remote is, not at zero."""
         for s, j in zip(self.joint_sliders, ARM_JOINTS, strict=True):
             s.value = float(np.degrees(joints[j]))
-        for head, (pan, tilt) in HEADS.items():
+        for head, (pan, tilt) in self.heads.items():
             self.head_sliders[head][0].value = float(np.degrees(joints[pan]))
             self.head_sliders[head][1].value = float(np.degrees(joints[tilt]))
         self.synced = True
