@@ -104,7 +104,7 @@ class LocalModel:
         # Without multisampling: half a frame's cost in software, the model's pair rendered each cycle
         # of every prediction beside the remote's own. Its targets are found within hundredths of a
         # pixel of where they are with it; its edges come a few tenths rougher (measured by the
-        # prediction's drift from the remote, in the README).
+        # prediction's drift from the remote, in docs/benchmarks.md).
         self.renderer = Renderer(self.world.model, principal_shift=shifts, multisample=False)
         self.site = SiteIO(self.world, self.renderer, believed)
         self.executor = self._executor()

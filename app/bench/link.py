@@ -156,6 +156,11 @@ def bench_link() -> tuple[dict, list[tuple[str, str, str]]]:
 
 
 def _rows(out: dict, match: str, mismatch: str) -> list[tuple[str, str, str]]:
+    return _loop_rows(out) + _link_rows(out, match, mismatch)
+
+
+def _loop_rows(out: dict) -> list[tuple[str, str, str]]:
+    """The remote's loop rate and its cycle, with the page and beside its peers."""
     parts = lambda d: ", ".join(f"{k} {v:.1f}" for k, v in d.items() if k != "total")  # noqa: E731
     return [
         (
@@ -206,6 +211,12 @@ def _rows(out: dict, match: str, mismatch: str) -> list[tuple[str, str, str]]:
             f"{out['positioning_time_s_25hz']:.1f} s; converged {out['positioning_converged_8hz']} and "
             f"{out['positioning_converged_25hz']} of 3",
         ),
+    ]
+
+
+def _link_rows(out: dict, match: str, mismatch: str) -> list[tuple[str, str, str]]:
+    """The loop in-process and idle, the downlink, the preview and the prediction's drift."""
+    return [
         (
             "remote loop in-process, servoing (stereo)",
             f"{out['remote_loop_hz']:.1f} Hz",

@@ -5,6 +5,7 @@ screens map pixels to the 3-D view and back."""
 import threading
 
 import numpy as np
+from truth import remote_started, true_world
 from waiting import until
 
 from app.page.screens import Click, pixel_to_world, ray_to_pixel, to_screen
@@ -106,14 +107,14 @@ def test_the_guided_floppy_takes_the_clicks_while_it_asks_for_picks(free_port):
     thread.start()
     st = ws.station
     try:
-        assert until(lambda: st.held_frames(("ext_left", "ext_right")) is not None and st._remote, 60)
+        assert until(lambda: st.held_frames(("ext_left", "ext_right")) is not None and remote_started(st), 60)
         ws.lease.connect(7)
         assert not ws.guide.wants_clicks
         ws.guide._start()
         assert until(lambda: ws.guide.wants_clicks, 10)
         assert until(lambda: "step 1 of 8" in ws.guide.prompt.content, 5)
         s = st.session
-        eye = OperatorEye(st._remote[0].site._world, load_catalogue(), 0)  # a test may look at the truth
+        eye = OperatorEye(true_world(st), load_catalogue(), 0)  # a test may look at the truth
         sb = floppy.STEPS[0]
         ws._clicked(Click("ext_right", s.frames.index, *eye.click(sb.label, "ext_right"), client_id=7))
         assert until(lambda: "left image first" in ws.panel.answer.content, 10)

@@ -11,6 +11,7 @@ import time
 import numpy as np
 import pytest
 from screen import click_screen, counted_clicks, serving, shots_dir
+from truth import remote_started, true_world
 from waiting import until, wait
 
 from app.demo import oru
@@ -38,7 +39,7 @@ def test_a_new_operator_is_guided_through_the_oru_grasp(free_port, tmp_path):
             page.goto(f"http://127.0.0.1:{free_port}/")
             button = page.get_by_role("button", name="hand above the ORU (the model's)", exact=True)
             button.wait_for(timeout=60000)
-            wait(lambda: st.link.telemetry is not None and st._remote, 60, "telemetry")
+            wait(lambda: st.link.telemetry is not None and remote_started(st), 60, "telemetry")
             wait(lambda: ws.server.get_clients(), 10, "the browser's connection")
             q = oru.start_joints(st.local, st.believed.kinematics, st.link.telemetry["joints"])
             button.click()
@@ -58,7 +59,7 @@ def test_a_new_operator_is_guided_through_the_oru_grasp(free_port, tmp_path):
             assert ws.oru_guide.wants_clicks, "the guide did not start on six presses"
             page.get_by_text("step 1 of 4").first.wait_for(timeout=10000)
             s = st.session
-            world = st._remote[0].site._world  # where things truly are (the test knows; the page does not)
+            world = true_world(st)  # where things truly are (the test knows; the page does not)
             eye = OperatorEye(world, load_catalogue(), SEED, jitter_px=1.0)
             cam = next(iter(ws.server.get_clients().values())).camera
             _, label, _, places = oru.STEPS[0]

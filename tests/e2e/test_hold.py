@@ -8,6 +8,7 @@ import time
 import numpy as np
 import pytest
 from screen import serving, shots_dir
+from truth import true_world
 from waiting import wait
 
 from app.page.browser import launch
@@ -35,7 +36,7 @@ def test_the_hand_moves_while_the_handle_is_held_and_stops_when_it_is_let_go(fre
             # the page drawn and taking input: its panel up and the first images on the screens
             page.get_by_text("begin on the images now").wait_for(timeout=60000)
             wait(lambda: ws._shown.get("ext_left", ("",))[0] == "live", 60, "the first images on the screens")
-            world = ws.station._remote[0].site._world  # the true hand, to measure (the page never reads it)
+            world = true_world(ws.station)  # the true hand, to measure (the page never reads it)
             client = next(iter(ws.server.get_clients().values()))
             at = np.array(ws.hold.handle.position)
             page.screenshot(path=str(shots / "hold-1-handle.png"))

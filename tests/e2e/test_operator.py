@@ -12,6 +12,7 @@ import threading
 import numpy as np
 import pytest
 from screen import click_screen, counted_clicks, screen_xy, shots_dir
+from truth import true_world
 from waiting import wait
 
 from app.page.browser import launch
@@ -69,7 +70,7 @@ def test_an_operator_builds_and_dispatches_a_positioning_with_mouse_clicks(stati
                 assert clicks[-1].frame == s.frames.index
 
             # where things truly are in the held images (the test knows; the page does not)
-            world = ws.station._remote[0].site._world
+            world = true_world(ws.station)
             true = {c: mujoco_camera(world.model, world.data, c) for c in ("ext_left", "ext_right")}
             from sim.catalogue import load_catalogue
             from sim.meters import feature_world
@@ -118,17 +119,22 @@ def test_an_operator_builds_and_dispatches_a_positioning_with_mouse_clicks(stati
             P_now = feature_world(world, cat["target.10"])[0][0]
             assert np.linalg.norm(P_now - Q) < 0.005
 
-            # a second browser watches: it sees who holds the lease, and its clicks command nothing
-            holder = ws.lease.holder
-            other = browser.new_context(viewport={"width": SIZE[0], "height": SIZE[1]}).new_page()
-            other.goto(f"http://127.0.0.1:{free_port_module}/")
-            other.get_by_text(f"browser #{holder} holds the lease").wait_for(timeout=60000)
-            wait(lambda: len(ws.server.get_clients()) == 2, 30, "the second browser")
-            second = next(c for c in ws.server.get_clients().values() if c.client_id != holder)
-            n = len(s.features)
-            other.mouse.click(*screen_xy(ws, second.camera, 0, (320.0, 240.0), SIZE))
-            wait(lambda: "holds the control lease" in ws.panel.answer.content, 10, "the refusal of the watcher")
-            assert len(s.features) == n and ws.lease.holder == holder
-            other.screenshot(path=str(shots / "5-watching.png"))
+            _a_second_browser_watches(browser, ws, free_port_module, shots)
         finally:
             browser.close()
+
+
+def _a_second_browser_watches(browser, ws, port: int, shots) -> None:
+    """A second browser sees who holds the lease, and its clicks command nothing."""
+    s = ws.station.session
+    holder = ws.lease.holder
+    other = browser.new_context(viewport={"width": SIZE[0], "height": SIZE[1]}).new_page()
+    other.goto(f"http://127.0.0.1:{port}/")
+    other.get_by_text(f"browser #{holder} holds the lease").wait_for(timeout=60000)
+    wait(lambda: len(ws.server.get_clients()) == 2, 30, "the second browser")
+    second = next(c for c in ws.server.get_clients().values() if c.client_id != holder)
+    n = len(s.features)
+    other.mouse.click(*screen_xy(ws, second.camera, 0, (320.0, 240.0), SIZE))
+    wait(lambda: "holds the control lease" in ws.panel.answer.content, 10, "the refusal of the watcher")
+    assert len(s.features) == n and ws.lease.holder == holder
+    other.screenshot(path=str(shots / "5-watching.png"))
