@@ -97,6 +97,8 @@ def _other_args(sub) -> None:
     d.add_argument("--headless", action="store_true", help="play the guided steps as a simulated operator")
     d.add_argument("--seed", type=int, default=1, help="the world's errors and the operator's hand")
     d.add_argument("--delay", type=float, default=3.0, help="link delay each way, s")
+    d.add_argument("--jitter", type=float, default=0.0, help="with --headless: extra delay each way, uniform in [0, S]")
+    d.add_argument("--loss", type=float, default=0.0, help="with --headless: probability a message is lost, each way")
     d.add_argument("--report", type=Path, default=None)
     d.add_argument(
         "--phase1",
@@ -183,9 +185,23 @@ def _run(p: argparse.ArgumentParser, args: argparse.Namespace) -> int | None:
 def _demo(p: argparse.ArgumentParser, args: argparse.Namespace) -> int | None:
     from app.demo.run import main as demo
 
-    if args.delay < 0:
-        p.error("--delay must be >= 0 s")
-    return demo(args.demo, args.headless, args.seed, args.delay, args.report, args.phase1, port=args.port)
+    if args.delay < 0 or args.jitter < 0:
+        p.error("--delay and --jitter must be >= 0 s")
+    if not 0 <= args.loss < 1:
+        p.error("--loss must be a probability in [0, 1)")
+    if (args.jitter or args.loss) and not args.headless:
+        p.error("--jitter and --loss are for --headless (the page's link: teleservo serve --jitter --loss)")
+    return demo(
+        args.demo,
+        args.headless,
+        args.seed,
+        args.delay,
+        args.report,
+        args.phase1,
+        port=args.port,
+        jitter_s=args.jitter,
+        loss=args.loss,
+    )
 
 
 def _replay(p: argparse.ArgumentParser, args: argparse.Namespace) -> int | None:

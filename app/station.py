@@ -153,7 +153,7 @@ class Station:
 
     def held_frames(self, rig: tuple[str, str]) -> FrameSet | None:
         """The newest images of both cameras of ``rig`` taken at one instant, as they came down."""
-        return FrameSet.came_down(self.link.images, rig)
+        return FrameSet.came_down(self.link.pair(rig), rig)
 
     def dispatch_session(self, **options) -> Reply:
         """The session's operation up the link, and predicted on the local model; or why not."""

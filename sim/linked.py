@@ -11,6 +11,7 @@ from __future__ import annotations
 import secrets
 import time
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from servo.calibration import Calibration
@@ -24,6 +25,25 @@ from sim.remote import RemoteConfig, RemoteSite
 from sim.render import Renderer, camera_renderer
 from sim.site import SiteIO
 from sim.world import World
+
+
+@dataclass
+class PairWatch:
+    """What the ground made of the remote's stereo pairs over a stretch of link time."""
+
+    rig: tuple[str, str]
+    seconds: float
+    pairs: list[int] = field(default_factory=list)  # each new pair's frame, as the ground had it
+    both_came: set[int] = field(default_factory=set)  # the frames whose images of both cameras came down
+    sent: int = 0  # the image sets the remote sent meanwhile
+
+    @property
+    def pairs_per_s(self) -> float:
+        return len(self.pairs) / self.seconds
+
+    @property
+    def sent_per_s(self) -> float:
+        return self.sent / self.seconds
 
 
 class LinkedSites:
@@ -88,6 +108,27 @@ class LinkedSites:
 
     def run_for(self, seconds: float) -> None:
         self.run_until(lambda: False, seconds)
+
+    def watch_pairs(self, rig: tuple[str, str], seconds: float) -> PairWatch:
+        """Step for ``seconds``, noting each new stereo pair the ground has (``GroundLink.pair``), the
+        frames whose two images both came down, and how many image sets the remote sent."""
+        watch = PairWatch(rig, seconds)
+        came: dict[int, set[str]] = {}
+        cfg = self.remote.config
+        per_set = len(set(cfg.cameras + cfg.telemetry_cameras))
+        sent_before = self.remote.images_sent
+        end = self.clock.now() + seconds
+        while self.clock.now() < end:
+            self.step()
+            for m in self.ground.last_poll:
+                if m.kind == "image" and m.body["camera"] in rig:
+                    came.setdefault(m.body["frame"], set()).add(m.body["camera"])
+            got = self.ground.pair(rig)
+            if got is not None and (not watch.pairs or got[0].frame != watch.pairs[-1]):
+                watch.pairs.append(got[0].frame)
+        watch.both_came = {f for f, cams in came.items() if cams == set(rig)}
+        watch.sent = (self.remote.images_sent - sent_before) // per_set
+        return watch
 
     def close(self) -> None:
         if self.ground.log is not None:

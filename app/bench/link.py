@@ -4,6 +4,8 @@
   each way), its loop in one thread and the ground station polling in another: loop rate and
   real-time factor while servoing and while idle, images delivered per second at the chosen JPEG
   quality, and their size beside a lossless PNG of the same frame (the peer).
+- Stereo pairs through a clean 3 s link and through 3 s with 0.5 s of jitter and 20 % loss each way
+  (simulated clock): how many pairs a second the ground has to pick on, beside the sets sent.
 - The local predictive model previews and predicts an insertion behind a 3 s link (headless, on the
   simulated clock) with the world matching the model, and again with the fixture 10 mm from where
   the model has it: drift between prediction and remote at completion.
@@ -20,7 +22,7 @@ import numpy as np
 
 from sim.calibration import CalibrationError
 from sim.experiment import Experiment, spec
-from sim.link.channel import LinkSettings
+from sim.link.channel import DirectionSettings, LinkSettings
 from sim.link.clock import WallClock
 from sim.link.ground import GroundLink
 from sim.link.protocol import Endpoint
@@ -132,6 +134,24 @@ def _preview(ex: Experiment, believed, q0: np.ndarray) -> dict:
     return out
 
 
+IMPAIRED = DirectionSettings(3.0, jitter_s=0.5, loss=0.2)  # each way: what a relay link can do
+PAIRS_S = 40.0  # link time watched per link
+
+
+def _pairs(ex: Experiment, believed, q0: np.ndarray) -> dict:
+    """Stereo pairs a second at the ground, through a clean link and an impaired one."""
+    out = {}
+    for key, link in (("", LinkSettings.symmetric(3.0)), ("_impaired", LinkSettings(IMPAIRED, IMPAIRED))):
+        ex.reset(q0)
+        ls = LinkedSites(ex.world, believed, link, renderer=ex.renderer, seed=3)
+        ls.run_until(lambda ls=ls: ls.ground.pair(("ext_left", "ext_right")) is not None, 20.0)
+        w = ls.watch_pairs(("ext_left", "ext_right"), PAIRS_S)
+        ls.close()
+        out[f"pairs_per_s{key}"], out[f"pairs_sent_per_s{key}"] = w.pairs_per_s, w.sent_per_s
+        out[f"pairs_kept{key}"] = w.pairs_per_s / w.sent_per_s
+    return out
+
+
 def bench_link() -> tuple[dict, list[tuple[str, str, str]]]:
     ex = Experiment()
     q0 = ex.start_pose(np.random.default_rng(0))[0]
@@ -143,6 +163,7 @@ def bench_link() -> tuple[dict, list[tuple[str, str, str]]]:
         ex, believed, q0, 0.010
     )
     out.update(_rate_accuracy(ex))
+    out.update(_pairs(ex, believed, q0))
     ex.close()
     with station_priority():
         out.update(_child_remote(page=False))
@@ -232,6 +253,13 @@ def _link_rows(out: dict, match: str, mismatch: str) -> list[tuple[str, str, str
             f"{out['link_images_per_s']:.1f} /s",
             f"JPEG q{out['link_jpeg_quality']} {out['link_jpeg_kb']:.0f} kB; peer PNG {out['link_png_kb']:.0f} kB "
             f"({out['link_png_kb'] / out['link_jpeg_kb']:.0f}x)",
+        ),
+        (
+            "stereo pairs at the ground, 3 s, 0.5 s jitter, 20% loss",
+            f"{out['pairs_per_s_impaired']:.2f} /s",
+            f"of {out['pairs_sent_per_s_impaired']:.2f} sent ({out['pairs_kept_impaired']:.2f}; "
+            f"(1 - loss)^2 = {(1 - IMPAIRED.loss) ** 2:.2f}); a clean 3 s link {out['pairs_per_s']:.2f} of "
+            f"{out['pairs_sent_per_s']:.2f}",
         ),
         (
             "preview of an insertion",

@@ -143,9 +143,13 @@ def approach_input(seconds: float) -> list[OperatorInput]:
     return [OperatorInput(float(k), 2.0, down) for k in range(round(seconds))]
 
 
-def run_oru(seed: int = 1, delay_s: float = 3.0, log: Callable[[str], None] = print) -> dict[str, Any]:
-    """The ORU grasp, headless: the report (JSON-ready data)."""
-    script = Script(Path("<demo oru>"), {**ORU_WORLD, "seed": seed}, {"delay_s": delay_s}, [])
+def run_oru(
+    seed: int = 1, delay_s: float = 3.0, log: Callable[[str], None] = print, jitter_s: float = 0.0, loss: float = 0.0
+) -> dict[str, Any]:
+    """The ORU grasp, headless: the report (JSON-ready data). ``jitter_s`` and ``loss`` impair the link
+    each way."""
+    link = {"delay_s": delay_s, "jitter_s": jitter_s, "loss": loss}
+    script = Script(Path("<demo oru>"), {**ORU_WORLD, "seed": seed}, link, [])
     runner = ScriptedSession(script, log)
     rng = np.random.default_rng(seed)
     out: dict[str, Any] = {"seed": seed, "held": False}

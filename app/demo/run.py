@@ -32,12 +32,18 @@ SETTLED_S = 1.0  # the arm at rest on the images the operator confirms phase 1 o
 
 
 def run_floppy(
-    seed: int = 1, delay_s: float = 3.0, log: Callable[[str], None] = print, phase1: str = "servo"
+    seed: int = 1,
+    delay_s: float = 3.0,
+    log: Callable[[str], None] = print,
+    phase1: str = "servo",
+    jitter_s: float = 0.0,
+    loss: float = 0.0,
 ) -> dict[str, Any]:
     """The floppy insertion, headless: phase 1 to the mouth, then (confirmed) phase 2 into the slot; the
     report (as JSON-ready data). ``phase1`` "look-then-move" is the peer: the same picks triangulated once
-    and the arm sent to the believed goal open loop."""
-    script = Script(Path("<demo floppy>"), {**FLOPPY_WORLD, "seed": seed}, {"delay_s": delay_s}, [])
+    and the arm sent to the believed goal open loop. ``jitter_s`` and ``loss`` impair the link each way."""
+    link = {"delay_s": delay_s, "jitter_s": jitter_s, "loss": loss}
+    script = Script(Path("<demo floppy>"), {**FLOPPY_WORLD, "seed": seed}, link, [])
     runner = ScriptedSession(script, log)
     try:
         eye = OperatorEye(runner.truth.world, runner.catalogue, seed)
@@ -140,6 +146,8 @@ def main(
     phase1: str = "servo",
     log=print,
     port: int = 8080,
+    jitter_s: float = 0.0,
+    loss: float = 0.0,
 ) -> int:
     """A guided demo in the page (its scene and world errors, the guide's folder open), or headless with
     its report: exit 0 when it ended as it should (the disk seated, the ORU held)."""
@@ -163,7 +171,11 @@ def main(
             guided=True,
         )
         return 0
-    out = run_floppy(seed, delay_s, log, phase1) if demo == "floppy" else run_oru(seed, delay_s, log)
+    impaired = {"jitter_s": jitter_s, "loss": loss}
+    if demo == "floppy":
+        out = run_floppy(seed, delay_s, log, phase1, **impaired)
+    else:
+        out = run_oru(seed, delay_s, log, **impaired)
     if report is not None:
         report.parent.mkdir(parents=True, exist_ok=True)
         report.write_text(json.dumps(out, indent=2, default=_jsonable) + "\n")

@@ -83,14 +83,14 @@ class ScriptedSession:
     # -- images as the ground has them -------------------------------------------------------------------
     def frames(self, cameras: tuple[str, str], timeout_s: float = 15.0) -> FrameSet:
         """The newest set of both cameras' images of one instant that has come down (waiting for one)."""
-        images = self.sites.ground.images
+        ground = self.sites.ground
 
         def ready() -> bool:
-            return FrameSet.pair_arrived(images, cameras)
+            return ground.pair(cameras) is not None
 
         if not ready() and not self.sites.run_until(ready, timeout_s):
             raise PickFailedError(0, "link", f"no images of {' and '.join(cameras)} came down within {timeout_s:.0f} s")
-        return FrameSet.came_down(images, cameras)
+        return FrameSet.came_down(ground.pair(cameras), cameras)
 
     def move_joints(self, q: np.ndarray, timeout_s: float) -> tuple[bool, str, float]:
         """Arm joint targets (ARM_JOINTS order) up the link, waiting until telemetry shows the arm there:

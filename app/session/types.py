@@ -3,15 +3,18 @@ own records (features, the pick awaiting its match, the undo steps)."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
 from app.session.picking import Snapped
 from app.session.proposals import Proposal
 from tracking.network import Value
+
+if TYPE_CHECKING:
+    from sim.link.ground import RemoteImage
 
 PickType = Literal["target", "corner", "edge", "pattern", "fixed"]
 ConstructionKind = Literal[
@@ -31,22 +34,15 @@ class FrameSet:
     images: Mapping[str, np.ndarray]
     joints: Mapping[str, float]
 
-    @staticmethod
-    def pair_arrived(images: Mapping[str, object], rig: tuple[str, str]) -> bool:
-        """Whether both cameras' images of one frame have come down (nothing decoded to tell)."""
-        ims = [images.get(c) for c in rig]
-        return all(i is not None for i in ims) and ims[0].frame == ims[1].frame
-
     @classmethod
-    def came_down(cls, images: Mapping[str, object], rig: tuple[str, str]) -> FrameSet | None:
-        """The newest images of both cameras of ``rig`` taken at one instant, as the link delivered
-        them (its ``RemoteImage``s by camera); None until both cameras' images of one frame are there."""
-        if not cls.pair_arrived(images, rig):
+    def came_down(cls, pair: Sequence[RemoteImage] | None, rig: tuple[str, str]) -> FrameSet | None:
+        """The images of one instant as the link delivered them (``GroundLink.pair``), decoded; None
+        until both cameras' images of one frame are there."""
+        if pair is None:
             return None
-        ims = [images[c] for c in rig]
-        first = ims[0]
+        first = pair[0]
         return cls(
-            first.frame, first.sim_time_s, {c: i.decode() for c, i in zip(rig, ims, strict=True)}, first.joints or {}
+            first.frame, first.sim_time_s, {c: i.decode() for c, i in zip(rig, pair, strict=True)}, first.joints or {}
         )
 
 

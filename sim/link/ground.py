@@ -8,6 +8,7 @@ trip of acknowledged commands, and the age of the freshest telemetry.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -63,6 +64,12 @@ class LinkState:
         )
 
 
+# How long an image stays in the ground's history: longer than the link's jitter reorders images by, so
+# the twin of a camera's image that came late still finds it; short enough that a restarted remote's
+# frames (numbered anew) take over from the old ones within it.
+IMAGE_HISTORY_S = 4.0
+
+
 @dataclass
 class GroundLink:
     endpoint: Endpoint
@@ -71,7 +78,7 @@ class GroundLink:
     log: SessionLog | None = None
     telemetry: dict[str, Any] | None = None
     telemetry_sent: float | None = None
-    images: dict[str, RemoteImage] = field(default_factory=dict)
+    images: dict[str, RemoteImage] = field(default_factory=dict)  # each camera's newest image
     operations: dict[int, Dispatched] = field(default_factory=dict)
     notes: list[tuple[float, str]] = field(default_factory=list)
     # the notes that ended joint targets (refused or stopped), as the remote marked them
@@ -82,6 +89,9 @@ class GroundLink:
         self.last_poll: list[Message] = []  # what the last poll delivered
         self._next_op = 1
         self._next_heartbeat = 0.0
+        # each camera's recent images by frame: jitter reorders the two cameras' images and loss leaves
+        # one without its twin, so a pair is the newest frame both have, not both newest
+        self._recent: dict[str, dict[int, RemoteImage]] = {}
 
     @property
     def clock(self):
@@ -150,10 +160,12 @@ class GroundLink:
     def _take(self, m: Message) -> None:
         b = m.body
         if m.kind == "telemetry":
-            self.telemetry, self.telemetry_sent = b, m.time
+            # telemetry overtaken on the way is older than what the ground has: the newer state stands
+            if self.telemetry_sent is None or m.time > self.telemetry_sent:
+                self.telemetry, self.telemetry_sent = b, m.time
         elif m.kind == "image":
-            self.images[b["camera"]] = RemoteImage(
-                b["camera"], b["frame"], b["sim_time_s"], m.received, b["jpeg"], b.get("joints")
+            self._take_image(
+                RemoteImage(b["camera"], b["frame"], b["sim_time_s"], m.received, b["jpeg"], b.get("joints"))
             )
         elif m.kind == "heartbeat":
             self.uplink_delay_s = b.get("uplink_delay_s")
@@ -166,6 +178,25 @@ class GroundLink:
             self.notes.append((m.received, b["text"]))
             if b.get("about") == "joints":
                 self.joint_stops.append(b["text"])
+
+    def _take_image(self, im: RemoteImage) -> None:
+        recent = self._recent.setdefault(im.camera, {})
+        recent[im.frame] = im
+        for frame in [f for f, r in recent.items() if r.arrived < im.arrived - IMAGE_HISTORY_S]:
+            del recent[frame]
+        newest = self.images.get(im.camera)
+        # an image overtaken on the way does not replace the newer one shown (a remote started anew
+        # numbers its frames from the start again: its images replace an old one once it has aged out)
+        if newest is None or im.frame > newest.frame or newest.arrived < im.arrived - IMAGE_HISTORY_S:
+            self.images[im.camera] = im
+
+    def pair(self, cameras: Sequence[str]) -> tuple[RemoteImage, ...] | None:
+        """The images of the newest frame that every one of ``cameras`` has come down with, or None."""
+        shared = set.intersection(*(set(self._recent.get(c, ())) for c in cameras))
+        if not shared:
+            return None
+        frame = max(shared)
+        return tuple(self._recent[c][frame] for c in cameras)
 
     def result(self, op: int) -> dict[str, Any] | None:
         return self.operations[op].result

@@ -33,6 +33,9 @@ PROTOCOL_VERSION = 1
 KEY_ENV = "TELESERVO_LINK_KEY"
 URGENT = frozenset({"estop", "abort"})
 _SACK_MAX = 64
+# Unreliable messages (telemetry, images, heartbeats) are taken out of order within this many of the
+# newest: a few seconds of them at their rates, far more than jitter reorders
+UNRELIABLE_WINDOW = 256
 
 
 class Carrier(Protocol):
@@ -84,7 +87,7 @@ class LinkStats:
     last_delay_s: float | None = None  # the most recent message's flight time (sender clock to ours)
     retransmissions: int = 0
     delivered: int = 0
-    dropped_stale_order: int = 0
+    dropped_stale_order: int = 0  # unreliable messages seen already, or older than the replay window
 
 
 @dataclass
@@ -112,7 +115,8 @@ class Endpoint:
         self._upto = 0  # every peer seq <= this has been received
         self._held: dict[int, Message] = {}  # received ahead of a gap
         self._early: set[int] = set()  # urgent, delivered ahead of a gap
-        self._peer_counter = 0
+        self._peer_counter = 0  # the highest unreliable counter seen from the peer
+        self._peer_counters: set[int] = set()  # those seen within the window below it
 
     # -- sending ------------------------------------------------------------------------------------
     def send(self, kind: str, body: dict[str, Any] | None = None, reliable: bool = True) -> int:
@@ -218,6 +222,7 @@ class Endpoint:
         self._held.clear()
         self._early.clear()
         self._peer_counter = 0
+        self._peer_counters.clear()
 
     def _take_acks(self, h: dict, now: float) -> None:
         for seq in [s for s in self._unacked if s <= int(h.get("a", 0)) or s in set(h.get("sa", ()))]:
@@ -233,13 +238,24 @@ class Endpoint:
             s.rtt_var_s = 0.75 * s.rtt_var_s + 0.25 * abs(s.rtt_s - r)
             s.rtt_s = 0.875 * s.rtt_s + 0.125 * r
 
+    def _fresh(self, counter: int) -> bool:
+        """Whether an unreliable message is new: not seen before, and within the window below the
+        newest. Jitter lets a later message overtake an earlier one (an image its twin's telemetry),
+        and the earlier is still worth having; the receiver judges what it is worth. A duplicate or a
+        replay is dropped."""
+        if counter in self._peer_counters or counter <= self._peer_counter - UNRELIABLE_WINDOW:
+            self.stats.dropped_stale_order += 1
+            return False
+        self._peer_counters.add(counter)
+        if counter > self._peer_counter:
+            self._peer_counter = counter
+            floor = counter - UNRELIABLE_WINDOW
+            self._peer_counters = {c for c in self._peer_counters if c > floor}
+        return True
+
     def _deliver(self, m: Message, counter: int) -> list[Message]:
         if m.seq == 0:
-            if counter <= self._peer_counter:  # older than one already seen, or a replay
-                self.stats.dropped_stale_order += 1
-                return []
-            self._peer_counter = counter
-            return [m]
+            return [m] if self._fresh(counter) else []
         if m.seq <= self._upto or m.seq in self._held or m.seq in self._early:
             self._reject(m.received, "duplicate", f"seq {m.seq} was received already: not executed again", m.kind)
             return []

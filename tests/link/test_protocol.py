@@ -116,6 +116,26 @@ def test_every_command_arrives_exactly_once_and_in_order_through_loss_duplicatio
     assert ground.stats.retransmissions > 0
 
 
+def test_unreliable_messages_overtaken_on_the_way_are_delivered_once_and_replays_are_not() -> None:
+    # jitter twice the sending period: later messages overtake earlier ones; some are sent twice
+    jittery = DirectionSettings(delay_s=1.0, jitter_s=1.0, loss=0.1, duplicate=0.3)
+    clock, ground, remote = pair(LinkSettings(jittery, jittery), seed=4)
+    got = []
+    for i in range(100):
+        ground.send("image", {"i": i}, reliable=False)
+        r, _ = run(clock, ground, remote, 0.5, dt=0.1)
+        got += r
+    got += run(clock, ground, remote, 3.0)[0]
+    order = [m.body["i"] for m in got if m.kind == "image"]
+    line = ground.carrier.inner.out if TRANSPORT == "in-process" else remote.carrier.inner.line
+    assert line.duplicated > 10 and line.lost > 3  # the link really did duplicate and lose
+    assert order != sorted(order)  # and reorder: what came late was still delivered
+    assert len(order) == len(set(order)) >= 100 - line.lost  # each once (a lost one's twin may stand in)
+    # the same bytes again: a replay, dropped
+    remote.carrier.injected.append(ground.carrier.sent[-1])
+    assert [m for m in run(clock, ground, remote, 0.1)[0] if m.kind == "image"] == []
+
+
 def test_an_estop_overtakes_a_lost_command_and_is_still_delivered_once() -> None:
     clock, ground, remote = pair(LinkSettings.symmetric(1.0))
     ground.carrier.drop_next = 1  # the first transmission of the dispatch is lost
