@@ -100,7 +100,7 @@ class Executor:
         """
         if self.running:
             return OperationResult(spec.kind, "rejected", f"a {self._spec.kind} is still running: abort it first")
-        problems = spec.problems()
+        problems = spec.problems(self.site.carried_targets)
         if problems:
             return OperationResult(spec.kind, "rejected", "; ".join(problems))
         self.regulator.reset()

@@ -13,6 +13,7 @@ task encoding (paper section 2.1.1).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any, Literal
 
@@ -64,6 +65,14 @@ ROLES: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
 ONE_CAMERA = ("approach", "grasp")
 
 
+def goal_on_hand(role: str, name: str, body: str) -> str:
+    """Why a goal on a body that moves with the hand is refused (the session's word and the remote's)."""
+    return (
+        f"the goal {role} ({name}) is on the {body}, which moves with the hand: "
+        "the hand can never move relative to it - pick the goal on the scene"
+    )
+
+
 def hand_features(spec: OperationSpec) -> set[str]:
     """Names of the features that move with the manipulator: its points, or the points its lines run through."""
     robot, goal = ROLES[spec.kind]
@@ -93,8 +102,9 @@ class OperationSpec:
     # paper's assignment) or "lines" (L, M through the hand's points, P, R, S in the scene).
     hand: Literal["points", "lines"] = "points"
 
-    def problems(self) -> list[str]:
-        """Everything wrong with the spec itself, as sentences (empty when it is well formed)."""
+    def problems(self, carried: Mapping[int, str] | None = None) -> list[str]:
+        """Everything wrong with the spec itself, as sentences (empty when it is well formed).
+        ``carried``: the targets the hand carries, by body (``Site.carried_targets``)."""
         out = []
         if self.kind not in ROLES:
             return [f"unknown operation kind {self.kind!r}; known: {', '.join(ROLES)}"]
@@ -126,7 +136,7 @@ class OperationSpec:
             out += [plan] if isinstance(plan, str) else []
             out += self._kind_problems()
         elif not out:
-            out += self._kind_problems() + self._goal_on_hand_problems()
+            out += self._kind_problems() + self._goal_on_hand_problems(carried or {})
         if self.hand not in ("points", "lines"):
             out.append(f"hand must be 'points' or 'lines', not {self.hand!r}")
         elif self.hand == "lines" and not out:
@@ -217,9 +227,10 @@ class OperationSpec:
                 out.append(f"{role} must be a {want}, and {name} is not")
         return out
 
-    def _goal_on_hand_problems(self) -> list[str]:
+    def _goal_on_hand_problems(self, carried: Mapping[int, str]) -> list[str]:
         """A goal built on the hand's own features moves with the hand: the error would never change
-        (positioning P onto P 'converges' at once; onto a point of the hand it never does)."""
+        (positioning P onto P 'converges' at once; onto a point of the hand it never does). So does a
+        goal on a target the hand carries (``carried``: id -> body, the robot's own build)."""
         if self.hand != "points":
             return []
         by_name = {f.name: f for f in self.features}
@@ -242,6 +253,12 @@ class OperationSpec:
                     f"the goal {role} ({name}) is built on {', '.join(shared)}, which moves with the hand: "
                     "the hand can never move relative to it - pick the goal on the scene"
                 )
+                continue
+            out += [
+                goal_on_hand(role, n, carried[by_name[n].target_id])
+                for n in sorted(under)
+                if isinstance(by_name[n], TargetPoint) and by_name[n].target_id in carried
+            ]
         return out
 
     def _hand_line_problems(self) -> list[str]:

@@ -95,6 +95,12 @@ class Site(Protocol):
     @property
     def time(self) -> float: ...
 
+    @property
+    def carried_targets(self) -> Mapping[int, str]:
+        """The target ids the hand carries (its tool plate's), by the body each is on: the robot's own
+        build, so a goal on one is refused on board as it is by the session."""
+        ...
+
     def capture(
         self,
         cameras: tuple[str, ...] = ...,

@@ -13,6 +13,7 @@ import numpy as np
 
 from servo.calibration import Calibration
 from servo.site import CommandReport, Frame, LimitEvent, Region, Sensors
+from sim.catalogue import load_catalogue
 from sim.render import CAMERA_NAMES, Renderer
 from sim.world import ARM_JOINTS, HEADS, World
 
@@ -20,13 +21,25 @@ from sim.world import ARM_JOINTS, HEADS, World
 class SiteIO:
     """A simulated world as a :class:`servo.site.Site`: the one way a controller reaches it."""
 
-    __slots__ = ("_frame_index", "_renderer", "_world", "believed")
+    __slots__ = ("_carried", "_frame_index", "_renderer", "_world", "believed")
 
     def __init__(self, world: World, renderer: Renderer, believed: Calibration) -> None:
         self._world = world
         self._renderer = renderer
         self._frame_index = 0
         self.believed = believed
+        # the robot's own build: which targets are mounted on what its hand carries (the tool plate's),
+        # from the catalogue and the model's body tree (where a body hangs, not where it stands)
+        self._carried = {
+            f.target_id: f.body
+            for f in load_catalogue().features.values()
+            if f.kind == "target" and f.target_id is not None and world.moves_with_hand(f.body)
+        }
+
+    @property
+    def carried_targets(self) -> Mapping[int, str]:
+        """The target ids the hand carries, by the body each is on."""
+        return dict(self._carried)
 
     @property
     def arm_joints(self) -> tuple[str, ...]:

@@ -15,7 +15,7 @@ import numpy as np
 
 from servo.executor import MIN_CONDITIONING
 from servo.guarded import InsertionPlan, measured_axis
-from servo.operation import basics_under
+from servo.operation import basics_under, goal_on_hand
 from servo.operations import build_task
 from servo.site import ARM_JOINTS, TWIST_FRAME
 from servo.tasks import Measurement, Rig
@@ -86,13 +86,7 @@ def _sides(s: Session, spec) -> list[Check]:
                     )
                 )
             if slot.side == "scene" and moves:
-                out.append(
-                    Check(
-                        "refuse",
-                        f"the goal {slot.role} ({b}) is on the {body}, which moves with the hand: "
-                        "the hand can never move relative to it - pick the goal on the scene",
-                    )
-                )
+                out.append(Check("refuse", goal_on_hand(slot.role, b, body)))
     return out
 
 
