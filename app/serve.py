@@ -38,6 +38,7 @@ TEXT_PERIOD_S = 0.5
 IMAGE_PERIOD_S = 0.04  # a delayed image reaches its screen within this of its arrival
 SCENE_PERIOD_S = 0.2  # the 3-D view at most 5 times a second, and only what moved
 JOG_AXES = {"x": 0, "y": 1, "z": 2, "about x": 3, "about y": 4, "about z": 5}  # world axes, at the palm
+HOLD_TICK_HZ = 10.0  # a held move button's commands a second (each lasts two ticks)
 
 
 class Workstation:
@@ -106,20 +107,23 @@ class Workstation:
         self.notes_md = gui.add_markdown("")
 
     def _build_operator(self, gui) -> None:
-        """The operator's input for the free DOF: the hold handle, and presses that move for 0.4 s."""
+        """The operator's input for the free DOF: the hold handle, and buttons that move while held."""
         with gui.add_folder("Operator (free DOF)"):
             gui.add_markdown(
                 "hold the gizmo under the camera screens and pull or turn it (its axes are the world's): "
                 "the hand moves that way while you hold it, faster the farther (full speed at 5 cm or 30 "
-                "degrees), and stops the moment you let go or the page falls silent. Each press below "
-                "moves for 0.4 s and stops by itself. In an alignment either moves only what the task "
-                "leaves free"
+                "degrees), and stops the moment you let go or the page falls silent. The buttons below "
+                "move along the chosen axis while you hold them down, and stop when you let go. In an "
+                "alignment either moves only what the task leaves free"
             )
             self.jog_axis = gui.add_dropdown("along", tuple(JOG_AXES), initial_value="z")
             self.jog_speed = gui.add_slider("speed (mm/s, deg/s)", 1.0, 30.0, 1.0, 10.0)
             for sign, label in ((1.0, "move +"), (-1.0, "move -")):
                 b = gui.add_button(label)
-                b.on_click(self._guard(lambda _e, sgn=sign: self._nudge(sgn)))
+                # viser ticks a held button at callback_hz and stops when it is let go, the page is
+                # lost or the button disabled: each tick's command lasts two ticks, so the hand stops
+                # within two tick periods of the last (plus the uplink, which no input takes back)
+                b.on_hold(self._guard(lambda _e, sgn=sign: self._nudge(sgn)), callback_hz=HOLD_TICK_HZ)
         self.hold = HoldHandle(
             self.server,
             self.station.velocity,
@@ -193,7 +197,7 @@ class Workstation:
         axis = JOG_AXES[self.jog_axis.value]
         twist = np.zeros(6)
         twist[axis] = sign * self.jog_speed.value * (1e-3 if axis < 3 else np.pi / 180)
-        self.station.velocity(twist, 0.4)
+        self.station.velocity(twist, 2.0 / HOLD_TICK_HZ)
 
     def _clicked(self, c: Click) -> None:
         self.timings["clicks_in"].append(time.perf_counter())

@@ -202,7 +202,16 @@ class Station:
         """An operator twist for the free DOF (or a jog when idle), held for ``duration_s`` at most; with
         ``op``, for that operation only (dropped by the remote once it has ended)."""
         t = np.asarray(twist, float).copy()
-        self._actions.put(lambda: self.link.velocity(t, duration_s, op=op))
+        issued = time.monotonic()
+
+        def send() -> None:
+            # what the station's loop took to get to it comes off its time: a held button's last tick
+            # moves the hand two ticks after it, not two ticks after a busy loop sent it
+            left = duration_s - (time.monotonic() - issued)
+            if left > 0:
+                self.link.velocity(t, left, op=op)
+
+        self._actions.put(send)
 
     @property
     def watching(self) -> int | None:

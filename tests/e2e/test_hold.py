@@ -14,8 +14,9 @@ from waiting import wait
 from app.page.browser import launch
 from app.page.deadman import HOLD_S, SCALE_M
 from app.page.screens import to_screen
-from app.serve import Workstation
+from app.serve import HOLD_TICK_HZ, Workstation
 from app.station import StationConfig
+from sim.remote_process import MAX_HOLD_S
 
 playwright = pytest.importorskip("playwright.sync_api")
 
@@ -66,5 +67,38 @@ def test_the_hand_moves_while_the_handle_is_held_and_stops_when_it_is_let_go(fre
             time.sleep(1.0)
             assert abs(world.body_pose("palm")[0][2] - z1) < 2e-4  # still, to 0.2 mm over a second
             assert z1 > z0 + 0.003
+        finally:
+            browser.close()
+
+
+def test_the_hand_moves_while_a_move_button_is_held_down_and_stops_when_it_is_let_go(free_port):
+    ws = Workstation("127.0.0.1", free_port, StationConfig(scene="home", delay_s=DELAY_S))
+    with serving(ws), playwright.sync_playwright() as p:
+        browser = launch(p)
+        try:
+            page = browser.new_page(viewport={"width": SIZE[0], "height": SIZE[1]})
+            page.goto(f"http://127.0.0.1:{free_port}/")
+            st = ws.station
+            wait(lambda: st.link.telemetry is not None and ws.server.get_clients(), 60, "telemetry and the page")
+            page.get_by_text("begin on the images now").wait_for(timeout=60000)
+            world = true_world(st)  # the true hand, to measure (the page never reads it)
+            z0 = world.body_pose("palm")[0][2]
+            button = page.get_by_role("button", name="move +", exact=True)
+            button.scroll_into_view_if_needed()
+            button.hover()
+            page.mouse.down()  # held, as a finger holds it: up along z at the panel's 10 mm/s
+            wait(lambda: world.body_pose("palm")[0][2] > z0 + 0.003, 10, "the hand to rise 3 mm while held")
+            time.sleep(1.0)
+            page.mouse.up()
+            risen = world.body_pose("palm")[0][2] - z0
+            # the last tick's command lasts two ticks and flies the uplink's delay; the remote takes it up
+            # at its next cycle and holds a cycle's command for the cycle (a loaded machine's cycle up to
+            # MAX_HOLD_S): then nothing moves
+            time.sleep(2.0 / HOLD_TICK_HZ + DELAY_S + 2 * MAX_HOLD_S)
+            z1 = world.body_pose("palm")[0][2]
+            time.sleep(1.0)
+            assert abs(world.body_pose("palm")[0][2] - z1) < 2e-4, "still moving after the release"
+            # it moved for as long as it was held: over a second at 10 mm/s more, not a 0.4 s pulse
+            assert risen > 0.008, risen
         finally:
             browser.close()
