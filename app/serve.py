@@ -20,7 +20,7 @@ from viser import uplot
 
 from app.page import overlays
 from app.page.arm import ArmControls
-from app.page.deadman import HoldHandle
+from app.page.deadman import HELD_COMMAND_S, HOLD_TICK_HZ, HoldHandle
 from app.page.guide import GuidePanel, OruGuidePanel
 from app.page.lease import Lease
 from app.page.panel import SessionPanel
@@ -38,7 +38,6 @@ TEXT_PERIOD_S = 0.5
 IMAGE_PERIOD_S = 0.04  # a delayed image reaches its screen within this of its arrival
 SCENE_PERIOD_S = 0.2  # the 3-D view at most 5 times a second, and only what moved
 JOG_AXES = {"x": 0, "y": 1, "z": 2, "about x": 3, "about y": 4, "about z": 5}  # world axes, at the palm
-HOLD_TICK_HZ = 10.0  # a held move button's commands a second (each lasts two ticks)
 
 
 class Workstation:
@@ -120,9 +119,8 @@ class Workstation:
             self.jog_speed = gui.add_slider("speed (mm/s, deg/s)", 1.0, 30.0, 1.0, 10.0)
             for sign, label in ((1.0, "move +"), (-1.0, "move -")):
                 b = gui.add_button(label)
-                # viser ticks a held button at callback_hz and stops when it is let go, the page is
-                # lost or the button disabled: each tick's command lasts two ticks, so the hand stops
-                # within two tick periods of the last (plus the uplink, which no input takes back)
+                # viser ticks a held button and stops when it is let go, the page is lost or the
+                # button disabled
                 b.on_hold(self._guard(lambda _e, sgn=sign: self._nudge(sgn)), callback_hz=HOLD_TICK_HZ)
         self.hold = HoldHandle(
             self.server,
@@ -197,7 +195,7 @@ class Workstation:
         axis = JOG_AXES[self.jog_axis.value]
         twist = np.zeros(6)
         twist[axis] = sign * self.jog_speed.value * (1e-3 if axis < 3 else np.pi / 180)
-        self.station.velocity(twist, 2.0 / HOLD_TICK_HZ)
+        self.station.velocity(twist, HELD_COMMAND_S)
 
     def _clicked(self, c: Click) -> None:
         self.timings["clicks_in"].append(time.perf_counter())

@@ -199,7 +199,7 @@ class OruGuide:
         if self.stage == "done":
             return f"{self.outcome}; **start the grasp** again on new images for another"
         return (
-            "press **approach** again and again (each press is 2 s down, so the hand stops when you stop): the "
+            "hold **approach** down: the hand approaches while you hold it and stops when you let go; the "
             "rangefinders take the attitude near the surface; touchdown, close and lift are the remote's"
         )
 

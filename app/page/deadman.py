@@ -22,6 +22,10 @@ import viser
 import viser.transforms as vtf
 
 SCALE_M = 0.08  # the gizmo's size in the 3-D view
+# A held button's ticks a second (viser's on_hold): each tick's command lasts two ticks, so the hand stops
+# within two tick periods of the button's release (plus the uplink, which no input takes back)
+HOLD_TICK_HZ = 10.0
+HELD_COMMAND_S = 2.0 / HOLD_TICK_HZ
 FULL_M = 0.05  # handle offset for full speed
 FULL_RAD = np.radians(30.0)
 HOLD_S = 0.4  # how long each command moves the arm at most

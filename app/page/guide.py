@@ -15,6 +15,7 @@ import viser
 
 from app.demo.guide import FloppyGuide, OruGuide
 from app.demo.oru import start_joints
+from app.page.deadman import HELD_COMMAND_S, HOLD_TICK_HZ
 from app.page.screens import Click
 from app.session import Reply
 from app.session.operations import RIGS
@@ -41,6 +42,9 @@ class GuidePanel:
             for label, fn in self._buttons():
                 b = server.gui.add_button(label)
                 b.on_click(guard(lambda _e, fn=fn: fn()))
+            for label, fn in self._held_buttons():
+                b = server.gui.add_button(label)
+                b.on_hold(guard(lambda _e, fn=fn: fn()), callback_hz=HOLD_TICK_HZ)
 
     @staticmethod
     def _guide() -> FloppyGuide:
@@ -55,6 +59,10 @@ class GuidePanel:
             ("dispatch", self._dispatch),
             ("confirm and insert", self._confirm),
         )
+
+    def _held_buttons(self) -> tuple[tuple[str, Callable[[], None]], ...]:
+        """Buttons that act while they are held down, once a tick."""
+        return ()
 
     @property
     def wants_clicks(self) -> bool:
@@ -104,11 +112,12 @@ class GuidePanel:
 
 
 class OruGuidePanel(GuidePanel):
-    """The guided ORU grasp: its prompt and buttons; the approach is a button each press of which holds the
-    approach input for 2 s (the page sees no releases, so the input stops by itself when the presses do)."""
+    """The guided ORU grasp: its prompt and buttons; the approach is a button held down: the approach input
+    goes on while it is held and stops when it is let go."""
 
     TITLE = "Guided demo: ORU grasp"
-    APPROACH_M_S, HOLD_S = 0.02, 2.0
+    APPROACH_M_S = 0.02
+    _approaching: int | None = None  # the grasp the approach was last said for
 
     @staticmethod
     def _guide() -> OruGuide:
@@ -121,8 +130,10 @@ class OruGuidePanel(GuidePanel):
             ("undo the last edge", lambda: self._session(lambda s: s.undo())),
             ("build P2 and P1", lambda: self._session(self.guide.build)),
             ("dispatch the grasp", self._dispatch),
-            ("approach (2 s a press)", self._approach),
         )
+
+    def _held_buttons(self) -> tuple[tuple[str, Callable[[], None]], ...]:
+        return (("approach (hold)", self._approach),)
 
     def _start(self) -> None:
         self._session(lambda s: self.guide.start(s, self.station.held_frames(RIGS["palm"])))
@@ -171,5 +182,7 @@ class OruGuidePanel(GuidePanel):
         if self.guide.stage != "grasping" or op is None:
             self._show(Reply(False, "dispatch the grasp first: the approach input steers it"))
             return
-        self.station.velocity(np.r_[0.0, 0.0, -self.APPROACH_M_S, 0.0, 0.0, 0.0], self.HOLD_S, op=op)
-        self._show(Reply(True, f"approaching at {1000 * self.APPROACH_M_S:.0f} mm/s for {self.HOLD_S:.0f} s"))
+        self.station.velocity(np.r_[0.0, 0.0, -self.APPROACH_M_S, 0.0, 0.0, 0.0], HELD_COMMAND_S, op=op)
+        if self._approaching != op:  # said once, not at every tick
+            self._approaching = op
+            self._show(Reply(True, f"approaching at {1000 * self.APPROACH_M_S:.0f} mm/s while you hold it"))

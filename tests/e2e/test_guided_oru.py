@@ -86,15 +86,17 @@ def test_a_new_operator_is_guided_through_the_oru_grasp(free_port, tmp_path):
             oru0 = oru_pose(world)
             page.get_by_role("button", name="dispatch the grasp", exact=True).click()
             wait(lambda: ws.oru_guide.guide.stage == "grasping", 20, "the grasp to go up")
-            approach = page.get_by_role("button", name="approach (2 s a press)", exact=True)
+            approach = page.get_by_role("button", name="approach (hold)", exact=True)
+            approach.hover()
+            page.mouse.down()  # an operator holding the approach input down until the grasp ends
             end, shot = time.monotonic() + 240, False
             while not any(d.result for d in st.link.operations.values()) and time.monotonic() < end:
-                approach.click()  # an operator holding the approach input: a press a second
-                time.sleep(1.0)
+                time.sleep(0.5)
                 t = st.link.telemetry
                 if not shot and min(v for v in t["ranges"].values() if v > 0) < 0.08:
                     page.screenshot(path=str(shots / "oru-3-approach.png"))
                     shot = True
+            page.mouse.up()
             result = next(d.result for d in st.link.operations.values() if d.result)
             # the whole result on a failure: its phases, cycles and error history say where it went wrong
             assert result["kind"] == "grasp" and result["status"] == "converged", str(result)

@@ -12,9 +12,9 @@ from truth import true_world
 from waiting import wait
 
 from app.page.browser import launch
-from app.page.deadman import HOLD_S, SCALE_M
+from app.page.deadman import HELD_COMMAND_S, HOLD_S, SCALE_M
 from app.page.screens import to_screen
-from app.serve import HOLD_TICK_HZ, Workstation
+from app.serve import Workstation
 from app.station import StationConfig
 from sim.remote_process import MAX_HOLD_S
 
@@ -94,7 +94,7 @@ def test_the_hand_moves_while_a_move_button_is_held_down_and_stops_when_it_is_le
             # the last tick's command lasts two ticks and flies the uplink's delay; the remote takes it up
             # at its next cycle and holds a cycle's command for the cycle (a loaded machine's cycle up to
             # MAX_HOLD_S): then nothing moves
-            time.sleep(2.0 / HOLD_TICK_HZ + DELAY_S + 2 * MAX_HOLD_S)
+            time.sleep(HELD_COMMAND_S + DELAY_S + 2 * MAX_HOLD_S)
             z1 = world.body_pose("palm")[0][2]
             time.sleep(1.0)
             assert abs(world.body_pose("palm")[0][2] - z1) < 2e-4, "still moving after the release"
