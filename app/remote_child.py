@@ -12,9 +12,11 @@ from __future__ import annotations
 
 import os
 import secrets
+import signal
 import subprocess
 import sys
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 
 from sim.link.protocol import KEY_ENV
 
@@ -35,6 +37,37 @@ class RemoteChild:
             except subprocess.TimeoutExpired:
                 self.process.kill()
                 self.process.wait(timeout_s)
+
+
+@dataclass
+class RemoteSupervisor:
+    """The child remote, and a new one started in its place when it has died (a crash, a kill -9): a new
+    process with a new key. It never re-sends what the old one was running (the station reports it lost)."""
+
+    start: Callable[[], RemoteChild]
+    child: RemoteChild = field(init=False)
+    restarts: int = 0
+
+    def __post_init__(self) -> None:
+        self.child = self.start()
+
+    def ended(self) -> int | None:
+        """The child's exit code once it has ended, else None."""
+        return self.child.process.poll()
+
+    @staticmethod
+    def crashed(code: int) -> bool:
+        """Whether an exit code is a crash (an error, a kill), not a stop asked for (0, SIGINT, SIGTERM)."""
+        return code not in (0, -signal.SIGINT, -signal.SIGTERM)
+
+    def restart(self) -> RemoteChild:
+        """A new child in place of the one that ended; ValueError with its last words if it does not start."""
+        self.child = self.start()
+        self.restarts += 1
+        return self.child
+
+    def close(self) -> None:
+        self.child.close()
 
 
 def start_remote_child(

@@ -30,6 +30,8 @@ def timeline(path: str | Path) -> Iterator[Seen]:
 def _describe(r: Record) -> Seen:
     b = r.body
     flight = r.at - r.sent
+    if r.direction == "ground":  # the ground's own events: the link lost and back, a remote restarted
+        return Seen(r.at, f"ground: {b['text']}")
     if r.direction == "up":
         what = f"sent {r.kind}"
         if r.kind == "dispatch":

@@ -26,6 +26,7 @@ from app.page.lease import Lease
 from app.page.panel import SessionPanel
 from app.page.scene3d import Scene3D
 from app.page.screens import Click, Screens
+from app.remote_child import RemoteSupervisor, start_remote_child
 from app.scene import SceneView
 from app.session.operations import RIGS
 from app.station import Station, StationConfig
@@ -41,8 +42,15 @@ JOG_AXES = {"x": 0, "y": 1, "z": 2, "about x": 3, "about y": 4, "about z": 5}  #
 
 
 class Workstation:
-    def __init__(self, host: str, port: int, config: StationConfig, guided: bool = False) -> None:
-        self.station = Station(config)
+    def __init__(
+        self,
+        host: str,
+        port: int,
+        config: StationConfig,
+        guided: bool = False,
+        supervisor: RemoteSupervisor | None = None,
+    ) -> None:
+        self.station = Station(config, supervisor)
         self.server = viser.ViserServer(host=host, port=port)
         self.server.gui.configure_theme(control_width="large")
         # the cell is under a metre across: start beside it, not three metres out
@@ -453,10 +461,10 @@ def serve(
     child = None
     try:
         if remote is None and not in_process:
-            from app.remote_child import start_remote_child
-
-            child = start_remote_child(scene, seed, delay_s, jitter_s, loss, world_error=world_error)
-            remote = child.address
+            child = RemoteSupervisor(
+                lambda: start_remote_child(scene, seed, delay_s, jitter_s, loss, world_error=world_error)
+            )
+            remote = child.child.address
         where = "in this process" if remote is None else ("a child process at " if child else "") + remote
         # after the child has started (it sets its own), before this process's threads do
         _, priority = raise_priority(STATION_NICE, "station")
@@ -470,9 +478,9 @@ def serve(
             jitter_s=jitter_s,
             loss=loss,
             world_error=world_error,
-            link_key=child.key if child is not None else None,
+            link_key=child.child.key if child is not None else None,
         )
-        ws = Workstation(host, port, config, guided=guided)
+        ws = Workstation(host, port, config, guided=guided, supervisor=child)
         print(
             f"teleservo workstation on http://{host}:{port}  (scene {scene}, delay {delay_s:.2f} s each way, "
             f"remote {where}; {priority}; session log {log_path}; Ctrl-C to stop)",

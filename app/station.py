@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from app.remote_child import RemoteChild, RemoteSupervisor
 from app.session import FrameSet, Reply, Session
 from app.session.preview import for_model
 from servo.fixture import FIXTURE_OPERATIONS
@@ -63,8 +64,10 @@ class StationView:
 
 
 class Station:
-    def __init__(self, config: StationConfig) -> None:
+    def __init__(self, config: StationConfig, supervisor: RemoteSupervisor | None = None) -> None:
         self.config = config
+        self.supervisor = supervisor  # the child remote, restarted when it dies
+        self._restarting = False
         self.clock = WallClock()
         self.believed = believed_calibration(config.seed)
         self._stop = threading.Event()
@@ -253,6 +256,7 @@ class Station:
     def tick(self) -> None:
         self._drain(self._urgent)
         self._drain(self._actions)
+        self._watch_remote()
         self.link.poll()
         if self.local is not None:
             t = self.link.telemetry
@@ -261,6 +265,57 @@ class Station:
             self.local.step(self.link)
             self.local_stepped_at = time.monotonic()
         self._refresh()
+
+    def _watch_remote(self) -> None:
+        """A child remote that died (a crash, a kill -9): said at once, what it ran reported lost and
+        never sent again, and a new remote started with a new key (in the background: the page goes on
+        meanwhile); the model re-syncs from its first telemetry. Nothing is dispatched until the
+        operator says so."""
+        sup = self.supervisor
+        if sup is None or self._restarting or self._stop.is_set() or (code := sup.ended()) is None:
+            return
+        why = f"the remote site's process ended (exit code {code})"
+        crashed = sup.crashed(code)
+        lost = self.link.lose_in_flight(
+            f"{why} while it ran" + (": not re-run - dispatch it again when ready" if crashed else "")
+        )
+        said = f"op {', '.join(map(str, lost))} lost; " if lost else ""
+        if self.local is not None:
+            self.local.abort("the remote site was lost")
+            self.local.synced = False  # its first telemetry puts the model where the new remote is
+        if not crashed:  # stopped on purpose (Ctrl-C reaches it too): not started again
+            self.link.note(f"{why}: {said}it was stopped, so no new one is started")
+            self.supervisor = None
+            return
+        self.link.note(f"{why}: {said}starting a new one")
+        self._restarting = True
+        threading.Thread(target=self._restart, name="remote restart", daemon=True).start()
+
+    def _restart(self) -> None:
+        """A new child remote (its own thread: starting one takes seconds), then connected in the loop."""
+        try:
+            child = self.supervisor.restart()
+        except ValueError as e:
+            why = str(e)
+            self._actions.put(lambda: self._not_restarted(why))
+        else:
+            self._actions.put(lambda: self._connect(child))
+        self._wake.set()
+
+    def _not_restarted(self, why: str) -> None:
+        self.link.note(f"no new remote site: {why}")
+        self.supervisor, self._restarting = None, False
+
+    def _connect(self, child: RemoteChild) -> None:
+        """The link to a new remote, keeping what the old one knew (operations, notes, the log)."""
+        old = self._carrier
+        down = DirectionSettings(self.config.delay_s, self.config.jitter_s, self.config.loss)
+        self._carrier = ZmqCarrier(child.address, False, down, self.clock)
+        self.link = self.link.successor(Endpoint(child.key, self.clock, self._carrier))
+        if old is not None:
+            old.close()
+        self._restarting = False
+        self.link.note(f"a new remote site started (restart {self.supervisor.restarts})")
 
     def _keep_alive(self) -> None:
         """Between preview cycles: the link is read and urgent actions done."""
@@ -319,7 +374,12 @@ class Station:
             if r is None:
                 lines.append(f"op {d.op} {d.spec.kind}: " + ("running on the remote" if d.started else "in flight"))
             else:
-                if self.drift_at_end is None and self.local is not None and self.local.last_joints is not None:
+                if (
+                    self.drift_at_end is None
+                    and self.local is not None
+                    and self.local.last_joints is not None
+                    and r.get("joints") is not None
+                ):
                     self.drift_at_end = drift_between(self.believed, self.local.last_joints, r["joints"])
                 lines.append(
                     f"op {d.op} {r['kind']}: **{r['status']}** {r['reason']} ({r['cycles']} cycles, "

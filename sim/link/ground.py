@@ -92,6 +92,7 @@ class GroundLink:
         # each camera's recent images by frame: jitter reorders the two cameras' images and loss leaves
         # one without its twin, so a pair is the newest frame both have, not both newest
         self._recent: dict[str, dict[int, RemoteImage]] = {}
+        self._was_up, self._down_since = False, None
 
     @property
     def clock(self):
@@ -151,11 +152,23 @@ class GroundLink:
             self._send("heartbeat", reliable=False)
         got = self.endpoint.poll()
         self.last_poll = got
+        self._note_up_or_down(now)
         for m in got:
             self._take(m)
             if self.log is not None:
                 self.log.write(Record(m.received, "down", m.kind, m.time, m.body))
         return got
+
+    def _note_up_or_down(self, now: float) -> None:
+        heard = self.endpoint.last_heard
+        up = heard is not None and now - heard <= self.silence_s
+        if up != self._was_up and heard is not None:
+            if up and self._down_since is not None:
+                self.note(f"link up again: the remote heard from after {now - self._down_since:.1f} s of silence")
+            elif not up:
+                self._down_since = heard
+                self.note(f"link down: nothing from the remote for {self.silence_s:.0f} s")
+        self._was_up = up
 
     def _take(self, m: Message) -> None:
         b = m.body
@@ -197,6 +210,39 @@ class GroundLink:
             return None
         frame = max(shared)
         return tuple(self._recent[c][frame] for c in cameras)
+
+    def note(self, text: str) -> None:
+        """The ground's own event (the link lost or back, a remote restarted): kept and logged."""
+        now = self.clock.now()
+        self.notes.append((now, text))
+        if self.log is not None:
+            self.log.write(Record(now, "ground", "note", now, {"text": text}))
+
+    def successor(self, endpoint: Endpoint) -> GroundLink:
+        """A link to a new remote (one started after this one's died) that keeps what this one knew:
+        the operations and their numbering, the notes and the session log."""
+        new = GroundLink(endpoint, self.heartbeat_s, self.silence_s, self.log, operations=self.operations)
+        new.notes, new._next_op = self.notes, self._next_op
+        return new
+
+    def lose_in_flight(self, why: str) -> list[int]:
+        """Every operation sent and not yet ended, reported lost with ``why`` (never sent again)."""
+        lost = [op for op, d in self.operations.items() if d.result is None]
+        now = self.clock.now()
+        for op in lost:
+            d = self.operations[op]
+            d.result = {
+                "op": op,
+                "kind": d.spec.kind,
+                "status": "lost",
+                "reason": why,
+                "cycles": 0,
+                "sim_time_s": 0.0,
+                "final_image_error_px": float("nan"),
+                "joints": None,
+            }
+            d.result_arrived = now
+        return lost
 
     def result(self, op: int) -> dict[str, Any] | None:
         return self.operations[op].result

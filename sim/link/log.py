@@ -20,7 +20,7 @@ LOG_VERSION = 1
 @dataclass(frozen=True)
 class Record:
     at: float  # the ground's clock when the message arrived (down) or left (up)
-    direction: str  # "down" (from the remote) or "up" (to it)
+    direction: str  # "down" (from the remote), "up" (to it), or "ground" (the ground's own events)
     kind: str
     sent: float  # the sender's clock when it was sent
     body: dict[str, Any]
