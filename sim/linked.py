@@ -109,6 +109,12 @@ class LinkedSites:
     def run_for(self, seconds: float) -> None:
         self.run_until(lambda: False, seconds)
 
+    def outage(self, seconds: float) -> None:
+        """Both directions cut from now for ``seconds`` (in-process carrier): a link outage."""
+        carrier = self.ground.endpoint.carrier
+        carrier.out.cut(seconds)
+        carrier.into.cut(seconds)
+
     def watch_pairs(self, rig: tuple[str, str], seconds: float) -> PairWatch:
         """Step for ``seconds``, noting each new stereo pair the ground has (``GroundLink.pair``), the
         frames whose two images both came down, and how many image sets the remote sent."""

@@ -68,6 +68,11 @@ class DelayLine:
         self._busy_until = 0.0
         self.sent = self.lost = self.duplicated = 0
         self.bytes_sent = 0
+        self.cut_until = float("-inf")  # an outage: everything pushed before this time is lost
+
+    def cut(self, seconds: float) -> None:
+        """An outage from now for ``seconds``: nothing pushed meanwhile arrives (fault injection)."""
+        self.cut_until = self.clock.now() + seconds
 
     def push(self, payload: bytes) -> None:
         s = self.settings
@@ -78,6 +83,9 @@ class DelayLine:
         if s.bandwidth_bytes_per_s is not None:
             leave = max(now, self._busy_until) + len(payload) / s.bandwidth_bytes_per_s
             self._busy_until = leave
+        if now < self.cut_until:
+            self.lost += 1
+            return
         copies = 2 if self._rng.random() < s.duplicate else 1
         self.duplicated += copies - 1
         for _ in range(copies):

@@ -350,3 +350,40 @@ def test_joint_targets_stop_on_contact_and_on_an_abort(ex, believed, start):
         assert np.abs(ex.world.arm_q - at).max() < 1e-3 and np.abs(ex.world.arm_qdot).max() < 0.01
     finally:
         ls.close()
+
+
+def test_a_link_outage_mid_operation_stops_the_arm_and_the_ground_learns_all_once_it_is_back(
+    ex, believed, start, tmp_path
+):
+    """10 s of silence both ways while an insertion servoes. The remote's policy: it servoes on, but the
+    operator's heartbeat is required, so it stops within its silence timeout. Once the link is back the
+    ground gets the result (reliable: retransmitted until acknowledged) and fresh telemetry, and its
+    session log shows the outage."""
+    ls = linked(ex, believed, start, LinkSettings.symmetric(1.0), log_path=tmp_path / "s.log")
+    op = ls.ground.dispatch(spec("insertion"))
+    _moving(ls, 10)
+    ls.outage(10.0)
+    cut = ls.clock.now()
+    assert ls.run_until(lambda: ls.remote.silent, 10.0)
+    # stopped within the timeout of the last message heard (sent before the cut, a second in flight)
+    assert ls.remote.stopped_at["silence"] - cut <= 1.0 + ls.remote.config.silence_timeout_s + ls.dt + 1e-9
+    assert ls.run_until(lambda: np.linalg.norm(ex.world.arm_qdot) < 1e-3, 1.0)
+    resting = ex.world.arm_q.copy()
+    ls.run_for(cut + 10.0 - ls.clock.now())  # the rest of the outage: nothing moves
+    assert np.abs(ex.world.arm_q - resting).max() < 1e-3
+    assert ls.ground.result(op) is None  # nothing came through meanwhile
+    # the link back: the result the ground missed, and telemetry fresh again
+    assert ls.run_until(lambda: ls.ground.result(op) is not None, 15.0)
+    r = ls.ground.result(op)
+    # it servoed on until the silence timeout: converged before it, or stopped at it, and said which
+    assert (r["status"] == "converged" and r["reason"] == "") or (
+        r["status"] == "aborted" and "silent" in r["reason"]
+    ), r
+    assert ls.run_until(lambda: ls.ground.state().telemetry_age_s < 1.5, 5.0)
+    notes = [t for _, t in ls.ground.notes]
+    assert any(t.startswith("link down") for t in notes) and any(t.startswith("link up again") for t in notes)
+    ls.close()
+    from sim.link.log import read_log
+
+    said = [r.body["text"] for r in read_log(tmp_path / "s.log") if r.direction == "ground"]
+    assert any(t.startswith("link down") for t in said) and any(t.startswith("link up again") for t in said)
