@@ -46,6 +46,12 @@ def _ui() -> tuple[dict, list[tuple[str, str, str]]]:
     return bench_ui()
 
 
+def _faults() -> tuple[dict, list[tuple[str, str, str]]]:
+    from app.bench.faults import bench_faults
+
+    return bench_faults()
+
+
 def _demos(seeds: int | None = None) -> tuple[dict, list[tuple[str, str, str]]]:
     from app.bench.demos import SEEDS, bench_demos
 
@@ -61,6 +67,7 @@ SECTIONS: dict[str, Callable[..., tuple[dict, list[tuple[str, str, str]]]]] = {
     "session": _session,
     "ui": _ui,
     "demos": _demos,
+    "faults": _faults,
 }
 
 
