@@ -114,6 +114,7 @@ def _other_args(sub) -> None:
     b.add_argument("sections", nargs="*", choices=[[], *SECTIONS], metavar="SECTION", help=", ".join(SECTIONS))
     b.add_argument("--json", type=Path, default=None)
     b.add_argument("--seeds", type=int, default=10, help="servo: seeds at the default calibration error")
+    b.add_argument("--minutes", type=float, default=30.0, help="soak (run only when named): how long")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -228,7 +229,9 @@ def _bench(p: argparse.ArgumentParser, args: argparse.Namespace) -> int | None:
 
     if args.seeds < 1:
         p.error("--seeds must be at least 1")
-    run_bench(list(args.sections), args.json, seeds=args.seeds)
+    if args.minutes <= 0:
+        p.error("--minutes must be positive")
+    run_bench(list(args.sections), args.json, seeds=args.seeds, minutes=args.minutes)
     return None
 
 

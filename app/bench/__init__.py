@@ -52,6 +52,12 @@ def _faults() -> tuple[dict, list[tuple[str, str, str]]]:
     return bench_faults()
 
 
+def _soak(minutes: float = 30.0) -> tuple[dict, list[tuple[str, str, str]]]:
+    from app.bench.soak import bench_soak
+
+    return bench_soak(minutes)
+
+
 def _demos(seeds: int | None = None) -> tuple[dict, list[tuple[str, str, str]]]:
     from app.bench.demos import SEEDS, bench_demos
 
@@ -68,13 +74,20 @@ SECTIONS: dict[str, Callable[..., tuple[dict, list[tuple[str, str, str]]]]] = {
     "ui": _ui,
     "demos": _demos,
     "faults": _faults,
+    "soak": _soak,
 }
+ON_REQUEST = ("soak",)  # long: run only when named, never in the whole bench
 
 
-def run_bench(sections: list[str], json_path: Path | None, seeds: int = 10) -> dict:
+def run_bench(sections: list[str], json_path: Path | None, seeds: int = 10, minutes: float = 30.0) -> dict:
     results: dict = {}
-    for name in sections or list(SECTIONS):
-        values, rows = SECTIONS[name](seeds) if name == "servo" else SECTIONS[name]()
+    for name in sections or [s for s in SECTIONS if s not in ON_REQUEST]:
+        if name == "servo":
+            values, rows = SECTIONS[name](seeds)
+        elif name == "soak":
+            values, rows = SECTIONS[name](minutes)
+        else:
+            values, rows = SECTIONS[name]()
         results.update(values)
         print(f"[{name}]")
         for what, ours, ref in rows:

@@ -289,11 +289,10 @@ def _child_remote(
     rate, real-time factor and cycle parts come from telemetry. Without ``raised``, the remote runs at
     nice 0 (the peer: as it ran before the sites' priorities); with ``whole``, it renders the whole
     pair every cycle (the peer: as it ran before it rendered only the trackers' regions)."""
-    import shutil
     import socket
-    import subprocess
-    import tempfile
+    from contextlib import nullcontext
 
+    from app.page.browser import page_open
     from app.remote_child import start_remote_child
     from app.serve import Workstation
     from app.station import StationConfig
@@ -306,25 +305,10 @@ def _child_remote(
     ws = Workstation("127.0.0.1", port, StationConfig("fixture", 0, 0.5, child.address, link_key=child.key))
     thread = threading.Thread(target=ws.run, daemon=True)
     thread.start()
-    browser, profile = None, tempfile.mkdtemp(prefix="teleservo-bench-chromium-")
     out: dict = {}
     try:
-        if page:
-            from app.page.browser import ARGS, CHROMIUM
-
-            browser = subprocess.Popen(
-                [
-                    CHROMIUM,
-                    "--headless=new",
-                    *ARGS,
-                    f"--user-data-dir={profile}",
-                    "--window-size=1600,1000",
-                    f"http://127.0.0.1:{port}/",
-                ],
-                stdout=subprocess.DEVNULL,
-                stderr=subprocess.DEVNULL,
-            )
-        idle, samples, status = _watch_positioning(ws.station, idle_s, timeout_s)
+        with page_open(f"http://127.0.0.1:{port}/") if page else nullcontext():
+            idle, samples, status = _watch_positioning(ws.station, idle_s, timeout_s)
         half = samples[len(samples) // 2 :] or samples
         key = ("_with_page" if page else "_child") + ("" if raised else "_nice0") + ("_whole" if whole else "")
         out[f"remote_loop_hz{key}"] = statistics.median([t["loop_hz"] for t in half]) if half else float("nan")
@@ -337,13 +321,9 @@ def _child_remote(
         out[f"drawn_share{key}"] = half[-1].get("drawn_share") if half else None
         out[f"status{key}"] = status
     finally:
-        if browser is not None:
-            browser.terminate()
-            browser.wait(10)
         ws.close()
         thread.join(10)
         child.close()
-        shutil.rmtree(profile, ignore_errors=True)
     return out
 
 
