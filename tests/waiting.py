@@ -2,18 +2,11 @@
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable
 
+from app.bench.timing import until
 
-def until(cond: Callable[[], object], timeout_s: float, poll_s: float = 0.05) -> bool:
-    """Whether ``cond`` came true within ``timeout_s``."""
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if cond():
-            return True
-        time.sleep(poll_s)
-    return False
+__all__ = ["until", "wait"]
 
 
 def wait(cond: Callable[[], object], timeout_s: float, what: str) -> None:

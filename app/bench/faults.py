@@ -24,6 +24,7 @@ from tempfile import TemporaryDirectory
 
 import numpy as np
 
+from app.bench.timing import until
 from app.remote_child import RemoteSupervisor, start_remote_child
 from app.station import Station, StationConfig
 from sim.calibration import CalibrationError
@@ -35,15 +36,6 @@ from sim.linked import LinkedSites
 REPEATS = 3
 DELAY_S = 0.3  # each way, for the crash (on the wall clock)
 OUTAGE_S = 10.0
-
-
-def _until(cond, timeout_s: float) -> bool:
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if cond():
-            return True
-        time.sleep(0.02)
-    return False
 
 
 def _starts(log: Path) -> Counter:
@@ -62,15 +54,15 @@ def _crash(tmp: Path, k: int) -> dict:
     threading.Thread(target=st.run, daemon=True).start()
     out = {"detected_s": float("nan"), "recovered_s": float("nan"), "unreported": 0, "twice": 0}
     try:
-        if not _until(lambda: st.ready.is_set() and st.link.telemetry is not None, 60):
+        if not until(lambda: st.ready.is_set() and st.link.telemetry is not None, 60):
             return {**out, "failed": "no telemetry from the first remote"}
         st.dispatch("positioning")
-        _until(lambda: (st.link.telemetry or {}).get("cycles", 0) >= 5, 60)
+        until(lambda: (st.link.telemetry or {}).get("cycles", 0) >= 5, 60)
         os.kill(first.process.pid, signal.SIGKILL)
         t = time.monotonic()
-        if _until(lambda: any("ended (exit code" in n for _, n in st.link.notes), 10):
+        if until(lambda: any("ended (exit code" in n for _, n in st.link.notes), 10):
             out["detected_s"] = time.monotonic() - t
-        if _until(lambda: sup.restarts == 1 and st.link.telemetry is not None, 90):
+        if until(lambda: sup.restarts == 1 and st.link.telemetry is not None, 90):
             out["recovered_s"] = time.monotonic() - t
         # what the new remote does over three seconds: nothing, unless a command ran twice
         end = time.monotonic() + 3.0

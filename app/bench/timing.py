@@ -16,3 +16,13 @@ def median_ms(fn: Callable[[], object], repeats: int, warmup: int = 3) -> float:
         fn()
         times.append(time.perf_counter() - t)
     return 1000 * statistics.median(times)
+
+
+def until(cond: Callable[[], object], timeout_s: float, poll_s: float = 0.01) -> bool:
+    """Whether ``cond`` came true within ``timeout_s`` (a site, a link or a page beside the bench)."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if cond():
+            return True
+        time.sleep(poll_s)
+    return False

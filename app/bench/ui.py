@@ -22,6 +22,7 @@ import time
 
 import numpy as np
 
+from app.bench.timing import until
 from app.page.browser import launch
 from app.page.screens import pixel_to_world, to_screen
 from app.remote_child import start_remote_child
@@ -31,15 +32,6 @@ from sim.priority import station_priority
 from tracking.targets import TargetDetector
 
 SIZE = (1600, 1000)
-
-
-def _wait(cond, timeout_s: float) -> bool:
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if cond():
-            return True
-        time.sleep(0.01)
-    return False
 
 
 # Counts the frames the page's 3-D view draws: each clears the default framebuffer once (shadow maps
@@ -147,10 +139,10 @@ def _run(raised: bool) -> dict:
                 page.add_init_script(_FRAME_COUNTER)
                 page.goto(f"http://127.0.0.1:{port}/")
                 page.get_by_text("begin on the images now").wait_for(timeout=60000)
-                _wait(lambda: ws.station.held_frames(("ext_left", "ext_right")) is not None, 60)
+                until(lambda: ws.station.held_frames(("ext_left", "ext_right")) is not None, 60)
                 page.get_by_text("begin on the images now").click()
                 s = ws.station.session
-                _wait(lambda: s.operation is not None, 10)
+                until(lambda: s.operation is not None, 10)
                 cam = next(iter(ws.server.get_clients().values())).camera
                 found = {d.target_id: d.centre for d in TargetDetector().detect(s.frames.images["ext_left"])}
                 for tid in sorted(found):
@@ -161,7 +153,7 @@ def _run(raised: bool) -> dict:
                     t = time.perf_counter()
                     page.mouse.click(float(xy[0]), float(xy[1]))
                     got: list[tuple[float, float, float]] = []
-                    if _wait(lambda t=t, got=got: _answered(ws.timings, t, got) and s.pending is not None, 5):
+                    if until(lambda t=t, got=got: _answered(ws.timings, t, got) and s.pending is not None, 5):
                         # where the time went: to the page's server, to the session's answer, to the drawing
                         came, done, drawn = got[-1]
                         clicks_ms.append(1000 * (drawn - t))
@@ -171,7 +163,7 @@ def _run(raised: bool) -> dict:
                     time.sleep(0.3)
                 # the model moving: a positioning dispatched, the predicted hand redrawn as it goes
                 ws.station.dispatch("positioning")
-                _wait(lambda: ws.station.local.executor.running, 10)
+                until(lambda: ws.station.local.executor.running, 10)
                 t0 = time.perf_counter()
                 f0 = page.evaluate("window.__frames")
                 time.sleep(5.0)

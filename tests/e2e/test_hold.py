@@ -24,18 +24,22 @@ SIZE = (1600, 1000)
 DELAY_S = 0.3
 
 
+def _opened(browser, ws: Workstation, port: int):
+    """The page open, drawn and taking input (its panel up), with the remote's telemetry coming."""
+    page = browser.new_page(viewport={"width": SIZE[0], "height": SIZE[1]})
+    page.goto(f"http://127.0.0.1:{port}/")
+    wait(lambda: ws.station.link.telemetry is not None and ws.server.get_clients(), 60, "telemetry and the page")
+    page.get_by_text("begin on the images now").wait_for(timeout=60000)
+    return page
+
+
 def test_the_hand_moves_while_the_handle_is_held_and_stops_when_it_is_let_go(free_port, tmp_path):
     ws = Workstation("127.0.0.1", free_port, StationConfig(scene="home", delay_s=DELAY_S))
     shots = shots_dir(tmp_path)
     with serving(ws), playwright.sync_playwright() as p:
         browser = launch(p)
         try:
-            page = browser.new_page(viewport={"width": SIZE[0], "height": SIZE[1]})
-            page.goto(f"http://127.0.0.1:{free_port}/")
-            st = ws.station
-            wait(lambda: st.link.telemetry is not None and ws.server.get_clients(), 60, "telemetry and the page")
-            # the page drawn and taking input: its panel up and the first images on the screens
-            page.get_by_text("begin on the images now").wait_for(timeout=60000)
+            page = _opened(browser, ws, free_port)
             wait(lambda: ws._shown.get("ext_left", ("",))[0] == "live", 60, "the first images on the screens")
             world = true_world(ws.station)  # the true hand, to measure (the page never reads it)
             client = next(iter(ws.server.get_clients().values()))
@@ -76,12 +80,8 @@ def test_the_hand_moves_while_a_move_button_is_held_down_and_stops_when_it_is_le
     with serving(ws), playwright.sync_playwright() as p:
         browser = launch(p)
         try:
-            page = browser.new_page(viewport={"width": SIZE[0], "height": SIZE[1]})
-            page.goto(f"http://127.0.0.1:{free_port}/")
-            st = ws.station
-            wait(lambda: st.link.telemetry is not None and ws.server.get_clients(), 60, "telemetry and the page")
-            page.get_by_text("begin on the images now").wait_for(timeout=60000)
-            world = true_world(st)  # the true hand, to measure (the page never reads it)
+            page = _opened(browser, ws, free_port)
+            world = true_world(ws.station)  # the true hand, to measure (the page never reads it)
             z0 = world.body_pose("palm")[0][2]
             button = page.get_by_role("button", name="move +", exact=True)
             button.scroll_into_view_if_needed()
