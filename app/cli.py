@@ -126,7 +126,7 @@ def main(argv: list[str] | None = None) -> int:
 def _serve(p: argparse.ArgumentParser, args: argparse.Namespace) -> int | None:
     import time
 
-    from app.serve import serve
+    from app.launch import serve
 
     if args.delay < 0 or args.jitter < 0:
         p.error("--delay and --jitter must be >= 0 s")

@@ -8,11 +8,9 @@ action (callbacks only queue); the station's loop sends it over the link.
 
 from __future__ import annotations
 
-import signal
 import threading
 import time
 from collections import deque
-from pathlib import Path
 
 import numpy as np
 import viser
@@ -26,12 +24,11 @@ from app.page.lease import Lease
 from app.page.panel import SessionPanel
 from app.page.scene3d import Scene3D
 from app.page.screens import Click, Screens
-from app.remote_child import RemoteSupervisor, start_remote_child
+from app.remote_child import RemoteSupervisor
 from app.scene import SceneView
 from app.session.operations import RIGS
 from app.station import Station, StationConfig
 from sim.assets import load_model
-from sim.priority import STATION_NICE, raise_priority
 from sim.world import HEADS
 
 PHANTOM_PERIOD_S = 0.07  # the predicted hand over the images up to 14 times a second, while it moves
@@ -51,7 +48,17 @@ class Workstation:
         supervisor: RemoteSupervisor | None = None,
     ) -> None:
         self.station = Station(config, supervisor)
+        self._stop = threading.Event()
         self.server = viser.ViserServer(host=host, port=port)
+        try:
+            self._build(guided)
+        except BaseException:
+            # a Ctrl-C or a SIGTERM while the page is built: the server's threads would keep the
+            # process alive with nobody left to stop them
+            self.close()
+            raise
+
+    def _build(self, guided: bool) -> None:
         self.server.gui.configure_theme(control_width="large")
         # the cell is under a metre across: start beside it, not three metres out
         self.server.initial_camera.position = (1.1, -1.3, 1.0)
@@ -76,11 +83,10 @@ class Workstation:
         self.lease = Lease()
         self.server.on_client_connect(self._connected)
         self.server.on_client_disconnect(self._disconnected)
-        self._stop = threading.Event()
         # set when the overlays change (a pick answered, a guide's step): the page's loop wakes and draws
         # them at once instead of at its next image tick (up to 60 ms of a click's 70-160)
         self._page_wake = threading.Event()
-        self._build_gui(config, guided)
+        self._build_gui(self.station.config, guided)
 
     # --- GUI -------------------------------------------------------------------------------------
     def _build_gui(self, config: StationConfig, guided: bool = False) -> None:
@@ -428,70 +434,3 @@ class Workstation:
         self._stop.set()
         self.station.close()
         self.server.stop()
-
-
-def _interrupt(signum: int, _frame) -> None:
-    raise KeyboardInterrupt(signal.Signals(signum).name)
-
-
-def serve(
-    host: str = "127.0.0.1",
-    port: int = 8080,
-    scene: str = "fixture",
-    delay_s: float = 0.0,
-    remote: str | None = None,
-    seed: int = 0,
-    key_file: Path | None = None,
-    log_path: Path | None = None,
-    jitter_s: float = 0.0,
-    loss: float = 0.0,
-    in_process: bool = False,
-    world_error: str | None = None,
-    guided: bool = False,
-) -> None:
-    """The workstation. The remote site runs as a child process (its own interpreter, so the page and
-    the station never hold up its control loop), or in a thread of this one with ``in_process``, or is
-    another machine's (``remote``)."""
-    # a service manager's stop (SIGTERM) or a closed terminal (SIGHUP) ends it as Ctrl-C does, from the
-    # start: the page closed, the child remote stopped (a SIGKILL, which no handler sees, the child
-    # notices by itself)
-    if threading.current_thread() is threading.main_thread():  # only the main thread may set handlers
-        for sig in (signal.SIGTERM, signal.SIGHUP):
-            signal.signal(sig, _interrupt)
-    child = None
-    try:
-        if remote is None and not in_process:
-            child = RemoteSupervisor(
-                lambda: start_remote_child(scene, seed, delay_s, jitter_s, loss, world_error=world_error)
-            )
-            remote = child.child.address
-        where = "in this process" if remote is None else ("a child process at " if child else "") + remote
-        # after the child has started (it sets its own), before this process's threads do
-        _, priority = raise_priority(STATION_NICE, "station")
-        config = StationConfig(
-            scene,
-            seed,
-            delay_s,
-            remote,
-            key_file,
-            log_path,
-            jitter_s=jitter_s,
-            loss=loss,
-            world_error=world_error,
-            link_key=child.child.key if child is not None else None,
-        )
-        ws = Workstation(host, port, config, guided=guided, supervisor=child)
-        print(
-            f"teleservo workstation on http://{host}:{port}  (scene {scene}, delay {delay_s:.2f} s each way, "
-            f"remote {where}; {priority}; session log {log_path}; Ctrl-C to stop)",
-            flush=True,
-        )
-        try:
-            ws.run()
-        finally:
-            ws.close()
-    except KeyboardInterrupt:
-        pass
-    finally:
-        if child is not None:
-            child.close()

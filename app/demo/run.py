@@ -159,7 +159,7 @@ def main(
     if not headless:
         import time
 
-        from app.serve import serve
+        from app.launch import serve
 
         serve(
             port=port,
