@@ -58,11 +58,13 @@ def _crash(tmp: Path, k: int) -> dict:
             return {**out, "failed": "no telemetry from the first remote"}
         st.dispatch("positioning")
         until(lambda: (st.link.telemetry or {}).get("cycles", 0) >= 5, 60)
+        old = st.link
         os.kill(first.process.pid, signal.SIGKILL)
         t = time.monotonic()
         if until(lambda: any("ended (exit code" in n for _, n in st.link.notes), 10):
             out["detected_s"] = time.monotonic() - t
-        if until(lambda: sup.restarts == 1 and st.link.telemetry is not None, 90):
+        # the link to the new remote (not the old one, whose last telemetry is the dead remote's)
+        if until(lambda: st.link is not old and st.link.telemetry is not None, 90):
             out["recovered_s"] = time.monotonic() - t
         # what the new remote does over three seconds: nothing, unless a command ran twice
         end = time.monotonic() + 3.0

@@ -149,6 +149,8 @@ def _pairs(ex: Experiment, believed, q0: np.ndarray) -> dict:
         ls.close()
         out[f"pairs_per_s{key}"], out[f"pairs_sent_per_s{key}"] = w.pairs_per_s, w.sent_per_s
         out[f"pairs_kept{key}"] = w.pairs_per_s / w.sent_per_s
+        # the most there could be: the sets both of whose images came through the loss
+        out[f"pairs_both_came_per_s{key}"] = len(w.both_came) / w.seconds
     return out
 
 
@@ -258,7 +260,8 @@ def _link_rows(out: dict, match: str, mismatch: str) -> list[tuple[str, str, str
             "stereo pairs at the ground, 3 s, 0.5 s jitter, 20% loss",
             f"{out['pairs_per_s_impaired']:.2f} /s",
             f"of {out['pairs_sent_per_s_impaired']:.2f} sent ({out['pairs_kept_impaired']:.2f}; "
-            f"(1 - loss)^2 = {(1 - IMPAIRED.loss) ** 2:.2f}); a clean 3 s link {out['pairs_per_s']:.2f} of "
+            f"(1 - loss)^2 = {(1 - IMPAIRED.loss) ** 2:.2f}); both images came for "
+            f"{out['pairs_both_came_per_s_impaired']:.2f} /s; a clean 3 s link {out['pairs_per_s']:.2f} of "
             f"{out['pairs_sent_per_s']:.2f}",
         ),
         (

@@ -36,6 +36,8 @@ _SACK_MAX = 64
 # Unreliable messages (telemetry, images, heartbeats) are taken out of order within this many of the
 # newest: a few seconds of them at their rates, far more than jitter reorders
 UNRELIABLE_WINDOW = 256
+# Heard again after this long a silence (heartbeats go each second both ways), the link was out
+RESUME_AFTER_S = 3.0
 
 
 class Carrier(Protocol):
@@ -162,6 +164,7 @@ class Endpoint:
         now = self.clock.now()
         out: list[Message] = []
         acked_any = False
+        silent_since = self.last_heard
         for wire in self.carrier.receive():
             got = self._accept(wire, now)
             if got is None:
@@ -170,6 +173,11 @@ class Endpoint:
             self._take_acks(header, now)
             acked_any = acked_any or msg.seq > 0
             out += self._deliver(msg, int(header.get("n", 0)))
+        if silent_since is not None and self.last_heard is not None and self.last_heard - silent_since > RESUME_AFTER_S:
+            # the other end is heard again after an outage: what it missed goes now, not when a back-off
+            # grown through the outage runs out (tries stay counted, so no round trip is sampled from it)
+            for p in self._unacked.values():
+                p.last_sent = float("-inf")
         for _seq, p in list(self._unacked.items()):
             if now - p.last_sent >= self._rto(p.tries):
                 p.tries += 1

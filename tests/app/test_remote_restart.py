@@ -31,7 +31,7 @@ def test_a_remote_killed_mid_operation_is_reported_lost_and_replaced(tmp_path):
         wait(lambda: st.ready.is_set() and st.link.telemetry is not None, 60, "the first remote's telemetry")
         st.dispatch("positioning")
         wait(lambda: (st.link.telemetry or {}).get("cycles", 0) >= 5, 60, "the positioning to be running")
-        op = st.watching
+        op, old = st.watching, st.link
         os.kill(first.process.pid, signal.SIGKILL)
         killed = time.monotonic()
         wait(lambda: any("ended (exit code -9)" in t for _, t in st.link.notes), 10, "the ground to say so")
@@ -41,7 +41,8 @@ def test_a_remote_killed_mid_operation_is_reported_lost_and_replaced(tmp_path):
         r = st.link.operations[op].result
         assert r["status"] == "lost" and "not re-run" in r["reason"]
         # a new remote, a new process and a new key; its telemetry comes, and the model follows it
-        wait(lambda: sup.restarts == 1 and st.link.telemetry is not None, 90, "the new remote's telemetry")
+        wait(lambda: st.link is not old and st.link.telemetry is not None, 90, "the new remote's telemetry")
+        assert sup.restarts == 1
         assert sup.child.process.pid != first.process.pid and sup.child.key != first.key
         wait(
             lambda: max(abs(st.local.joints()[j] - v) for j, v in st.link.telemetry["joints"].items()) < 1e-3,
