@@ -40,9 +40,10 @@ def serve(
     another machine's (``remote``)."""
     # a service manager's stop (SIGTERM) or a closed terminal (SIGHUP) ends it as Ctrl-C does, from the
     # start: the page closed, the child remote stopped (a SIGKILL, which no handler sees, the child
-    # notices by itself)
+    # notices by itself). SIGINT too: started in the background by a shell, a process inherits SIGINT
+    # ignored, and Python then sets no handler of its own, so `kill -INT` did nothing
     if threading.current_thread() is threading.main_thread():  # only the main thread may set handlers
-        for sig in (signal.SIGTERM, signal.SIGHUP):
+        for sig in (signal.SIGTERM, signal.SIGHUP, signal.SIGINT):
             signal.signal(sig, _interrupt)
     child = None
     try:
