@@ -28,17 +28,18 @@ class SiteIO:
         self._renderer = renderer
         self._frame_index = 0
         self.believed = believed
-        # the robot's own build: which targets are mounted on what its hand carries (the tool plate's),
-        # from the catalogue and the model's body tree (where a body hangs, not where it stands)
-        self._carried = {
-            f.target_id: f.body
-            for f in load_catalogue().features.values()
-            if f.kind == "target" and f.target_id is not None and world.moves_with_hand(f.body)
-        }
+        self._carried: dict[int, str] | None = None  # read from the catalogue when first asked
 
     @property
     def carried_targets(self) -> Mapping[int, str]:
-        """The target ids the hand carries, by the body each is on."""
+        """The target ids the hand carries, by the body each is on: the robot's own build (the tool
+        plate's), from the catalogue and the model's body tree (where a body hangs, not where it stands)."""
+        if self._carried is None:
+            self._carried = {
+                f.target_id: f.body
+                for f in load_catalogue().features.values()
+                if f.kind == "target" and f.target_id is not None and self._world.moves_with_hand(f.body)
+            }
         return dict(self._carried)
 
     @property

@@ -14,7 +14,7 @@ import numpy as np
 import viser
 
 from app.demo.guide import FloppyGuide, OruGuide
-from app.demo.oru import start_joints
+from app.demo.oru import APPROACH_M_S, start_joints
 from app.page.deadman import HELD_COMMAND_S, HOLD_TICK_HZ
 from app.page.screens import Click
 from app.session import Reply
@@ -116,7 +116,6 @@ class OruGuidePanel(GuidePanel):
     goes on while it is held and stops when it is let go."""
 
     TITLE = "Guided demo: ORU grasp"
-    APPROACH_M_S = 0.02
     _approaching: int | None = None  # the grasp the approach was last said for
 
     @staticmethod
@@ -182,7 +181,7 @@ class OruGuidePanel(GuidePanel):
         if self.guide.stage != "grasping" or op is None:
             self._show(Reply(False, "dispatch the grasp first: the approach input steers it"))
             return
-        self.station.velocity(np.r_[0.0, 0.0, -self.APPROACH_M_S, 0.0, 0.0, 0.0], HELD_COMMAND_S, op=op)
+        self.station.velocity(np.r_[0.0, 0.0, -APPROACH_M_S, 0.0, 0.0, 0.0], HELD_COMMAND_S, op=op)
         if self._approaching != op:  # said once, not at every tick
             self._approaching = op
-            self._show(Reply(True, f"approaching at {1000 * self.APPROACH_M_S:.0f} mm/s while you hold it"))
+            self._show(Reply(True, f"approaching at {1000 * APPROACH_M_S:.0f} mm/s while you hold it"))
