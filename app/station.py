@@ -257,6 +257,7 @@ class Station:
         self._drain(self._urgent)
         self._drain(self._actions)
         self._watch_remote()
+        self.link.keep(self.session.picked_on(self.dispatched_frame) if self.session else None)
         self.link.poll()
         if self.local is not None:
             t = self.link.telemetry

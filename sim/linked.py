@@ -81,12 +81,16 @@ class LinkedSites:
         self.remote = RemoteSite(site, Endpoint(key, self.clock, r), config)
         self.local = local
         self.dt = self.remote.dt
+        # what the ground's own loop does each cycle before it reads the link (a workstation's tick)
+        self.ground_tick: Callable[[], None] | None = None
 
     def step(self) -> None:
         self.remote.tick()
         if self._sockets:
             time.sleep(0.001)  # the moment the bytes take across the socket
         self.clock.advance(self.dt)
+        if self.ground_tick is not None:
+            self.ground_tick()
         self.ground.poll()
         if self.local is not None:
             self.local.step(self.ground)

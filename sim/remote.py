@@ -25,6 +25,7 @@ from servo.executor import Executor, OperationResult
 from servo.jog import Jog
 from servo.operation import OperationSpec
 from servo.site import Frame, LimitEvent
+from sim.frame_ring import FrameRing, entry
 from sim.link.protocol import Endpoint, Message
 from sim.site import SiteIO
 
@@ -33,6 +34,8 @@ from sim.site import SiteIO
 class RemoteConfig:
     rate_hz: float = 25.0  # control cycles, and stereo frames into the ring buffer
     buffer_s: float = 16.0  # the ring buffer: longer than the longest round trip we fly with
+    # frame sets kept after a held frame where something moved (sim.frame_ring): 10 s of motion at 25 Hz
+    keep_max: int = 250
     cameras: tuple[str, ...] = ("ext_left", "ext_right")  # rendered every cycle, into the ring buffer
     # ... while the arm servoes or is jogged; with nothing commanded, at this rate (frames per second).
     # Rendering the pair is most of a cycle's cost in software (about 50 ms of CPU): an idle loop at
@@ -99,8 +102,9 @@ class RemoteSite:
         self.link = endpoint
         self.clock = endpoint.clock
         self.dt = 1.0 / self.config.rate_hz
-        # the last buffer_s of frames, however many that is (the pair comes at two rates)
-        self.ring: deque[dict[str, Frame]] = deque()
+        # the last buffer_s of frames, however many that is (the pair comes at two rates), and the frame
+        # an operation is being picked on, while the ground holds it
+        self.ring = FrameRing(self.config.buffer_s, self.config.keep_max)
         self.estop = False
         self.silent = False
         self.operation_id: int | None = None
@@ -148,11 +152,10 @@ class RemoteSite:
             # the ring keeps whole frames only (a spec picked on one is caught up through them), in grey
             # (what the trackers read): a third of the memory, 16 s of the pair in about 250 MB, not 740
             if regions is None:
-                self.ring.append(
-                    {c: replace(frames[c], image=to_grey_u8(frames[c].image)) for c in self.config.cameras}
-                )
-            while self.ring and next(iter(self.ring[0].values())).time < self.site.time - self.config.buffer_s:
-                self.ring.popleft()
+                grey = {c: replace(frames[c], image=to_grey_u8(frames[c].image)) for c in self.config.cameras}
+                let_go = self.ring.add(entry(grey, self.site.encoders()), self.site.time)
+                if let_go:
+                    self._say(let_go, about="keep")
         t2 = time.perf_counter()
         if self.estop or self.silent:
             self.site.stop()
@@ -245,12 +248,23 @@ class RemoteSite:
                     self._say("gripper command refused: the e-stop is latched")
                 else:
                     self.site.set_gripper(float(b["opening_m"]))
+            elif m.kind == "keep":
+                self._keep(b.get("frame"))
             elif m.kind == "scene":
                 self._scene(str(b["name"]))
             elif m.kind != "heartbeat":
                 self._say(f"unknown command {m.kind!r}: ignored")
         except (KeyError, TypeError, ValueError) as e:
             self._say(f"{m.kind} command refused: malformed ({e})")
+
+    def _keep(self, frame: object) -> None:
+        """The ground builds an operation on ``frame`` (held until it is dispatched), or on none now."""
+        if frame is None:
+            self.ring.release()
+            return
+        why = self.ring.pin(int(frame))
+        if why:
+            self._say(why, about="keep")
 
     def _scene(self, name: str) -> None:
         """The site put in another scene (the wiring knows how): whatever runs is aborted first, and the
@@ -279,7 +293,9 @@ class RemoteSite:
             return self._refuse(op, spec.kind, "the link was lost: motion stays stopped until it is back")
         history: list[dict[str, Frame]] = []
         if spec.frame_id is not None:
-            history = [f for f in self.ring if next(iter(f.values())).index >= spec.frame_id]
+            history = self.ring.since(spec.frame_id)
+            if self.ring.held == spec.frame_id:
+                self.ring.release()  # the dispatch is what it was held for
         self.jog.twist = None
         rejected = self.executor.begin(spec, history)
         if rejected is not None:
@@ -421,7 +437,8 @@ class RemoteSite:
             "cycles": ex.progress.cycles if ex.running else 0,
             "image_error_px": ex.progress.error_history[-20:] if ex.running else [],
             "tracked": tracked,
-            "frame": next(iter(self.ring[-1].values())).index if self.ring else None,
+            "frame": next(iter(self.ring.newest.values())).index if self.ring.newest else None,
+            "held_frame": self.ring.held,  # the frame an operation is being picked on, kept for it
             "realtime_factor": self.realtime_factor,
             "loop_hz": self.loop_hz,
             "nice": self.nice,

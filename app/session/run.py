@@ -74,6 +74,9 @@ class ScriptedSession:
         self.session = Session(self.believed, self.catalogue, self.local, scene)
         self.meter = TruthMeter(self.truth.world, self.catalogue)
         self.link = link
+        self.dispatched_frame: int | None = None  # the frame the last operation sent was picked on
+        # as the workstation does each cycle: the frame being picked on kept at the remote
+        self.sites.ground_tick = lambda: self.sites.ground.keep(self.session.picked_on(self.dispatched_frame))
 
     def close(self) -> None:
         self.local.close()
@@ -218,6 +221,7 @@ class ScriptedSession:
         """``spec`` up the link with the script's operator inputs at their times, until its result comes
         down (a progress line every 2 s of link time); why not, once it has been aborted."""
         opn = self.sites.ground.dispatch(spec)
+        self.dispatched_frame = spec.frame_id
         start = self.sites.clock.now()
         pending = sorted(op.operator, key=lambda u: u.at_s)
         timeout = spec.timeout_s + 2 * (self.link.uplink.delay_s + self.link.downlink.delay_s) + 10.0

@@ -241,6 +241,13 @@ class Session(Picks, Labels, SpecBuilding):
             del self.roles[r]
         return Reply(True, f"{name} undone")
 
+    def picked_on(self, dispatched_frame: int | None) -> int | None:
+        """The frame an operation is being built on, unless it was dispatched from already: the remote
+        is asked to keep it for as long as the operator takes to pick."""
+        if self.operation is None or self.frames is None or self.frames.index == dispatched_frame:
+            return None
+        return self.frames.index
+
     def clear(self) -> Reply:
         self._reset_operation()
         return Reply(True, "the operation's picks are cleared")

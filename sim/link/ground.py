@@ -93,6 +93,7 @@ class GroundLink:
         # one without its twin, so a pair is the newest frame both have, not both newest
         self._recent: dict[str, dict[int, RemoteImage]] = {}
         self._was_up, self._down_since = False, None
+        self.kept: int | None = None  # the frame the remote was last asked to keep for the picks on it
 
     @property
     def clock(self):
@@ -110,7 +111,18 @@ class GroundLink:
         self._next_op += 1
         self.operations[op] = Dispatched(op, spec, self.clock.now())
         self._send("dispatch", {"op": op, "spec": spec.to_message()})
+        if spec.frame_id is not None and spec.frame_id == self.kept:
+            self.kept = None  # the remote lets it go when the dispatch arrives: it was kept for that
         return op
+
+    def keep(self, frame: int | None) -> None:
+        """Ask the remote to keep ``frame`` (an operation is being picked on it) beyond its ring, with
+        what catch-up needs after it, until it is dispatched or another is asked for; None: keep none.
+        Sent only when it changes, so a caller may say it every cycle."""
+        if frame == self.kept:
+            return
+        self.kept = frame
+        self._send("keep", {"frame": None if frame is None else int(frame)})
 
     def abort(self) -> None:
         self._send("abort")

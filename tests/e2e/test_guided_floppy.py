@@ -1,7 +1,7 @@
 """The guided floppy insertion in headless Chromium: the page says what to click; the first feature is
 picked with real mouse clicks on the camera screens, the rest by the same simulated operator as the
 headless demo (through the guide, in the station's loop); the guide builds the constructions, phase 1
-goes up a 1 s link and converges at the mouth, the operator confirms on the final images, and phase 2
+goes up a 1 s link a minute after the picks and converges at the mouth, the operator confirms on the final images, and phase 2
 seats the disk, in a world whose disk slipped in the gripper and whose drive is off its model. Each
 stage leaves a screenshot (kept where TELESERVO_SHOTS points, for the README).
 """
@@ -65,6 +65,12 @@ def test_a_new_operator_is_guided_through_the_floppy_insertion(free_port, tmp_pa
             page.get_by_text("phase 1: the disk goes to the slot's mouth").first.wait_for(timeout=10000)
             wait(lambda: "ready" in ws.panel.checks.content, 20, "the checks")
             page.screenshot(path=str(shots / "floppy-2-built.png"))
+            # the operator reads the checks for a minute, several times the remote's ring of frames: the
+            # frame the picks are on is kept there while the operation is built
+            picked_on = s.frames.index
+            wait(lambda: (st.link.telemetry or {}).get("held_frame") == picked_on, 20, "the remote to keep the frame")
+            time.sleep(60.0)
+            assert st.link.telemetry["held_frame"] == picked_on
 
             page.get_by_role("button", name="dispatch", exact=True).click()
             wait(lambda: any(d.result for d in st.link.operations.values()), 240, "phase 1's result")

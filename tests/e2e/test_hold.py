@@ -52,11 +52,15 @@ def test_the_hand_moves_while_the_handle_is_held_and_stops_when_it_is_let_go(fre
                 cam = client.camera
                 grab = to_screen(at + [0.0, 0.0, 0.9 * SCALE_M], cam.position, cam.look_at, cam.fov, SIZE)
                 page.mouse.move(float(grab[0]), float(grab[1]))
+                # a hand rests on the arrow before it grabs: the page's software WebGL under load takes a
+                # frame or more to see the pointer over it (the grab slipped in CI's full run without it)
+                page.wait_for_timeout(400)
                 page.mouse.down()
                 for k in range(1, 11):  # pulled up 60 px on the screen, in steps as a hand does
                     page.mouse.move(float(grab[0]), float(grab[1]) - 6.0 * k)
+                    page.wait_for_timeout(30)
                 try:
-                    wait(lambda: ws.hold.held, 3, "the grab to reach the workstation")
+                    wait(lambda: ws.hold.held, 8, "the grab to reach the workstation")
                     break
                 except AssertionError:
                     page.mouse.up()

@@ -149,7 +149,7 @@ def test_features_picked_on_an_old_frame_are_caught_up_while_the_fixture_moves(e
         r = ls.ground.result(op)
         assert r["status"] == "converged", r["reason"]
         # far enough that a pattern initialised at the click on the present frame would miss it
-        now = ls.remote.ring[-1]["ext_left"].image
+        now = ls.remote.ring.newest["ext_left"].image
         now_at = {d.target_id: d.centre for d in det.detect(now)}
         assert min(np.linalg.norm(now_at[t] - clicks["ext_left"][t]) for t in (13, 14, 15, 16)) > 20.0
         mm, _ = true_errors(ex.world, ex.catalogue, "positioning")  # against the fixture where it is now
@@ -163,8 +163,8 @@ def test_an_idle_remote_renders_its_pair_at_the_idle_rate_and_every_cycle_once_i
     per_s = round(1.0 / ls.dt)
 
     def frames_in_last_second() -> list[float]:
-        t = ls.remote.ring[-1]["ext_left"].time
-        return [f["ext_left"].time for f in ls.remote.ring if f["ext_left"].time > t - 1.0 + 1e-9]
+        t = ls.remote.ring.newest["ext_left"].time
+        return [f["ext_left"].time for f in ls.remote.ring.sets() if f["ext_left"].time > t - 1.0 + 1e-9]
 
     for _ in range(2 * per_s):
         ls.step()
@@ -178,7 +178,7 @@ def test_an_idle_remote_renders_its_pair_at_the_idle_rate_and_every_cycle_once_i
     # as images); the ring keeps the whole ones only, for a spec picked on one of them
     drawn = [t["drawn"] for t in list(ls.remote.timings)[-per_s:]]
     assert min(drawn) > 0.0 and np.median(drawn) < 0.6, drawn
-    assert all(f.regions is None for fs in ls.remote.ring for f in fs.values())
+    assert all(f.regions is None for fs in ls.remote.ring.sets() for f in fs.values())
     assert ls.run_until(lambda: ls.ground.result(op) is not None, 40.0)
     assert ls.ground.result(op)["status"] == "converged"
     ls.close()
@@ -312,7 +312,7 @@ def test_the_ground_puts_the_remote_in_another_scene_and_an_unknown_one_is_refus
         ls.run_until(lambda: ls.remote.executor.running, 5.0)
         ls.ground.scene("floppy")
         ls.ground.scene("moon")
-        before = next(iter(ls.remote.ring[-1].values())).index
+        before = next(iter(ls.remote.ring.newest.values())).index
         ls.run_for(2.0)
         notes = " | ".join(t for _, t in ls.ground.notes)
         # what ran is aborted first, the world is the floppy's (the disk in the gripper), the ring renewed
@@ -322,8 +322,8 @@ def test_the_ground_puts_the_remote_in_another_scene_and_an_unknown_one_is_refus
         )
         assert "scene floppy: the site is reset to it" in notes and ex.world.disk_holder == "gripper"
         assert "scene 'moon' refused: unknown scene" in notes
-        assert all(next(iter(f.values())).index > before for f in ls.remote.ring)
-        times = [next(iter(f.values())).time for f in ls.remote.ring]
+        assert all(next(iter(f.values())).index > before for f in ls.remote.ring.sets())
+        times = [next(iter(f.values())).time for f in ls.remote.ring.sets()]
         assert times == sorted(times)  # the site's clock ran on through the change
     finally:
         ex.reset(start)
