@@ -56,7 +56,9 @@ class RingEntry:
 
 def entry(frames: Mapping[str, Frame], encoders: Mapping[str, float]) -> RingEntry:
     thumbs = tuple(
-        cv2.resize(f.image, (f.image.shape[1] // THUMB_SCALE, f.image.shape[0] // THUMB_SCALE), interpolation=cv2.INTER_AREA)
+        cv2.resize(
+            f.image, (f.image.shape[1] // THUMB_SCALE, f.image.shape[0] // THUMB_SCALE), interpolation=cv2.INTER_AREA
+        )
         for f in frames.values()
     )
     return RingEntry(dict(frames), np.array([encoders[k] for k in sorted(encoders)], float), thumbs)
@@ -113,7 +115,10 @@ class FrameRing:
         self.release()
         if not any(e.index == index for e in self._ring):
             oldest = f"the oldest held is {self.oldest}" if self._ring else "none are held"
-            return f"frame {index} cannot be kept for the picks: it is no longer held ({oldest}). Begin again on the newest images"
+            return (
+                f"frame {index} cannot be kept for the picks: it is no longer held ({oldest}). "
+                "Begin again on the newest images"
+            )
         self.held = index
         return ""
 

@@ -6,6 +6,14 @@ gripper, the drive up to 10 mm and 3 degrees off its model) and the believed cal
 errors; a simulated operator clicks where the features are, as the guided steps ask, and looks at each
 highlighted pick. The mouth error is measured in the true world at the end of phase 1, the seat at the
 end of phase 2 (the guarded insertion, dispatched once phase 1 is confirmed on the final images).
+
+Each run is scored by the issue's whole bound in that run, not by medians of the runs that got far: a
+floppy run succeeds when the disk is seated AND phase 1 left it at the mouth within 0.3 mm and 0.1
+degrees AND the operator needed at most 15 gestures; an ORU run when it is held after the lift AND the
+grasp was within 1 mm and 1 degree AND it took at most 8 gestures with no move of the hand to a new start.
+The seeds reported are held out (101 on): the guide, the convergence bound and the slot's geometry were
+tuned on seeds 1-20, which are run beside them. The simulated operator takes a person's few seconds a
+click (``OperatorEye``), and judges a highlight right within 3 image px of the feature meant.
 """
 
 from __future__ import annotations
@@ -17,7 +25,45 @@ from app.demo.oru import GRASP_DEG, GRASP_MM, run_oru
 from app.demo.run import MOUTH_DEG, MOUTH_MM, run_floppy
 
 SEEDS = 20
+HELD_OUT = 101  # the first held-out seed: seeds 101 to 100 + N are the bench's; 1 to N were tuned on
 DELAY_S = 3.0
+FLOPPY_GESTURES, ORU_GESTURES = 15, 8
+
+
+def floppy_ok(r: dict) -> bool:
+    """A floppy run within the whole bound: seated, at the mouth within bounds, in at most 15 gestures."""
+    return bool(r.get("seated") and r.get("at_mouth") and r.get("clicks", 99) <= FLOPPY_GESTURES)
+
+
+def floppy_why(r: dict) -> str:
+    if not r.get("seated"):
+        return r.get("reason") or r.get("phase2_reason", "not seated")
+    if not r.get("at_mouth"):
+        m = r["mouth"]
+        return f"seated, but phase 1 left it {m['lateral_mm']:.2f} mm and {m['angle_deg']:.3f} deg from the mouth"
+    return f"{r['clicks']} gestures, more than {FLOPPY_GESTURES}"
+
+
+def oru_ok(r: dict) -> bool:
+    g = r.get("grasp") or {}
+    return bool(
+        r.get("held")
+        and g.get("mm", 99) <= GRASP_MM
+        and g.get("angle_deg", 99) <= GRASP_DEG
+        and r.get("clicks", 99) <= ORU_GESTURES
+        and r.get("hand_restarts", 1) == 0
+    )
+
+
+def oru_why(r: dict) -> str:
+    g = r.get("grasp") or {}
+    if not r.get("held"):
+        return r.get("reason") or "not held"
+    if g.get("mm", 99) > GRASP_MM or g.get("angle_deg", 99) > GRASP_DEG:
+        return (
+            f"held, but grasped {g.get('mm', float('nan')):.2f} mm and {g.get('angle_deg', float('nan')):.2f} deg off"
+        )
+    return f"{r.get('clicks')} gestures with {r.get('hand_restarts')} hand restarts (at most {ORU_GESTURES}, none)"
 
 
 def _of(runs: list[dict], f: Callable[[dict], float], agg: Callable = statistics.median) -> float:
@@ -33,7 +79,8 @@ def _summary(runs: list[dict], key: str) -> dict:
     of = _of
 
     return {
-        f"{key}_success_rate": len(seated) / len(runs),
+        f"{key}_success_rate": sum(floppy_ok(r) for r in runs) / len(runs),
+        f"{key}_seated_rate": len(seated) / len(runs),
         f"{key}_phase1_converged_rate": len(done) / len(runs),
         f"{key}_at_mouth_rate": sum(bool(r.get("at_mouth")) for r in runs) / len(runs),
         f"{key}_mouth_error_mm": of(done, lambda r: r["mouth"]["lateral_mm"]),
@@ -46,26 +93,33 @@ def _summary(runs: list[dict], key: str) -> dict:
         f"{key}_peak_force_n_max": of(
             [r for r in runs if r.get("phase2_measured")], lambda r: r["phase2_measured"]["peak_force_n"], max
         ),
-        f"{key}_failures": {
-            r["seed"]: r.get("reason") or r.get("phase2_reason", "") for r in runs if not r.get("seated")
-        },
+        f"{key}_clicks_max": of(runs, lambda r: r.get("clicks", 0), max),
+        f"{key}_failures": {r["seed"]: floppy_why(r) for r in runs if not floppy_ok(r)},
     }
 
 
 def bench_demos(seeds: int = SEEDS) -> tuple[dict, list[tuple[str, str, str]]]:
     quiet = lambda _line: None  # noqa: E731
-    servo = [run_floppy(seed, DELAY_S, log=quiet) for seed in range(1, seeds + 1)]
-    peer = [run_floppy(seed, DELAY_S, log=quiet, phase1="look-then-move") for seed in range(1, seeds + 1)]
-    values = _summary(servo, "floppy") | _summary(peer, "floppy_look_then_move")
+    held_out = range(HELD_OUT, HELD_OUT + seeds)
+    servo = [run_floppy(seed, DELAY_S, log=quiet) for seed in held_out]
+    peer = [run_floppy(seed, DELAY_S, log=quiet, phase1="look-then-move") for seed in held_out]
+    tuned = [run_floppy(seed, DELAY_S, log=quiet) for seed in range(1, seeds + 1)]
+    values = _summary(servo, "floppy") | _summary(peer, "floppy_look_then_move") | _summary(tuned, "floppy_tuned")
     clicks = [r["clicks"] for r in servo if r.get("clicks") is not None]
     values["floppy_clicks_median"] = statistics.median(clicks) if clicks else float("nan")
     v = values
     rows = [
         (
-            "floppy seated (success)",
+            "floppy success (seated, at the mouth, <= 15 gestures)",
             f"{len(servo) * v['floppy_success_rate']:.0f}/{len(servo)} seeds",
-            f"{DELAY_S:g} s each way, default errors; goal 0.95",
+            f"held-out seeds {held_out.start}-{held_out.stop - 1}, {DELAY_S:g} s each way, default errors; goal 0.95",
         ),
+        (
+            "  on the seeds tuned on",
+            f"{len(tuned) * v['floppy_tuned_success_rate']:.0f}/{len(tuned)}",
+            f"seeds 1-{seeds}; seated {len(tuned) * v['floppy_tuned_seated_rate']:.0f}",
+        ),
+        ("  seated (held-out)", f"{len(servo) * v['floppy_seated_rate']:.0f}/{len(servo)}", ""),
         (
             "  look-then-move phase 1 (peer)",
             f"{len(peer) * v['floppy_look_then_move_success_rate']:.0f}/{len(peer)}",
@@ -105,9 +159,14 @@ def bench_demos(seeds: int = SEEDS) -> tuple[dict, list[tuple[str, str, str]]]:
             f"phase 1 {v['floppy_look_then_move_phase1_time_s']:.1f} s of open-loop motion; seated runs only",
         ),
         ("floppy peak force in phase 2 (max)", f"{v['floppy_peak_force_n_max']:.1f} N", "limit 15 N"),
-        ("floppy clicks (median)", f"{v['floppy_clicks_median']:.0f}", "goal <= 15 on the images"),
+        (
+            "floppy gestures (median, max)",
+            f"{v['floppy_clicks_median']:.0f}, {v['floppy_clicks_max']:.0f}",
+            "every click, accept and undo; goal <= 15",
+        ),
     ]
-    rows += [(f"  seed {s} not seated", "", reason[:90]) for s, reason in v["floppy_failures"].items()]
+    rows += [(f"  seed {s} failed", "", reason[:90]) for s, reason in v["floppy_failures"].items()]
+    rows += [(f"  tuned seed {s} failed", "", reason[:90]) for s, reason in v["floppy_tuned_failures"].items()]
     oru_values, oru_rows = bench_oru(seeds)
     return values | oru_values, rows + oru_rows
 
@@ -115,13 +174,18 @@ def bench_demos(seeds: int = SEEDS) -> tuple[dict, list[tuple[str, str, str]]]:
 def bench_oru(seeds: int = SEEDS) -> tuple[dict, list[tuple[str, str, str]]]:
     """The ORU grasp over seeds: held after the lift, and the grasp at touchdown in the true world."""
     quiet = lambda _line: None  # noqa: E731
-    runs = [run_oru(seed, DELAY_S, log=quiet) for seed in range(1, seeds + 1)]
+    runs = [run_oru(seed, DELAY_S, log=quiet) for seed in range(HELD_OUT, HELD_OUT + seeds)]
+    tuned = [run_oru(seed, DELAY_S, log=quiet) for seed in range(1, seeds + 1)]
     held = [r for r in runs if r.get("held")]
     touched = [r for r in runs if r.get("grasp")]
     peers = [r for r in runs if r.get("look_then_move_grasp")]
     of = _of
     v = {
-        "oru_success_rate": len(held) / len(runs),
+        "oru_success_rate": sum(oru_ok(r) for r in runs) / len(runs),
+        "oru_held_rate": len(held) / len(runs),
+        "oru_tuned_success_rate": sum(oru_ok(r) for r in tuned) / len(tuned),
+        "oru_hand_restarts": {r["seed"]: r.get("hand_restarts", 0) for r in runs if r.get("hand_restarts")},
+        "oru_clicks_max": of(runs, lambda r: r.get("clicks", 0), max),
         "oru_grasp_error_mm": of(touched, lambda r: r["grasp"]["mm"]),
         "oru_grasp_error_mm_max": of(touched, lambda r: r["grasp"]["mm"], max),
         "oru_grasp_error_deg": of(touched, lambda r: r["grasp"]["angle_deg"]),
@@ -133,14 +197,18 @@ def bench_oru(seeds: int = SEEDS) -> tuple[dict, list[tuple[str, str, str]]]:
         "oru_remote_time_s": of(held, lambda r: r["remote_sim_time_s"]),
         "oru_peak_force_n_max": of(touched, lambda r: r["peak_force_n"], max),
         "oru_clicks_median": of(runs, lambda r: r.get("clicks", 0)),
-        "oru_failures": {r["seed"]: r.get("reason") or "not held" for r in runs if not r.get("held")},
+        "oru_failures": {r["seed"]: oru_why(r) for r in runs if not oru_ok(r)},
+        "oru_tuned_failures": {r["seed"]: oru_why(r) for r in tuned if not oru_ok(r)},
     }
     rows = [
         (
-            "ORU held after the 5 cm lift (success)",
-            f"{len(held)}/{len(runs)} seeds",
-            f"{DELAY_S:g} s each way, the ORU 20 mm and 5 deg off its model, default errors; goal 0.95",
+            "ORU success (held, within 1 mm and 1 deg, <= 8 gestures, no restart)",
+            f"{len(runs) * v['oru_success_rate']:.0f}/{len(runs)} seeds",
+            f"held-out seeds {HELD_OUT}-{HELD_OUT + seeds - 1}, {DELAY_S:g} s each way, the ORU 20 mm and 5 deg off "
+            "its model, default errors; goal 0.95",
         ),
+        ("  on the seeds tuned on", f"{len(tuned) * v['oru_tuned_success_rate']:.0f}/{len(tuned)}", f"seeds 1-{seeds}"),
+        ("  held after the 5 cm lift (held-out)", f"{len(held)}/{len(runs)}", ""),
         (
             "ORU grasp at touchdown (median, max)",
             f"{v['oru_grasp_error_mm']:.2f}, {v['oru_grasp_error_mm_max']:.2f} mm; "
@@ -158,7 +226,12 @@ def bench_oru(seeds: int = SEEDS) -> tuple[dict, list[tuple[str, str, str]]]:
             f"the remote's own {v['oru_remote_time_s']:.1f} s (sim time) and the downlink's delay",
         ),
         ("ORU peak force before the lift (max)", f"{v['oru_peak_force_n_max']:.1f} N", "limit 12 N"),
-        ("ORU clicks (median)", f"{v['oru_clicks_median']:.0f}", "goal <= 15, plus the approach input"),
+        (
+            "ORU gestures (median, max)",
+            f"{v['oru_clicks_median']:.0f}, {v['oru_clicks_max']:.0f}",
+            f"clicks and hand restarts, plus the approach input; goal <= {ORU_GESTURES}",
+        ),
     ]
-    rows += [(f"  seed {s} not held", "", reason[:90]) for s, reason in v["oru_failures"].items()]
+    rows += [(f"  seed {s} failed", "", reason[:90]) for s, reason in v["oru_failures"].items()]
+    rows += [(f"  tuned seed {s} failed", "", reason[:90]) for s, reason in v["oru_tuned_failures"].items()]
     return v, rows

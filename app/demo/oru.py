@@ -106,17 +106,17 @@ def _move_to(runner: ScriptedSession, q: np.ndarray, timeout_s: float = 30.0) ->
     return "" if there else note or f"the arm did not reach the start above the ORU within {timeout_s:.0f} s"
 
 
-def pick(runner: ScriptedSession, eye: OperatorEye) -> int | str:
+def pick(runner: ScriptedSession, eye: OperatorEye) -> tuple[int, str]:
     """The grasp built as the page's guide builds it (``app.demo.guide.OruGuide``), on the left palm image
     that came down: each edge clicked (again further along when the session refuses it), then the two
-    meets and the roles. How many clicks it took; or the last refusal."""
+    meets and the roles. How many clicks it took, and the last refusal (empty when it is built)."""
     from app.demo.guide import OruGuide  # the guide reads this module's steps
 
     s, guide = runner.session, OruGuide()
     frames = runner.frames(("palm_left", "palm_right"))
     got = guide.start(s, frames)
     if not got.ok:
-        return got.text
+        return 0, got.text
     n = 0
     while (st := guide.step(s)) is not None:
         name, label, _, places = st
@@ -131,9 +131,9 @@ def pick(runner: ScriptedSession, eye: OperatorEye) -> int | str:
                 r = Reply(False, f"{name} snapped to another edge than the one meant")
             why = r.text
         else:
-            return f"{name}: {why}"
+            return n, f"{name}: {why}"
     got = guide.build(s)
-    return n if got.ok else got.text
+    return n, "" if got.ok else got.text
 
 
 def approach_input(seconds: float) -> list[OperatorInput]:
@@ -144,20 +144,28 @@ def approach_input(seconds: float) -> list[OperatorInput]:
 
 
 def run_oru(
-    seed: int = 1, delay_s: float = 3.0, log: Callable[[str], None] = print, jitter_s: float = 0.0, loss: float = 0.0
+    seed: int = 1,
+    delay_s: float = 3.0,
+    log: Callable[[str], None] = print,
+    jitter_s: float = 0.0,
+    loss: float = 0.0,
+    pace: bool = True,
 ) -> dict[str, Any]:
     """The ORU grasp, headless: the report (JSON-ready data). ``jitter_s`` and ``loss`` impair the link
-    each way."""
+    each way; ``pace``: the operator takes a person's few seconds a click (the link's time runs on).
+    ``clicks`` counts every click and every move of the hand to a new start; ``hand_restarts`` those."""
     link = {"delay_s": delay_s, "jitter_s": jitter_s, "loss": loss}
     script = Script(Path("<demo oru>"), {**ORU_WORLD, "seed": seed}, link, [])
     runner = ScriptedSession(script, log)
     rng = np.random.default_rng(seed)
     out: dict[str, Any] = {"seed": seed, "held": False}
     try:
-        eye = OperatorEye(runner.truth.world, runner.catalogue, seed, jitter_px=1.0)
+        eye = OperatorEye(
+            runner.truth.world, runner.catalogue, seed, jitter_px=1.0, pace=runner.sites.run_for if pace else None
+        )
         log(f"ORU grasp, seed {seed}, {delay_s:g} s each way")
         runner.frames(("palm_left", "palm_right"))  # telemetry is in: where the arm is
-        starts = 0
+        starts, n, why = 0, 0, ""
         for _ in range(5):
             starts += 1
             q = start_joints(runner.local, runner.believed.kinematics, runner.sites.ground.telemetry["joints"], rng)
@@ -166,14 +174,15 @@ def run_oru(
                 log(f"  start not reached: {why}")
                 continue
             runner.sites.run_for(runner.link.downlink.delay_s + 1.0)  # images of the hand at rest come down
-            got = pick(runner, eye)
-            if not isinstance(got, str):
+            took, why = pick(runner, eye)
+            n += took + (starts > 1)  # a move of the hand to a new start is one more gesture
+            if not why:
                 break
-            log(f"  picks refused ({got}): the operator moves the hand and picks again")
+            log(f"  picks refused ({why}): the operator moves the hand and picks again")
         else:
-            return out | {"status": "rejected", "reason": why or got, "clicks": 0}
-        n = got
-        log(f"  picked in {n} clicks (start {starts})")
+            return out | {"status": "rejected", "reason": why, "clicks": n, "hand_restarts": starts - 1}
+        out["hand_restarts"] = starts - 1
+        log(f"  picked in {n} clicks ({starts - 1} hand restarts, {eye.thought_s:.0f} s of the operator's time)")
         oru0 = oru_pose(runner.truth.world)
         # the peer, look-then-move: the hand sent open loop to the grasp where the model has the handle
         # (believed kinematics, nominal ORU), measured where it would truly touch down
@@ -187,7 +196,7 @@ def run_oru(
         )
         rep = runner.run_operation(op, built=True)
         if rep.status == "rejected" and not rep.remote:
-            return out | {"status": "rejected", "reason": rep.reason, "clicks": n}
+            return out | {"status": "rejected", "reason": rep.reason, "clicks": n, "hand_restarts": starts - 1}
         measured = rep.remote.get("measured", {})
         elapsed = runner.sites.clock.now() - runner.link.downlink.delay_s - t0
         err = grasp_error(runner.truth.world, measured.get("touchdown_joints"), oru0)

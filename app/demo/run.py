@@ -38,15 +38,17 @@ def run_floppy(
     phase1: str = "servo",
     jitter_s: float = 0.0,
     loss: float = 0.0,
+    pace: bool = True,
 ) -> dict[str, Any]:
     """The floppy insertion, headless: phase 1 to the mouth, then (confirmed) phase 2 into the slot; the
     report (as JSON-ready data). ``phase1`` "look-then-move" is the peer: the same picks triangulated once
-    and the arm sent to the believed goal open loop. ``jitter_s`` and ``loss`` impair the link each way."""
+    and the arm sent to the believed goal open loop. ``jitter_s`` and ``loss`` impair the link each way;
+    ``pace``: the operator takes a person's few seconds a click (the link's time runs on meanwhile)."""
     link = {"delay_s": delay_s, "jitter_s": jitter_s, "loss": loss}
     script = Script(Path("<demo floppy>"), {**FLOPPY_WORLD, "seed": seed}, link, [])
     runner = ScriptedSession(script, log)
     try:
-        eye = OperatorEye(runner.truth.world, runner.catalogue, seed)
+        eye = OperatorEye(runner.truth.world, runner.catalogue, seed, pace=runner.sites.run_for if pace else None)
         log(f"floppy insertion, seed {seed}, {delay_s:g} s each way: {floppy.clicks()} clicks when none is refused")
         frames = runner.frames(RIGS["external"])
         guide = FloppyGuide()
@@ -55,7 +57,7 @@ def run_floppy(
         if why:
             log(f"  not dispatched after {clicks} clicks: {why}")
             return {"seed": seed, "status": "rejected", "reason": why, "clicks": clicks, "at_mouth": False}
-        log(f"  picked and built in {clicks} clicks")
+        log(f"  picked and built in {clicks} clicks, {eye.thought_s:.0f} s of the operator's time")
         t0 = runner.sites.clock.now()
         if phase1 == "look-then-move":
             rep = _look_then_move(runner, log)
@@ -93,6 +95,7 @@ def run_floppy(
             mouth=asdict(err) | {"lateral_mm": err.lateral_mm},
             at_mouth=ok,
             clicks=clicks,
+            picking_s=eye.thought_s,
             phase1_sim_time_s=rep.remote.get("sim_time_s"),
             phase2_status=phase2.status if phase2 else "not run",
             phase2_reason=phase2.reason if phase2 else "phase 1 did not converge",

@@ -40,6 +40,31 @@ class Click:
     client_id: int | None = None  # the browser it came from (the control lease decides)
 
 
+def clip_segments(
+    a: np.ndarray, b: np.ndarray, size: tuple[int, int] = SIZE
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Segments a[i]-b[i] (n, 2) cut to the image's extent (Liang-Barsky, all at once): the kept ones'
+    new ends and which were kept. An overlay drawn past its image would lie on the page around it."""
+    a, b = np.asarray(a, float).reshape(-1, 2), np.asarray(b, float).reshape(-1, 2)
+    w, h = size
+    d = b - a
+    p = np.stack([-d[:, 0], d[:, 0], -d[:, 1], d[:, 1]], 1)
+    q = np.stack([a[:, 0] + 0.5, w - 0.5 - a[:, 0], a[:, 1] + 0.5, h - 0.5 - a[:, 1]], 1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = q / p
+    t0 = np.max(np.where(p < 0, t, 0.0), axis=1)
+    t1 = np.min(np.where(p > 0, t, 1.0), axis=1)
+    outside = np.any((p == 0) & (q < 0), axis=1)
+    kept = ~outside & (t0 <= t1) & np.all(np.isfinite(a) & np.isfinite(b), axis=1)
+    return a[kept] + t0[kept, None] * d[kept], a[kept] + t1[kept, None] * d[kept], kept
+
+
+def inside(uv: np.ndarray, size: tuple[int, int] = SIZE, margin_px: float = 0.0) -> np.ndarray:
+    """``uv`` moved into the image by at most what it lies outside (a label's anchor near the border)."""
+    w, h = size
+    return np.clip(np.asarray(uv, float), [margin_px - 0.5] * 2, [w - 0.5 - margin_px, h - 0.5 - margin_px])
+
+
 def pixel_to_world(origin: np.ndarray, uv: np.ndarray, lift: float = 0.0) -> np.ndarray:
     """World points of pixels (..., 2) on the screen whose top-left pixel corner is at ``origin``."""
     uv = np.asarray(uv, float)
@@ -140,6 +165,11 @@ class Screens:
             side = ("left", "right")[k]
             self._layers[key] = [self.server.scene.add_label(f"/captions/{side}", text, position=tuple(p))]
 
+    def layer(self, camera: str, layer: str) -> list:
+        """The scene handles one overlay layer of ``camera``'s screen is drawn with (its lines first)."""
+        k = self.index(camera)
+        return list(self._layers.get((k, layer), [])) if k is not None else []
+
     def set_image(self, camera: str, image: np.ndarray, frame: int | None) -> None:
         k = self.index(camera)
         if k is not None:
@@ -165,6 +195,12 @@ class Screens:
         if self._content.get((k, layer)) == content:
             return
         self._content[(k, layer)] = content
+        # nothing of an image's overlay outside it: segments cut at its border, labels kept on it
+        if segments:
+            a, b, kept = clip_segments([s[0] for s in segments], [s[1] for s in segments])
+            rgb = [s[2] for s, k_ in zip(segments, kept, strict=True) if k_]
+            segments = list(zip(a, b, rgb, strict=True))
+        labels = [(inside(uv, margin_px=4.0), text) for uv, text in labels if np.all(np.isfinite(uv))]
         side = ("left", "right")[k]
         old = self._layers.pop((k, layer), [])
         world = colors = None

@@ -13,15 +13,18 @@ from app.session.proposals import (
     BELIEVED_BAND_PX,
     TARGETS_BAND_PX,
     Proposal,
+    at_crossing,
     epipolar_check,
     fundamental,
     fundamental_targets,
+    placed,
     propose,
 )
 from app.session.types import AddedFeature, Feature, Pending, Reply
 from servo.geometry import triangulate
 from servo.grasp import edge_problem
 from tracking.network import Value
+from tracking.stereo import epipolar_line
 from tracking.targets import TargetDetection
 
 CELL_DEPTH_M = (0.25, 2.5)  # the nearest and farthest a feature of the cell lies from a camera
@@ -143,7 +146,7 @@ class Picks:
             det_second=self.detections(other),
             segment=self._depth_segment(camera, other, got.uv),
         )
-        prop = self._model_first(got, prop)
+        prop = placed(self._model_first(got, prop), self.frames.images[other], got.type)
         self._pending = Pending(name, got, prop, named)
         if prop.best is None:
             return Reply(True, f"{name}: {got.describe()}; {prop.note}", snapped=got, proposal=prop)
@@ -216,6 +219,8 @@ class Picks:
         F, band, _ = self._fundamental(p.first.camera, second.camera)
         if p.first.type == "target" and second.target_id != p.first.target_id:
             return Reply(False, f"{p.name}: that is target {second.target_id}, not target {p.first.target_id}")
+        if p.first.type == "edge":  # judged, and taken, where the edge crosses the epipolar line
+            second = at_crossing(second, epipolar_line(F, p.first.uv), self.frames.images[second.camera])
         why = epipolar_check(F, p.first.uv, second.uv, band)
         if why and p.first.type != "target":
             return Reply(False, f"{p.name}: {why}")

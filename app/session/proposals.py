@@ -9,7 +9,7 @@ default errors the believed line can be 50 px off, with F from targets a pixel o
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -157,3 +157,53 @@ def _unique(found: list[Snapped], tol_px: float = 1.5) -> list[Snapped]:
         if all(np.linalg.norm(f.uv - g.uv) > tol_px for g in out):
             out.append(f)
     return out
+
+
+# an edge that runs within this of the epipolar line has no crossing worth the name: judged at its point
+PARALLEL_DEG = 10.0
+REACH_PX = 250.0  # a crossing farther along the edge than this is not looked for (the edge ends first)
+
+
+def at_crossing(s: Snapped, epipolar: np.ndarray, image: np.ndarray) -> Snapped:
+    """An edge's match taken where its line crosses the epipolar line: the point that corresponds to the
+    first pick's, found there by the edge's own tracker. The edge itself (at its point) when the two
+    run nearly parallel, or when the edge does not reach the crossing: then its distance from the line is
+    what the check judges, as for a point."""
+    if s.line is None or s.angle_deg is None:
+        return s
+    direction = np.array([-s.line[1], s.line[0]])
+    across = np.array(epipolar[:2]) / np.linalg.norm(epipolar[:2])
+    if abs(direction @ across) < np.sin(np.radians(PARALLEL_DEG)):
+        return s
+    x = np.cross(s.line, epipolar)
+    if abs(x[2]) < 1e-12:
+        return s
+    crossing = x[:2] / x[2]
+    if np.linalg.norm(crossing - s.uv) > REACH_PX:
+        return s
+    got = snap("edge", s.camera, image, crossing, radius_px=3.0)
+    if not isinstance(got, Snapped) or _turned_deg(got.angle_deg, s.angle_deg) > 5.0:
+        return s
+    if abs(s.line[:2] @ got.uv + s.line[2]) > 2.0:  # another edge at the crossing, not this one's run
+        return s
+    return got
+
+
+def placed(prop: Proposal, image: np.ndarray, first_type: str) -> Proposal:
+    """The proposal as the operator is offered it: edges at their crossings with the epipolar line, and
+    only candidates that accepting would not refuse (a target's identity settles it wherever it lies)."""
+    cands = [at_crossing(c, prop.line, image) for c in prop.candidates] if first_type == "edge" else prop.candidates
+    dist = [float(abs(prop.line[:2] @ c.uv + prop.line[2])) for c in cands]
+    if first_type == "target":
+        return replace(prop, candidates=list(cands), distances_px=dist)
+    keep = [i for i, d in enumerate(dist) if d <= prop.band_px]
+    note = prop.note
+    if not keep and cands:
+        note = (
+            f"the nearest candidate lies {min(dist):.0f} px from the epipolar line, more than the "
+            f"{prop.band_px:.0f} px the calibration error allows, and is not offered: check the calibration "
+            "(or use the epipolar geometry from targets), or pick the match yourself"
+        )
+    elif keep and prop.note.startswith("the best candidate lies"):
+        note = ""
+    return replace(prop, candidates=[cands[i] for i in keep], distances_px=[dist[i] for i in keep], note=note)

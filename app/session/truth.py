@@ -9,6 +9,7 @@ measured so, and the report says so.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -154,13 +155,31 @@ class TruthMeter:
 class OperatorEye:
     """Where a person looking at the images sees a model feature: its true image, give or take the
     steadiness of a hand on a mouse. It stands in for the operator of a headless demo, whose clicks
-    the session then snaps like any other (they are not handed to the trackers as coordinates)."""
+    the session then snaps like any other (they are not handed to the trackers as coordinates).
 
-    def __init__(self, world: World, catalogue: Catalogue, seed: int, jitter_px: float = 1.5) -> None:
+    A person takes a few seconds a click (``pace_s``, drawn per click): with ``pace``, that much of the
+    link's time passes (the sites run on) before each click lands. A person judges a highlight on a
+    screen at about 0.9 screen px an image px: right when it lies within ``TOLERANCE_PX`` of the feature
+    meant, along its whole length."""
+
+    TOLERANCE_PX = 3.0
+
+    def __init__(
+        self,
+        world: World,
+        catalogue: Catalogue,
+        seed: int,
+        jitter_px: float = 1.5,
+        pace: Callable[[float], None] | None = None,
+        pace_s: tuple[float, float] = (2.0, 6.0),
+    ) -> None:
         self.world, self.catalogue = world, catalogue
         self.truth = true_calibration(world.model)
         self.rng = np.random.default_rng(seed)
         self.jitter = jitter_px
+        self.pace, self.pace_s = pace, pace_s
+        self._thinking = np.random.default_rng(seed + 7919)  # its own draws: the clicks' places stay the seed's
+        self.thought_s = 0.0  # the time the clicks took, in all
 
     def _image(self, label: str, camera: str) -> np.ndarray:
         names = self.truth.kinematics.joint_names
@@ -169,18 +188,23 @@ class OperatorEye:
 
     def click(self, label: str, camera: str, along: float = 0.5) -> tuple[float, float]:
         """A click on ``label`` in ``camera``: a corner or point where it is, an edge ``along`` its length."""
+        if self.pace is not None:
+            t = float(self._thinking.uniform(*self.pace_s))
+            self.thought_s += t
+            self.pace(t)
         uv = self._image(label, camera)
         at = uv[0] + along * (uv[1] - uv[0]) if len(uv) > 1 else uv[0]
         at = at + self.rng.uniform(-self.jitter, self.jitter, 2)
         return float(at[0]), float(at[1])
 
-    def sees(self, label: str, camera: str, snapped: Snapped, tolerance_px: float = 1.5) -> bool:
+    def sees(self, label: str, camera: str, snapped: Snapped, tolerance_px: float | None = None) -> bool:
         """Whether what the page highlights for a pick is the feature the operator meant (a person looks;
-        a highlighted edge a few pixels off the one meant, or another corner, gets undone)."""
+        a highlighted edge more than a few pixels off the one meant, or another corner, gets undone)."""
+        tol = self.TOLERANCE_PX if tolerance_px is None else tolerance_px
         uv = self._image(label, camera)
         if snapped.line is not None:
-            return max(abs(snapped.line[:2] @ p + snapped.line[2]) for p in uv) <= tolerance_px
-        return float(np.linalg.norm(snapped.uv - uv[0])) <= tolerance_px
+            return max(abs(snapped.line[:2] @ p + snapped.line[2]) for p in uv) <= tol
+        return float(np.linalg.norm(snapped.uv - uv[0])) <= tol
 
 
 @dataclass

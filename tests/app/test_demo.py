@@ -21,6 +21,8 @@ def test_the_servo_puts_the_disk_at_the_mouth_and_the_guarded_insertion_seats_it
     # 10 mm asked: the believed rig's scale decides the rest (6-13 mm over the bench's 20 seeds)
     assert 5.0 <= mouth["stand_off_mm"] <= 15.0
     assert out["clicks"] <= 15
+    # the operator took a person's 2-6 s a click, the link's time running on: the picks' frame was kept
+    assert out["picking_s"] >= 2.0 * out["clicks"]
     # phase 2, confirmed on the final images: on the slot's floor in the true world, under the force limit
     assert out["phase2_status"] == "converged", out["phase2_reason"]
     seat = out["seat"]
@@ -32,7 +34,7 @@ def test_the_servo_puts_the_disk_at_the_mouth_and_the_guarded_insertion_seats_it
 def test_look_then_move_misses_the_mouth_by_the_calibration_and_phase_2_says_so():
     """The peer on the same picks: triangulated once with the believed rig (default errors), the arm sent
     open loop. It lands centimetres off, and the guarded insertion stops with its reason, the arm at rest."""
-    out = run_floppy(seed=3, delay_s=1.0, log=lambda _line: None, phase1="look-then-move")
+    out = run_floppy(seed=3, delay_s=1.0, log=lambda _line: None, phase1="look-then-move", pace=False)
     assert not out["seated"]
     if out["status"] == "converged":  # it got where it believed the goal was: centimetres off
         assert out["mouth"]["lateral_mm"] > 10.0 or out["mouth"]["angle_deg"] > 5.0, out["mouth"]

@@ -15,7 +15,7 @@ def test_the_oru_is_grasped_within_a_millimetre_and_a_degree_and_lifted(tmp_path
     # the true palm at the remote's touchdown against the true handle of the displaced ORU
     assert out["grasp"]["mm"] < 1.0 and out["grasp"]["angle_deg"] < 1.0, out["grasp"]
     assert out["held"] and out["lifted_mm"] > 40.0  # the ORU itself came up with the hand
-    assert out["clicks"] <= 15
+    assert out["clicks"] <= 8 and out["hand_restarts"] == 0  # every click and every new start counted
     assert out["peak_force_n"] < 12.0
     assert out["world"]["magnitudes"]["object_mm"] == 20.0
     # the peer: sent open loop to the grasp where the model has the handle, it would touch down centimetres

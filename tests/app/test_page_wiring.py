@@ -4,11 +4,12 @@ screens map pixels to the 3-D view and back."""
 
 import threading
 
+import cv2
 import numpy as np
 from truth import remote_started, true_world
 from waiting import until
 
-from app.page.screens import Click, pixel_to_world, ray_to_pixel, to_screen
+from app.page.screens import PX_M, R_SCREEN, SIZE, Click, clip_segments, pixel_to_world, ray_to_pixel, to_screen
 from app.serve import Workstation
 from app.station import StationConfig
 from tracking.targets import TargetDetector
@@ -27,6 +28,58 @@ def test_a_pixel_goes_to_the_screen_and_a_ray_through_it_comes_back_to_the_same_
     assert ray_to_pixel(origin, eye, np.array([1.0, 0.0, 0.0])) is None  # along the screen: no pixel
 
 
+def test_segments_are_cut_at_the_image_border_as_opencv_cuts_them():
+    rng = np.random.default_rng(7)
+    a = rng.uniform(-400, 1000, (500, 2))
+    b = a + rng.uniform(-600, 600, (500, 2))
+    a0, b0, kept = clip_segments(a, b)
+    # OpenCV clips integer segments to a rectangle's pixels: scaled by 100 it is our border to 0.01 px
+    scale, w, h = 100, *SIZE
+    rect = (-50, -50, w * scale + 1, h * scale + 1)  # from -0.5 to w - 0.5, as our border
+    n = 0
+    for i in range(len(a)):
+        inside, p1, p2 = cv2.clipLine(
+            rect, tuple(int(x) for x in np.round(a[i] * scale)), tuple(int(x) for x in np.round(b[i] * scale))
+        )
+        assert inside == kept[i] or np.linalg.norm(a[i] - b[i]) * scale < 2, i
+        if inside and kept[i]:
+            got = sorted([tuple(a0[n]), tuple(b0[n])])
+            want = sorted([tuple(np.array(p1) / scale), tuple(np.array(p2) / scale)])
+            assert np.allclose(got, want, atol=0.05), (got, want)
+        n += int(kept[i])
+    assert 0 < kept.sum() < len(a)
+
+
+def test_an_overlay_that_projects_past_its_image_is_drawn_on_the_image_only(free_port):
+    import viser
+
+    from app.page.screens import LIFT_M, Screens
+
+    server = viser.ViserServer(host="127.0.0.1", port=free_port)
+    try:
+        screens = Screens(server, lambda c: None)
+        m = (255, 60, 255)
+        segs = [
+            (np.array([-300.0, 100.0]), np.array([200.0, 100.0]), m),  # leaves on the left
+            (np.array([700.0, -50.0]), np.array([900.0, 600.0]), m),  # wholly to the right
+            (np.array([100.0, 100.0]), np.array([120.0, 140.0]), m),  # wholly inside
+        ]
+        screens.draw("ext_right", "model", segs, [(np.array([-80.0, 900.0]), "T7"), (np.array([50.0, 60.0]), "P")])
+        lines, *labels = screens.layer("ext_right", "model")
+        k = screens.index("ext_right")
+        local = (np.asarray(lines.points, float).reshape(-1, 3) - screens.origins[k]) @ R_SCREEN
+        uv = local[:, :2] / PX_M - 0.5
+        assert len(uv) == 4  # the wholly outside one is gone
+        assert uv[:, 0].min() >= -0.5 - 1e-3 and uv[:, 0].max() <= SIZE[0] - 0.5 + 1e-3
+        assert uv[:, 1].min() >= -0.5 - 1e-3 and uv[:, 1].max() <= SIZE[1] - 0.5 + 1e-3
+        assert np.isclose(uv[:, 0].min(), -0.5, atol=1e-3) and np.allclose(local[:, 2], -LIFT_M, atol=1e-6)
+        for h in labels:
+            p = (np.asarray(h.position, float) - screens.origins[k]) @ R_SCREEN / PX_M - 0.5
+            assert 0 <= p[0] <= SIZE[0] - 1 and 0 <= p[1] <= SIZE[1] - 1
+    finally:
+        server.stop()
+
+
 def test_a_redrawn_overlay_moves_its_lines_in_place_and_an_emptied_one_goes(free_port):
     """The predicted hand is redrawn up to 14 times a second: its lines are moved, not made anew, while
     their count holds; another count makes a new node (its geometry has another size)."""
@@ -43,18 +96,18 @@ def test_a_redrawn_overlay_moves_its_lines_in_place_and_an_emptied_one_goes(free
             return [(np.array(a, float), np.array(b, float), red) for a, b in uvs]
 
         screens.draw("ext_left", "phantom", segs(((10, 20), (30, 40)), ((0, 0), (5, 5))))
-        (lines,) = screens._layers[(0, "phantom")]
+        (lines,) = screens.layer("ext_left", "phantom")
         moved = segs(((11, 21), (31, 41)), ((1, 1), (6, 6)))
         screens.draw("ext_left", "phantom", moved, [(np.array([50.0, 60.0]), "P")])
-        again, label = screens._layers[(0, "phantom")]
+        again, label = screens.layer("ext_left", "phantom")
         assert again is lines and isinstance(label, viser.LabelHandle)
         want = pixel_to_world(screens.origins[0], np.array([[a, b] for a, b, _ in moved]), LIFT_M)
         assert np.allclose(lines.points, want, atol=1e-6)
         screens.draw("ext_left", "phantom", [*moved, *segs(((7, 7), (9, 9)))])
-        (other,) = screens._layers[(0, "phantom")]
+        (other,) = screens.layer("ext_left", "phantom")
         assert other is not lines and other.points.shape == (3, 2, 3)
         screens.draw("ext_left", "phantom", [])
-        assert screens._layers[(0, "phantom")] == []
+        assert screens.layer("ext_left", "phantom") == []
         assert "/overlays/left/phantom" not in server.scene._handle_from_node_name
     finally:
         server.stop()

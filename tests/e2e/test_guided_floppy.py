@@ -1,9 +1,9 @@
 """The guided floppy insertion in headless Chromium: the page says what to click; the first feature is
 picked with real mouse clicks on the camera screens, the rest by the same simulated operator as the
 headless demo (through the guide, in the station's loop); the guide builds the constructions, phase 1
-goes up a 1 s link a minute after the picks and converges at the mouth, the operator confirms on the final images, and phase 2
-seats the disk, in a world whose disk slipped in the gripper and whose drive is off its model. Each
-stage leaves a screenshot (kept where TELESERVO_SHOTS points, for the README).
+goes up a 1 s link a minute after the picks and converges at the mouth, the operator confirms on the
+final images, and phase 2 seats the disk, in a world whose disk slipped in the gripper and whose drive
+is off its model. Each stage leaves a screenshot (kept where TELESERVO_SHOTS points, for the README).
 """
 
 from __future__ import annotations

@@ -7,6 +7,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 import numpy as np
+
 from servo.operation import LineThrough, Meet, PatternPoint, TargetPoint
 from servo.site import Frame
 from sim.experiment import spec, true_errors
@@ -114,7 +115,7 @@ def test_the_ring_keeps_after_the_held_frame_only_what_moved_and_lets_it_go_past
     for i in range(10, 40):  # three seconds at rest: only the held frame stays past the span
         t = 0.1 * i
         ring.add(entry(*_set(i, t, 100, 0.0)), t)
-    assert [fs["a"].index for fs in ring.sets()][0] == 4
+    assert ring.oldest == 4
     assert len(ring.sets()) == 1 + 11  # the held one, and the span's
     # a joint that moved less than the bound is rest; more, and the frame is kept
     for i, q in zip(range(40, 44), (5e-5, 5e-5, 3e-4, 3e-4), strict=True):
