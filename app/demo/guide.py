@@ -69,16 +69,19 @@ class FloppyGuide:
             return "phase 2 set up on the final images: **dispatch** it; it stops seated, or says why not"
         return "phase 2 is running: the disk goes into the slot and stops seated, or the remote says why not"
 
-    def click(self, session: Session, camera: str, u: float, v: float, frame: int) -> Reply:
-        """A click on an image, as the current step's pick (or its match in the other image)."""
+    def click(
+        self, session: Session, camera: str, u: float, v: float, frame: int, to: tuple[float, float] | None = None
+    ) -> Reply:
+        """A click on an image (a stroke, with ``to``), as the current step's pick (or its match in the
+        other image)."""
         st = self.step(session) if self.stage == "picking" else None
         if st is None:
             return Reply(False, "no pick is asked for now: " + self.prompt(session))
         if session.pending is not None:
-            return session.pick(camera, u, v, frame=frame)
+            return session.pick(camera, u, v, frame=frame, to=to)
         if camera != LEFT:
             return Reply(False, f"{st.name}: click it in the left image first, then its match in the right")
-        return session.pick(camera, u, v, frame=frame, type=floppy.pick_type(st), name=st.name)
+        return session.pick(camera, u, v, frame=frame, type=floppy.pick_type(st), name=st.name, to=to)
 
     def build(self, session: Session) -> Reply:
         """The constructions, once every feature is picked."""
@@ -203,11 +206,13 @@ class OruGuide:
             "rangefinders take the attitude near the surface; touchdown, close and lift are the remote's"
         )
 
-    def click(self, session: Session, camera: str, u: float, v: float, frame: int) -> Reply:
+    def click(
+        self, session: Session, camera: str, u: float, v: float, frame: int, to: tuple[float, float] | None = None
+    ) -> Reply:
         st = self.step(session) if self.stage == "picking" else None
         if st is None:
             return Reply(False, "no pick is asked for now: " + self.prompt(session))
-        return session.pick(camera, u, v, frame=frame, type="edge", name=st[0])
+        return session.pick(camera, u, v, frame=frame, type="edge", name=st[0], to=to)
 
     def build(self, session: Session) -> Reply:
         if self.stage != "picking" or self.step(session) is not None:

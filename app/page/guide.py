@@ -69,7 +69,7 @@ class GuidePanel:
         return self.guide.stage == "picking"
 
     def click(self, c: Click) -> None:
-        self._session(lambda s: self.guide.click(s, c.camera, c.u, c.v, c.frame))
+        self._session(lambda s: self.guide.click(s, c.camera, c.u, c.v, c.frame, to=c.to))
 
     # -- actions, each one call in the station's loop ---------------------------------------------------
     def _start(self) -> None:

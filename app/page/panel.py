@@ -85,7 +85,7 @@ class SessionPanel:
     def click(self, c: Click) -> None:
         pick_as = None if self.pick_as.value == "auto" else self.pick_as.value
         helper = self.helper.value
-        self._do(lambda s: s.pick(c.camera, c.u, c.v, frame=c.frame, type=pick_as, helper=helper))
+        self._do(lambda s: s.pick(c.camera, c.u, c.v, frame=c.frame, type=pick_as, helper=helper, to=c.to))
 
     def _from_model(self) -> None:
         if self.label.value != NONE:

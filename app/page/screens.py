@@ -38,6 +38,7 @@ class Click:
     u: float
     v: float
     client_id: int | None = None  # the browser it came from (the control lease decides)
+    to: tuple[float, float] | None = None  # a drag along the image: where it ended (a stroke along an edge)
 
 
 def clip_segments(
@@ -122,6 +123,7 @@ class Screens:
                 receive_shadow=False,
             )
             img.on_click(self._clicked(k))
+            img.on_drag("left")(self._dragged(k))  # a stroke; the view holds still while it is drawn
             self._images[k] = img
 
     def view(self, client: viser.ClientHandle) -> None:
@@ -139,6 +141,31 @@ class Screens:
 
     def index(self, camera: str) -> int | None:
         return self.cameras.index(camera) if camera in self.cameras else None
+
+    def _dragged(self, k: int):
+        """A drag along a screen, as a stroke from where it was pressed to where it was let go. The
+        pointer's end comes on a plane facing the browser's camera through the grab point: the ray from
+        the camera through it meets the screen at the pixel under the pointer."""
+        starts: dict[int, np.ndarray] = {}
+
+        def cb(event: viser.SceneNodeDragEvent) -> None:
+            cam_at = np.asarray(event.client.camera.position, float)
+            if event.phase == "start":
+                p = np.asarray(event.start_position, float)
+                uv = ray_to_pixel(self.origins[k], cam_at, p - cam_at)
+                if uv is not None:
+                    starts[event.client_id] = uv
+                return
+            if event.phase != "end" or event.client_id not in starts:
+                return
+            a = starts.pop(event.client_id)
+            b = ray_to_pixel(self.origins[k], cam_at, np.asarray(event.end_position, float) - cam_at)
+            if b is not None:
+                cam = self.cameras[k]
+                to = (float(b[0]), float(b[1]))
+                self.on_click(Click(cam, self.frames.get(cam), float(a[0]), float(a[1]), event.client_id, to))
+
+        return cb
 
     def _clicked(self, k: int):
         def cb(event: viser.SceneNodePointerEvent) -> None:

@@ -8,7 +8,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from app.session.picking import LINE_TYPES, PICK_TYPES, Snapped, snap
+from app.session.picking import LINE_TYPES, PICK_TYPES, STROKE_MIN_PX, Snapped, snap, snap_stroke
 from app.session.proposals import (
     BELIEVED_BAND_PX,
     TARGETS_BAND_PX,
@@ -89,17 +89,34 @@ class Picks:
         type: str | None = None,
         name: str | None = None,
         helper: bool = False,
+        to: tuple[float, float] | None = None,
     ) -> Reply:
         """A click at (u, v) in ``camera`` on ``frame``: snapped to a feature of ``type`` (by default the
         types the prompt asks for, tried in order), then its match proposed in the other camera; a
-        click in the other camera while a match is awaited is that match."""
+        click in the other camera while a match is awaited is that match. With ``to``, a stroke from
+        (u, v) to there along an edge: only an edge in the stroke's direction is looked for, along it
+        (one shorter than 5 px is a click)."""
         why = self._frame_ok(camera, frame)
         if why:
             return Reply(False, why)
         image = self.frames.images[camera]
         click = np.array([u, v], float)
+        stroke = (
+            None
+            if to is None or np.linalg.norm(np.asarray(to, float) - click) < STROKE_MIN_PX
+            else np.asarray(to, float)
+        )
+        if stroke is not None and type not in (None, "edge"):
+            return Reply(False, f"a stroke picks an edge, not a {type}: click the {type} instead")
         if self._pending is not None and camera == self._pending.proposal.camera:
-            got = snap(self._pending.first.type, camera, image, click, detections=self.detections(camera))
+            first = self._pending.first.type
+            if stroke is not None and first != "edge":
+                return Reply(False, f"{self._pending.name} is a {first}: click its match, a stroke picks an edge")
+            got = (
+                snap_stroke(camera, image, click, stroke)
+                if stroke is not None
+                else snap(first, camera, image, click, detections=self.detections(camera))
+            )
             if isinstance(got, str):
                 return Reply(False, f"{self._pending.name}: {got}")
             return self._match(got, chosen=True)
@@ -114,9 +131,15 @@ class Picks:
         types = (type,) if type else AUTO_TYPES[slot.kind if slot is not None else "point"]
         if type and type not in PICK_TYPES:
             return Reply(False, f"unknown feature type {type!r}; known: {', '.join(PICK_TYPES)}")
+        if stroke is not None:  # an edge (a point's slot may be filled by constructions on edges)
+            types = ("edge",)
         reasons = []
         for t in types:
-            got = snap(t, camera, image, click, detections=self.detections(camera))
+            got = (
+                snap_stroke(camera, image, click, stroke)
+                if stroke is not None
+                else snap(t, camera, image, click, detections=self.detections(camera))
+            )
             if isinstance(got, Snapped):
                 break
             reasons.append(got)

@@ -21,6 +21,11 @@ PICK_TYPES: tuple[str, ...] = ("target", "corner", "edge", "pattern", "fixed")
 POINT_TYPES: tuple[str, ...] = ("target", "corner", "pattern", "fixed")
 LINE_TYPES: tuple[str, ...] = ("edge",)
 SNAP_RADIUS_PX = 12.0
+STROKE_MIN_PX = 5.0  # a drag shorter than this is a click
+# the narrowest search across a stroked edge: the stroke says where the edge runs to a hand's pixel or two,
+# and a parallel edge 6 px away stays out of the 7 px mask's reach
+STROKE_SEARCH_PX = 3
+STROKE_TURN_DEG = 10.0  # a stroke picks only an edge within this of its own direction
 
 
 @dataclass(frozen=True)
@@ -141,6 +146,49 @@ def _snap_edge(camera: str, image: np.ndarray, click: np.ndarray, radius_px: flo
         },
         search_px=search,
     )
+
+
+def snap_stroke(camera: str, image: np.ndarray, start: np.ndarray, end: np.ndarray) -> Snapped | str:
+    """The edge the operator drew a stroke along, start to end: only an edge within 10 degrees of the
+    stroke, looked for across its middle (then a third and two thirds along), nearest the stroke's
+    line. Beside another parallel edge the search across narrows (the tracker's default, then 6 px, then
+    3 px) before it says "ambiguous"; the narrowest that stood alone goes to the remote with the edge."""
+    a, b = np.asarray(start, float), np.asarray(end, float)
+    if np.linalg.norm(b - a) < STROKE_MIN_PX:
+        return snap("edge", camera, image, a)
+    h, w = image.shape[:2]
+    for p in (a, b):
+        if not (0 <= p[0] <= w - 1 and 0 <= p[1] <= h - 1):
+            return f"the stroke's end ({p[0]:.0f}, {p[1]:.0f}) is outside the {camera} image ({w} x {h})"
+    d = b - a
+    angle = float(np.arctan2(d[1], d[0]))
+    reason = ""
+    for t in (0.5, 1 / 3, 2 / 3):
+        at = a + t * d
+        for search in (EdgeGeometry.search, NARROW_SEARCH_PX, STROKE_SEARCH_PX):
+            e = EdgeSegment(EdgeGeometry(search=search), max_turn_deg=STROKE_TURN_DEG, name=f"edge in {camera}")
+            v = e.initialise(image, at, angle)
+            if v:
+                s = e.state
+                foot = at - (s.line[:2] @ at + s.line[2]) * s.line[:2]
+                return Snapped(
+                    "edge",
+                    camera,
+                    foot,
+                    at,
+                    angle_deg=float(np.degrees(s.angle)),
+                    line=s.line.copy(),
+                    quality={
+                        "contrast": abs(float(s.contrast)),
+                        "residual_px": float(s.residual_px),
+                        "row_agreement": float(s.quality),
+                    },
+                    search_px=None if search == EdgeGeometry.search else search,
+                )
+            reason = reason or v.reason
+            if not v.ambiguous:
+                break
+    return reason
 
 
 def target_by_id(

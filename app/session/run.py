@@ -141,10 +141,13 @@ class ScriptedSession:
             cams = list(p.at)
             first = cams[0]
             self._ok(
-                s.pick(first, *p.at[first], frame=frames.index, type=p.type, name=p.name), p.line, f"pick {p.name}"
+                s.pick(first, *p.at[first], frame=frames.index, type=p.type, name=p.name, to=p.to.get(first)),
+                p.line,
+                f"pick {p.name}",
             )
             if len(cams) > 1:
-                self._ok(s.pick(cams[1], *p.at[cams[1]], frame=frames.index), p.line, f"pick {p.name} in {cams[1]}")
+                second = s.pick(cams[1], *p.at[cams[1]], frame=frames.index, to=p.to.get(cams[1]))
+                self._ok(second, p.line, f"pick {p.name} in {cams[1]}")
             elif not s.operation.one_camera:
                 self._ok(s.accept(p.accept), p.line, f"pick {p.name}: accept {p.accept}")
         for c in op.constructs:

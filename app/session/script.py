@@ -50,6 +50,7 @@ class Pick:
     label: str | None = None
     at: dict[str, tuple[float, float]] = field(default_factory=dict)
     accept: int = 0
+    to: dict[str, tuple[float, float]] = field(default_factory=dict)  # a stroke's end, where at is its start
 
 
 @dataclass
@@ -466,15 +467,31 @@ def _pick(path, lines, d, pl, key, catalogue: Catalogue, cams) -> Pick:
             raise ScriptError(
                 path, line, f"{key}.at.{cam}", f"not a camera of this operation's rig ({', '.join(cams)})"
             )
-        if not (isinstance(uv, list) and len(uv) == 2 and all(isinstance(x, int | float) for x in uv)):
-            raise ScriptError(path, line, f"{key}.at.{cam}", "a pixel position [u, v]")
-        p.at[cam] = (float(uv[0]), float(uv[1]))
+        stroke = isinstance(uv, list) and len(uv) == 2 and all(_pixel(x) for x in uv)
+        if not (_pixel(uv) or stroke):
+            raise ScriptError(
+                path, line, f"{key}.at.{cam}", "a pixel position [u, v], or a stroke [[u0, v0], [u1, v1]]"
+            )
+        if stroke and p.type not in (None, "edge"):
+            raise ScriptError(path, line, f"{key}.at.{cam}", f"a stroke picks an edge, not a {p.type}: give [u, v]")
+        if stroke:
+            p.at[cam], p.to[cam] = (float(uv[0][0]), float(uv[0][1])), (float(uv[1][0]), float(uv[1][1]))
+        else:
+            p.at[cam] = (float(uv[0]), float(uv[1]))
     if "at" in d and not p.at:
         raise ScriptError(path, lines.key("at", pl), f"{key}.at", "names no camera")
     return p
 
 
+def _pixel(x) -> bool:
+    return (
+        isinstance(x, list) and len(x) == 2 and all(isinstance(c, int | float) and not isinstance(c, bool) for c in x)
+    )
+
+
 def _pick_kind(p: Pick, catalogue: Catalogue) -> str:
+    if p.to:
+        return "line"
     if p.label is not None:
         return LABEL_KIND[catalogue[p.label].kind]
     if p.type is not None:

@@ -21,6 +21,7 @@ def test_there_is_an_example_for_every_operation_kind_and_one_picks_by_pixels():
     kinds = {op.kind for s in scripts for op in s.operations}
     assert set(KINDS) <= kinds
     assert any(p.at for s in scripts for op in s.operations for p in op.picks)
+    assert any(p.to for s in scripts for op in s.operations for p in op.picks)  # and one strokes an edge
 
 
 @pytest.mark.parametrize("name", sorted(p.stem for p in EXAMPLES.glob("*.toml")))
@@ -89,6 +90,18 @@ label = "target.13"
             19,
             "operation[1].construct[1].of",
             "built on line, line, and P is a point",
+        ),
+        (
+            ('name = "Q"\nlabel = "target.13"', 'name = "Q"\ntype = "corner"\nat = { ext_left = [[1, 2], [30, 40]] }'),
+            16,
+            "operation[1].pick[2].at.ext_left",
+            "a stroke picks an edge, not a corner",
+        ),
+        (
+            ('name = "Q"\nlabel = "target.13"', 'name = "Q"\nat = { ext_left = [[1, 2], [30]] }'),
+            15,
+            "operation[1].pick[2].at.ext_left",
+            "a pixel position [u, v], or a stroke [[u0, v0], [u1, v1]]",
         ),
         (
             ('name = "Q"\nlabel = "target.13"', 'name = "Q"\nat = { palm_left = [1, 2] }'),
