@@ -331,6 +331,7 @@ class Workstation:
             # where things were, and the run's own overlay shows where they are
             self.screens.draw(cam, "picks", *(overlays.picks(s, cam) if held else ([], [])))
             self.screens.draw(cam, "proposal", *(overlays.proposal(s, cam) if held else ([], [])))
+            self.screens.draw(cam, "alternatives", *(overlays.alternatives(s, cam) if held else ([], [])))
         self._phantom_joints = None
         self._draw_phantom(held)
 

@@ -115,54 +115,103 @@ class FloppyGuide:
         return dict(floppy.PHASE1.options if stage == "built" else floppy.PHASE2.options)
 
 
-ATTEMPTS = 5  # a pick refused or highlighted on the wrong feature is undone and clicked again
+ATTEMPTS = 5  # a pick refused or highlighted on the wrong feature is put right, or undone and tried again
+STROKE_SPAN = 0.08  # a stroke runs this share of the edge's length either side of the click's place
+
+
+def highlighted(r: Reply, camera: str):
+    """What the page highlights for a pick's answer in ``camera``: the snap, or the feature it made."""
+    if r.snapped is not None and r.snapped.camera == camera:
+        return r.snapped
+    return r.feature.picks.get(camera) if r.feature is not None else None
+
+
+def look(session: Session, eye: OperatorEye, label: str, camera: str, r: Reply) -> tuple[bool, int]:
+    """A person looks at what a pick highlighted: whether it is the feature meant, once put right, and the
+    gestures that took. When it is another feature, or the click fitted several, the alternative that is
+    the feature meant is taken (one gesture: a click on it)."""
+    h = highlighted(r, camera)
+    if r.ok and h is not None and eye.sees(label, camera, h):
+        return True, 0
+    for k, a in enumerate(r.alternatives, 1):
+        if eye.sees(label, camera, a.snapped):
+            c = session.choose(k)
+            h = highlighted(c, camera)
+            return bool(c.ok and h is not None and eye.sees(label, camera, h)), 1
+    return False, 0
 
 
 def play_phase1(guide: FloppyGuide, session: Session, frame: int, eye: OperatorEye) -> tuple[int, str]:
     """The guide's steps done as an operator does them, and the constructions built: click, look at what
-    the page highlights, accept the proposed match or click it, undo and click again when either is not
-    the feature meant. Returns the clicks it took and why it gave up (empty when phase 1 is built)."""
-    clicks = 0
+    the page highlights, take the alternative meant or stroke along the edge when it is another, accept
+    the proposed match or click it, undo and click again when nothing else puts it right. Returns the
+    gestures it took on the images (every click, stroke, alternative taken and undo; accepting the
+    proposed match is the proposal's button, not counted) and why it gave up (empty when phase 1 is
+    built)."""
+    gestures = 0
     for st in floppy.STEPS:
         why = ""
         for k in range(ATTEMPTS):
             along = st.along + 0.04 * ((k + 1) // 2) * (-1) ** k  # the next click a little along the edge
-            why = _pick_left(guide, session, frame, eye, st, along)
-            clicks += 1
+            why, n = _pick_left(guide, session, frame, eye, st, along)
+            gestures += n
             if why:
                 continue
-            done = session.accept(0) if not st.both else None
-            if done is not None and done.ok and eye.sees(st.label, RIGHT, session.features[st.name].picks[RIGHT]):
-                break
-            if done is not None and done.ok:  # the proposal taken was another feature: pick both by hand
-                session.undo()
-                why = _pick_left(guide, session, frame, eye, st, along)
-                clicks += 1
-                if why:
-                    continue
+            if not st.both:
+                done = session.accept(0)  # the proposal's button (as before: a click on the images is counted)
+                if done.ok and eye.sees(st.label, RIGHT, session.features[st.name].picks[RIGHT]):
+                    break
+                if done.ok:  # the proposal taken was another feature: undone, and picked by hand
+                    session.undo()
+                    why, n = _pick_left(guide, session, frame, eye, st, along)
+                    gestures += 1 + n
+                    if why:
+                        continue
             r = guide.click(session, RIGHT, *eye.click(st.label, RIGHT, along), frame)
-            clicks += 1
-            if r.ok and eye.sees(st.label, RIGHT, session.features[st.name].picks[RIGHT]):
+            ok, n = look(session, eye, st.label, RIGHT, r)
+            gestures += 1 + n
+            lit = r.alternatives and session.pending is not None  # offered, none the one meant: still awaited
+            if not ok and lit and floppy.pick_type(st) == "edge":
+                u, v, to = _stroke(eye, st.label, RIGHT, along)  # the match still awaited: stroked along it
+                r = guide.click(session, RIGHT, u, v, frame, to=to)
+                ok, n = look(session, eye, st.label, RIGHT, r)
+                gestures += 1 + n
+            if ok:
                 break
             why = r.text if not r.ok else f"{st.name}: the highlighted match is not the {st.label} meant"
             session.undo()
+            gestures += 1
         else:
-            return clicks, why
+            return gestures, why
     built = guide.build(session)
-    return clicks, "" if built.ok else built.text
+    return gestures, "" if built.ok else built.text
+
+
+def _stroke(eye: OperatorEye, label: str, camera: str, along: float) -> tuple[float, float, tuple[float, float]]:
+    """A stroke along an edge around ``along``: its start (u, v) and its end."""
+    a = eye.click(label, camera, along - STROKE_SPAN)
+    return (*a, eye.click(label, camera, along + STROKE_SPAN))
 
 
 def _pick_left(
     guide: FloppyGuide, session: Session, frame: int, eye: OperatorEye, st: floppy.Step, along: float
-) -> str:
-    """One click on the step's feature in the left image; why it is undone (refused, or another feature
-    lit up), or nothing when it is the feature meant."""
+) -> tuple[str, int]:
+    """The step's feature picked in the left image: a click, put right by an alternative or a stroke when
+    it lit another; why not (refused, or still another feature) or nothing when it is the feature meant,
+    and the gestures it took. A wrong pick there needs no undo: the next pick in the left image
+    replaces it."""
     r = guide.click(session, LEFT, *eye.click(st.label, LEFT, along), frame)
-    if r.ok and eye.sees(st.label, LEFT, r.snapped):
-        return ""
-    if r.ok:
-        session.undo()
-    return f"{st.name}: {r.text}" if not r.ok else f"{st.name}: the pick highlighted is not the {st.label}"
+    ok, n = look(session, eye, st.label, LEFT, r)
+    gestures = 1 + n
+    if not ok and (r.ok or r.alternatives) and floppy.pick_type(st) == "edge":
+        # another edge lit (or offered): a stroke along the one meant; a refusal is clicked elsewhere
+        u, v, to = _stroke(eye, st.label, LEFT, along)
+        r = guide.click(session, LEFT, u, v, frame, to=to)
+        ok, n = look(session, eye, st.label, LEFT, r)
+        gestures += 1 + n
+    if ok:
+        return "", gestures
+    return (f"{st.name}: {r.text}" if not r.ok else f"{st.name}: the pick highlighted is not the {st.label}"), gestures
 
 
 class OruGuide:

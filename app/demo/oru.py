@@ -117,6 +117,8 @@ def pick(runner: ScriptedSession, eye: OperatorEye) -> tuple[int, str]:
     got = guide.start(s, frames)
     if not got.ok:
         return 0, got.text
+    from app.demo.guide import STROKE_SPAN, look
+
     n = 0
     while (st := guide.step(s)) is not None:
         name, label, _, places = st
@@ -124,10 +126,21 @@ def pick(runner: ScriptedSession, eye: OperatorEye) -> tuple[int, str]:
         for t in places:
             n += 1
             r = guide.click(s, CAMERA, *eye.click(label, CAMERA, along=t), frames.index)
-            if r.ok and eye.sees(label, CAMERA, s.features[name].picks[CAMERA]):
+            ok, more = look(s, eye, label, CAMERA, r)
+            n += more
+            if not ok and (r.ok or r.alternatives):  # another edge lit or offered: undone, stroked along it
+                if name in s.features:
+                    s.undo()
+                    n += 1
+                a, b = eye.click(label, CAMERA, t - STROKE_SPAN), eye.click(label, CAMERA, t + STROKE_SPAN)
+                r = guide.click(s, CAMERA, *a, frames.index, to=b)
+                ok, more = look(s, eye, label, CAMERA, r)
+                n += 1 + more
+            if ok:
                 break
-            if r.ok:  # the page highlights another edge than the one meant: undone, clicked again
+            if name in s.features:
                 s.undo()
+                n += 1
                 r = Reply(False, f"{name} snapped to another edge than the one meant")
             why = r.text
         else:

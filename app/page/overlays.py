@@ -8,6 +8,7 @@
 - ``picks``: the session's features with their names; lines drawn across the image; a vanishing point
   off the image as an arrow at the border, towards it.
 - ``proposal``: the epipolar line of a pick awaiting its match, and the numbered candidates.
+- ``alternatives``: what else fitted the last click, numbered as the session offers them ("alt 1" ...).
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ PICK_RGB = (255, 230, 0)
 LINE_RGB = (120, 255, 120)
 EPIPOLAR_RGB = (255, 140, 0)
 RUN_RGB = (255, 80, 80)
+ALTERNATIVE_RGB = (90, 170, 255)
 CROSS_PX = 7.0
 
 Segment = tuple[np.ndarray, np.ndarray, tuple]
@@ -173,6 +175,24 @@ def proposal(s: Session, camera: str) -> tuple[list[Segment], list[Label]]:
     for n, c in enumerate(p.candidates, 1):
         segs += _cross(c.uv, EPIPOLAR_RGB, 5.0)
         labels.append((c.uv + [6.0, 6.0], str(n)))
+    return segs, labels
+
+
+def alternatives(s: Session, camera: str) -> tuple[list[Segment], list[Label]]:
+    """The features the last pick fitted besides (or instead of) the one taken, numbered as the session
+    offers them: each edge drawn along its line where it was found."""
+    if s.alternatives_camera != camera:
+        return [], []
+    segs: list[Segment] = []
+    labels: list[Label] = []
+    for n, a in enumerate(s.alternatives, 1):
+        c = a.snapped
+        if c.line is None:
+            segs += _cross(c.uv, ALTERNATIVE_RGB, 5.0)
+        else:
+            d = np.array([-c.line[1], c.line[0]])
+            segs.append((c.uv - 18.0 * d, c.uv + 18.0 * d, ALTERNATIVE_RGB))
+        labels.append((c.uv + 18.0 * (d if c.line is not None else np.ones(2)) + [4.0, 4.0], f"alt {n}"))
     return segs, labels
 
 

@@ -8,7 +8,16 @@ from dataclasses import replace
 
 import numpy as np
 
-from app.session.picking import LINE_TYPES, PICK_TYPES, STROKE_MIN_PX, Snapped, snap, snap_stroke
+from app.session.choices import Choices
+from app.session.picking import (
+    LINE_TYPES,
+    PICK_TYPES,
+    STROKE_MIN_PX,
+    Snapped,
+    edge_alternatives,
+    snap,
+    snap_stroke,
+)
 from app.session.proposals import (
     BELIEVED_BAND_PX,
     TARGETS_BAND_PX,
@@ -31,7 +40,7 @@ CELL_DEPTH_M = (0.25, 2.5)  # the nearest and farthest a feature of the cell lie
 AUTO_TYPES = {"point": ("target", "corner"), "line": ("edge",)}
 
 
-class Picks:
+class Picks(Choices):
     """The session's picks (a part of ``Session``: it holds the operation, the held frames and the
     features these methods read and add to)."""
 
@@ -108,18 +117,26 @@ class Picks:
         )
         if stroke is not None and type not in (None, "edge"):
             return Reply(False, f"a stroke picks an edge, not a {type}: click the {type} instead")
+        taken = self._taken_by_click(camera, click) if stroke is None else None
+        if taken is not None:  # a click on one of the edges the last pick offered takes it
+            return self.choose(taken)
+        self._choice = None
         if self._pending is not None and camera == self._pending.proposal.camera:
-            first = self._pending.first.type
+            p = self._pending
+            first = p.first.type
             if stroke is not None and first != "edge":
-                return Reply(False, f"{self._pending.name} is a {first}: click its match, a stroke picks an edge")
+                return Reply(False, f"{p.name} is a {first}: click its match, a stroke picks an edge")
             got = (
                 snap_stroke(camera, image, click, stroke)
                 if stroke is not None
                 else snap(first, camera, image, click, detections=self.detections(camera))
             )
+            alts = edge_alternatives(camera, image, click) if first == "edge" and stroke is None else []
             if isinstance(got, str):
-                return Reply(False, f"{self._pending.name}: {got}")
-            return self._match(got, chosen=True)
+                if alts:  # none stood alone at the click, but these do, each tracked on its own
+                    return self._offer(Reply(False, got), camera, alts, p.name, p.named, p, None)
+                return Reply(False, f"{p.name}: {got}")
+            return self._offer(self._match(got, chosen=True), camera, alts, p.name, p.named, p, got)
         if self._pending is not None:
             self._pending = None  # a new pick in the first camera replaces the one awaiting its match
         one = self.operation is not None and self.operation.one_camera
@@ -143,10 +160,22 @@ class Picks:
             if isinstance(got, Snapped):
                 break
             reasons.append(got)
-        else:
-            return Reply(False, "; ".join(dict.fromkeys(reasons)))
         named = name is not None or helper
+        alts = edge_alternatives(camera, image, click) if "edge" in types and stroke is None else []
+        if not isinstance(got, Snapped):
+            if alts:  # none stood alone at the click, but these do, each tracked on its own: the operator chooses
+                name = name or (self._helper_name("line") if helper else self._next_name("line"))
+                return self._offer(Reply(False, reasons[-1]), camera, alts, name, named, None, None)
+            return Reply(False, "; ".join(dict.fromkeys(reasons)))
         name = name or (self._helper_name(got.kind) if helper else self._next_name(got.kind))
+        if got.type != "edge":
+            alts = []
+        return self._offer(self._after_snap(camera, got, name, named), camera, alts, name, named, None, got)
+
+    def _after_snap(self, camera: str, got: Snapped, name: str, named: bool) -> Reply:
+        """A pick snapped in its first camera: the feature (one-camera operations), or its match proposed."""
+        image = self.frames.images[camera]
+        one = self.operation is not None and self.operation.one_camera
         if name in self.features:
             return Reply(False, f"{name} is already a feature of this operation: undo it, or give another name")
         if one:

@@ -8,11 +8,13 @@ trackers' own initialisation, which is what the remote will do with the same cli
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
+import cv2
 import numpy as np
 
 from tracking.corners import Corner
+from tracking.edge_measure import measure_edges
 from tracking.edges import NARROW_SEARCH_PX, EdgeGeometry, EdgeSegment
 from tracking.ssd import SSDPattern
 from tracking.targets import TargetDetection, TargetDetector
@@ -207,3 +209,87 @@ def target_by_id(
                 quality={"residual_px": float(d.residual_px)},
             )
     return f"target {target_id} is not seen in {camera}"
+
+
+@dataclass(frozen=True)
+class Alternative:
+    """One of the features that fit a click, with why it is offered (the page numbers them from 1)."""
+
+    snapped: Snapped
+    reason: str
+
+
+# an edge's direction bins at a click (degrees): the strong gradients within reach vote, by magnitude
+_DIRECTION_BIN_DEG = 10.0
+
+
+def edge_alternatives(
+    camera: str, image: np.ndarray, click: np.ndarray, radius_px: float = SNAP_RADIUS_PX
+) -> list[Alternative]:
+    """Every edge that fits a click, nearest first: parallel edges a few pixels apart, or edges of other
+    directions through the click's reach (a vertex). Each is snapped as a stroke along it would be (its
+    own narrow search where a neighbour stands beside it), so taking one picks that one."""
+    grey = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
+    click = np.asarray(click, float)
+    r = int(np.ceil(radius_px)) + 2
+    u0, v0 = int(np.rint(click[0])) - r, int(np.rint(click[1])) - r
+    h, w = grey.shape
+    if u0 < 1 or v0 < 1 or u0 + 2 * r + 2 > w or v0 + 2 * r + 2 > h:
+        return []
+    patch = grey[v0 - 1 : v0 + 2 * r + 2, u0 - 1 : u0 + 2 * r + 2].astype(np.float32)
+    gx = cv2.Sobel(patch, cv2.CV_32F, 1, 0, ksize=3)[1:-1, 1:-1] / 8
+    gy = cv2.Sobel(patch, cv2.CV_32F, 0, 1, ksize=3)[1:-1, 1:-1] / 8
+    mag = np.hypot(gx, gy)
+    vv, uu = np.mgrid[0 : 2 * r + 1, 0 : 2 * r + 1]
+    near = (np.hypot(uu + u0 - click[0], vv + v0 - click[1]) <= radius_px) & (mag >= 6.0)
+    if not near.any():
+        return []
+    # the directions the strong gradients there run across (an edge runs at right angles to its gradient)
+    theta = (np.degrees(np.arctan2(gy[near], gx[near])) + 90.0) % 180.0
+    bins = int(180 / _DIRECTION_BIN_DEG)
+    hist = np.bincount((theta / _DIRECTION_BIN_DEG).astype(int) % bins, mag[near], bins)
+    smooth = hist + 0.5 * (np.roll(hist, 1) + np.roll(hist, -1))
+    peaks = [i for i in range(bins) if smooth[i] >= smooth[i - 1] and smooth[i] > smooth[(i + 1) % bins]]
+    peaks = [i for i in peaks if smooth[i] >= 0.2 * smooth.max()]
+    found: list[Snapped] = []
+    for i in sorted(peaks, key=lambda i: -smooth[i])[:3]:
+        # the mean angle of the bin's votes, as a direction in the image
+        sel = ((theta / _DIRECTION_BIN_DEG).astype(int) % bins) == i
+        a = np.radians(
+            float(np.average(theta[sel], weights=mag[near][sel])) if sel.any() else (i + 0.5) * _DIRECTION_BIN_DEG
+        )
+        d, n = np.array([np.cos(a), np.sin(a)]), np.array([-np.sin(a), np.cos(a)])
+        win = EdgeGeometry(search=r).window(click, a)
+        if not win.inside(grey.shape):
+            continue
+        q = measure_edges(grey, EdgeGeometry(search=r), [win], np.zeros(1)).response[0].mean(0)
+        ex, _ = win.axes()
+        sign = float(np.sign(ex @ n)) or 1.0
+        for j in range(1, len(q) - 1):
+            if abs(q[j]) < 12.0 or abs(q[j]) < abs(q[j - 1]) or abs(q[j]) < abs(q[j + 1]):
+                continue
+            at = click + sign * (j - r) * n
+            got = snap_stroke(camera, grey, at - 10.0 * d, at + 10.0 * d)
+            if isinstance(got, Snapped) and abs(got.line[:2] @ click + got.line[2]) <= radius_px:
+                found.append(got)
+    out: list[Snapped] = []
+    for s in sorted(found, key=lambda s: abs(s.line[:2] @ click + s.line[2])):
+        same = any(abs(o.line[:2] @ s.uv + o.line[2]) < 1.5 and _turn_deg(o.angle_deg, s.angle_deg) < 5.0 for o in out)
+        if not same:
+            out.append(replace(s, click=click))
+    return [Alternative(s, _why(s, click)) for s in out]
+
+
+def _turn_deg(a: float, b: float) -> float:
+    return float(abs((a - b + 90.0) % 180.0 - 90.0))
+
+
+def _why(s: Snapped, click: np.ndarray) -> str:
+    off = float(s.line[:2] @ click + s.line[2])
+    run = s.angle_deg % 180.0
+    to = s.uv - click
+    side = ("right" if to[0] > 0 else "left") if abs(to[0]) >= abs(to[1]) else ("below" if to[1] > 0 else "above")
+    where = "through the click" if abs(off) < 0.75 else f"{abs(off):.1f} px {side} of the click"
+    return f"an edge {where}, running at {run:.0f} deg, contrast {s.quality.get('contrast', 0.0):.0f}" + (
+        f", tracked with a {s.search_px} px search (a neighbour beside it)" if s.search_px else ""
+    )

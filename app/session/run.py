@@ -140,11 +140,10 @@ class ScriptedSession:
                 continue
             cams = list(p.at)
             first = cams[0]
-            self._ok(
-                s.pick(first, *p.at[first], frame=frames.index, type=p.type, name=p.name, to=p.to.get(first)),
-                p.line,
-                f"pick {p.name}",
-            )
+            got = s.pick(first, *p.at[first], frame=frames.index, type=p.type, name=p.name, to=p.to.get(first))
+            if p.alternative is not None:  # the click fits several features: the script says which
+                got = s.choose(p.alternative)
+            self._ok(got, p.line, f"pick {p.name}")
             if len(cams) > 1:
                 second = s.pick(cams[1], *p.at[cams[1]], frame=frames.index, to=p.to.get(cams[1]))
                 self._ok(second, p.line, f"pick {p.name} in {cams[1]}")

@@ -17,40 +17,12 @@ from typing import Any, NamedTuple
 
 from app.session.constructions import INPUT_KINDS, OUTPUT_KIND
 from app.session.operations import OPERATIONS
-from app.session.picking import LINE_TYPES, PICK_TYPES
+from app.session.script_picks import ROLE_KIND, Pick, ScriptError, parse_pick, pick_kind
 from sim.catalogue import Catalogue
 
 SCENES = ("fixture", "home", "floppy", "oru")
 KINDS = (*OPERATIONS, "teach", "jog")
 STATUSES = ("converged", "rejected", "failed", "aborted")
-LABEL_KIND = {"target": "point", "corner": "point", "point": "point", "edge": "line", "line": "line"}
-ROLE_KIND = {
-    "P": "point",
-    "R": "point",
-    "S": "point",
-    "Q": "point",
-    "Q2": "point",
-    "L": "line",
-    "M": "line",
-    "H": "line",
-}
-
-
-class ScriptError(ValueError):
-    def __init__(self, path: Path, line: int, key: str, reason: str) -> None:
-        super().__init__(f"{path}:{line}: {key}: {reason}")
-        self.path, self.line, self.key, self.reason = path, line, key, reason
-
-
-@dataclass
-class Pick:
-    name: str
-    line: int
-    type: str | None = None
-    label: str | None = None
-    at: dict[str, tuple[float, float]] = field(default_factory=dict)
-    accept: int = 0
-    to: dict[str, tuple[float, float]] = field(default_factory=dict)  # a stroke's end, where at is its start
 
 
 @dataclass
@@ -141,7 +113,7 @@ _OPERATION = {
     "follow_on": bool,
     "settings": dict,
 }
-_PICK = {"name": str, "type": str, "label": str, "at": dict, "accept": int}
+_PICK = {"name": str, "type": str, "label": str, "at": dict, "accept": int, "alternative": int}
 _CONSTRUCT = {"name": str, "kind": str, "of": list, "height_mm": float}
 _USE = {"label": str, "name": str}
 _OPERATOR = {"at_s": float, "for_s": float, "twist": list}
@@ -325,12 +297,12 @@ class _At(NamedTuple):
 def _picks(at: _At, o: ScriptOperation, kinds: dict[str, str], catalogue, cams) -> None:
     for m, pl, p in at.items("pick"):
         d = _table(at.path, at.lines, p, _PICK, pl, f"{at.where}.pick[{m + 1}]")
-        pick = _pick(at.path, at.lines, d, pl, f"{at.where}.pick[{m + 1}]", catalogue, cams)
+        pick = parse_pick(at.path, at.lines, d, pl, f"{at.where}.pick[{m + 1}]", catalogue, cams)
         if pick.name in kinds:
             raise ScriptError(
                 at.path, at.lines.key("name", pl), f"{at.where}.pick[{m + 1}].name", f"{pick.name} is picked twice"
             )
-        kinds[pick.name] = _pick_kind(pick, catalogue)
+        kinds[pick.name] = pick_kind(pick, catalogue)
         o.picks.append(pick)
 
 
@@ -428,72 +400,3 @@ def _list(path, lines, op, key, start, where) -> list[dict]:
             path, lines.key(key, start), f"{where}.{key}", f"must be an array of tables: [[operation.{key}]]"
         )
     return v
-
-
-def _pick(path, lines, d, pl, key, catalogue: Catalogue, cams) -> Pick:
-    if "name" not in d:
-        raise ScriptError(path, pl, f"{key}.name", "missing: every pick is named (a role, or a name constructions use)")
-    if ("label" in d) == ("at" in d):
-        raise ScriptError(path, pl, key, "give either label (from the model) or at (pixels in a named camera)")
-    # errors in the images point at the line of what was asked: its label or its pixels
-    p = Pick(
-        d["name"],
-        lines.key("label" if "label" in d else "at", pl),
-        d.get("type"),
-        d.get("label"),
-        accept=d.get("accept", 0),
-    )
-    if p.type is not None and p.type not in PICK_TYPES:
-        raise ScriptError(
-            path, lines.key("type", pl), f"{key}.type", f"unknown type {p.type!r}; known: {', '.join(PICK_TYPES)}"
-        )
-    if p.label is not None:
-        try:
-            f = catalogue[p.label]
-        except KeyError:
-            raise ScriptError(
-                path, lines.key("label", pl), f"{key}.label", f"no feature {p.label!r} in the catalogue"
-            ) from None
-        if f.kind == "line":
-            raise ScriptError(
-                path,
-                lines.key("label", pl),
-                f"{key}.label",
-                f"{p.label} is a line of the model, not an image feature: pick its edge",
-            )
-    for cam, uv in d.get("at", {}).items():
-        line = lines.key("at", pl)
-        if cams and cam not in cams:
-            raise ScriptError(
-                path, line, f"{key}.at.{cam}", f"not a camera of this operation's rig ({', '.join(cams)})"
-            )
-        stroke = isinstance(uv, list) and len(uv) == 2 and all(_pixel(x) for x in uv)
-        if not (_pixel(uv) or stroke):
-            raise ScriptError(
-                path, line, f"{key}.at.{cam}", "a pixel position [u, v], or a stroke [[u0, v0], [u1, v1]]"
-            )
-        if stroke and p.type not in (None, "edge"):
-            raise ScriptError(path, line, f"{key}.at.{cam}", f"a stroke picks an edge, not a {p.type}: give [u, v]")
-        if stroke:
-            p.at[cam], p.to[cam] = (float(uv[0][0]), float(uv[0][1])), (float(uv[1][0]), float(uv[1][1]))
-        else:
-            p.at[cam] = (float(uv[0]), float(uv[1]))
-    if "at" in d and not p.at:
-        raise ScriptError(path, lines.key("at", pl), f"{key}.at", "names no camera")
-    return p
-
-
-def _pixel(x) -> bool:
-    return (
-        isinstance(x, list) and len(x) == 2 and all(isinstance(c, int | float) and not isinstance(c, bool) for c in x)
-    )
-
-
-def _pick_kind(p: Pick, catalogue: Catalogue) -> str:
-    if p.to:
-        return "line"
-    if p.label is not None:
-        return LABEL_KIND[catalogue[p.label].kind]
-    if p.type is not None:
-        return "line" if p.type in LINE_TYPES else "point"
-    return ROLE_KIND.get(p.name, "point")

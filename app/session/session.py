@@ -67,6 +67,7 @@ class Session(Picks, Labels, SpecBuilding):
         self.extra: dict[str, float] = {}  # the operation's settings that are not features (a guarded insertion's)
         self.warnings: list[str] = []
         self._pending: Pending | None = None
+        self._choice = None  # the alternatives the last pick offers (app.session.choices)
         self._undo: list[UndoStep] = []
         self._detections: dict[str, list[TargetDetection]] = {}
         self._F: dict[tuple[str, str], tuple[np.ndarray, float, str]] = {}
@@ -218,6 +219,7 @@ class Session(Picks, Labels, SpecBuilding):
         return Reply(True, ", ".join(f"{k} {v:g}" for k, v in self.extra.items()))
 
     def undo(self) -> Reply:
+        self._choice = None  # what the last pick offered goes with it
         if self._pending is not None:
             name = self._pending.name
             self._pending = None

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
-from app.session.picking import Snapped
+from app.session.picking import Alternative, Snapped
 from app.session.proposals import Proposal
 from tracking.network import Value
 
@@ -85,6 +85,9 @@ class Reply:
     feature: Feature | None = None
     snapped: Snapped | None = None
     proposal: Proposal | None = None
+    # the features that fit the click instead, ranked (``Session.choose`` takes one); with ``ok`` False
+    # and these, the click fitted several and the operator chooses
+    alternatives: tuple[Alternative, ...] = ()
 
 
 @dataclass(frozen=True)

@@ -98,6 +98,12 @@ label = "target.13"
             "a stroke picks an edge, not a corner",
         ),
         (
+            ('name = "Q"\nlabel = "target.13"', 'name = "Q"\nat = { ext_left = [1, 2] }\nalternative = 0'),
+            16,
+            "operation[1].pick[2].alternative",
+            "alternatives count from 1",
+        ),
+        (
             ('name = "Q"\nlabel = "target.13"', 'name = "Q"\nat = { ext_left = [[1, 2], [30]] }'),
             15,
             "operation[1].pick[2].at.ext_left",

@@ -159,11 +159,17 @@ def test_picks_a_few_pixels_off_land_on_the_rendered_feature(fixture_scene, home
         s.undo()
 
 
-def test_a_click_between_two_similar_edges_is_refused_as_ambiguous(floppy):
+def test_a_click_between_two_similar_edges_is_a_choice_between_them_and_adds_nothing(floppy):
+    """The marking's two sides 7 px apart: no edge stands alone at the click (ambiguous, as before), so
+    the session offers each, tracked on its own, and takes none until the operator chooses."""
     s = floppy.session("alignment")
-    a, b = floppy.uv("oru.marking.l1_edge", "ext_right")  # the marking's two sides, 7 px apart
+    a, b = floppy.uv("oru.marking.l1_edge", "ext_right")
     r = s.pick("ext_right", *(a + 0.5 * (b - a) + [0.0, 1.0]), type="edge")
-    assert not r.ok and "ambiguous" in r.text and "second parallel edge" in r.text
+    assert not r.ok and "ambiguous" in r.text and "second parallel edge" in r.text and "choose one" in r.text
+    assert len(r.alternatives) >= 2
+    n = np.array([-(b - a)[1], (b - a)[0]]) / np.linalg.norm(b - a)
+    sides = sorted(float(n @ (alt.snapped.uv - a)) for alt in r.alternatives)
+    assert any(abs(x) < 1.5 for x in sides) and sides[-1] - sides[0] > 5.0  # l1's edge, and the other side
     assert not s.features and s.prompt().awaiting == "pick"
 
 
@@ -250,7 +256,7 @@ def test_registered_features_are_found_again_in_a_later_operation(fixture_scene)
 
 
 def test_the_true_match_is_proposed_first_in_95_percent_of_picks():
-    tally = epipolar_trials(scenes=("home", "floppy"), seeds=(0, 1))
+    tally = epipolar_trials(scenes=("home", "floppy"), seeds=(0, 1), displaced=False)
     assert sum(tally.matchable.values()) >= 40
     assert tally.rate() >= 0.95, tally.misses
     assert tally.rate(("target",)) == 1.0
