@@ -15,7 +15,7 @@ import numpy as np
 
 from tracking.corners import Corner
 from tracking.edge_measure import measure_edges
-from tracking.edges import NARROW_SEARCH_PX, EdgeGeometry, EdgeSegment
+from tracking.edges import NARROW_SEARCH_PX, EdgeGeometry, EdgeSegment, EdgeState
 from tracking.ssd import SSDPattern
 from tracking.targets import TargetDetection, TargetDetector
 
@@ -131,14 +131,18 @@ def _snap_edge(camera: str, image: np.ndarray, click: np.ndarray, radius_px: flo
         v, search = (narrow, NARROW_SEARCH_PX) if narrow else (v, None)
     if not v:
         return v.reason
-    s = e.state
-    # the point of the edge nearest the click: where the operator meant it
-    foot = click - (s.line[:2] @ click + s.line[2]) * s.line[:2]
+    return _edge_snapped(camera, e.state, click, search)
+
+
+def _edge_snapped(camera: str, s: EdgeState, at: np.ndarray, search: int | None) -> Snapped:
+    """An edge found at ``at``: its point nearest there (where the operator meant it), its line and
+    its quality, and its search across when narrower than the tracker's default."""
+    foot = at - (s.line[:2] @ at + s.line[2]) * s.line[:2]
     return Snapped(
         "edge",
         camera,
         foot,
-        click,
+        at,
         angle_deg=float(np.degrees(s.angle)),
         line=s.line.copy(),
         quality={
@@ -171,22 +175,7 @@ def snap_stroke(camera: str, image: np.ndarray, start: np.ndarray, end: np.ndarr
             e = EdgeSegment(EdgeGeometry(search=search), max_turn_deg=STROKE_TURN_DEG, name=f"edge in {camera}")
             v = e.initialise(image, at, angle)
             if v:
-                s = e.state
-                foot = at - (s.line[:2] @ at + s.line[2]) * s.line[:2]
-                return Snapped(
-                    "edge",
-                    camera,
-                    foot,
-                    at,
-                    angle_deg=float(np.degrees(s.angle)),
-                    line=s.line.copy(),
-                    quality={
-                        "contrast": abs(float(s.contrast)),
-                        "residual_px": float(s.residual_px),
-                        "row_agreement": float(s.quality),
-                    },
-                    search_px=None if search == EdgeGeometry.search else search,
-                )
+                return _edge_snapped(camera, e.state, at, None if search == EdgeGeometry.search else search)
             reason = reason or v.reason
             if not v.ambiguous:
                 break

@@ -34,6 +34,22 @@ def shots_dir(tmp_path: Path) -> Path:
     return shots
 
 
+def guided_floppy_started(browser, ws, port: int, size: tuple[int, int]):
+    """The guided floppy page open in ``browser``, its images in, the guide started at step 1: the page."""
+    from truth import remote_started
+
+    st = ws.station
+    page = browser.new_page(viewport={"width": size[0], "height": size[1]})
+    page.goto(f"http://127.0.0.1:{port}/")
+    page.get_by_role("button", name="start", exact=True).wait_for(timeout=60000)
+    wait(lambda: st.held_frames(("ext_left", "ext_right")) is not None and remote_started(st), 60, "images")
+    wait(lambda: ws.server.get_clients(), 10, "the browser's connection")
+    page.get_by_role("button", name="start", exact=True).click()
+    wait(lambda: ws.guide.wants_clicks, 10, "the guide to start")
+    page.get_by_text("step 1 of 8").first.wait_for(timeout=10000)
+    return page
+
+
 def counted_clicks(guide) -> list:
     """Every click that reaches ``guide`` from the page, in a list, as the guide still gets it."""
     clicks: list = []

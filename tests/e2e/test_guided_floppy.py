@@ -11,8 +11,8 @@ from __future__ import annotations
 import time
 
 import pytest
-from screen import click_screen, counted_clicks, serving, shots_dir
-from truth import remote_started, true_world
+from screen import click_screen, counted_clicks, guided_floppy_started, serving, shots_dir
+from truth import true_world
 from waiting import until, wait
 
 from app.demo import floppy
@@ -37,15 +37,8 @@ def test_a_new_operator_is_guided_through_the_floppy_insertion(free_port, tmp_pa
     with serving(ws), playwright.sync_playwright() as p:
         browser = launch(p)
         try:
-            page = browser.new_page(viewport={"width": SIZE[0], "height": SIZE[1]})
-            page.goto(f"http://127.0.0.1:{free_port}/")
-            page.get_by_role("button", name="start", exact=True).wait_for(timeout=60000)
-            wait(lambda: st.held_frames(("ext_left", "ext_right")) is not None and remote_started(st), 60, "images")
-            wait(lambda: ws.server.get_clients(), 10, "the browser's connection")
-            page.get_by_role("button", name="start", exact=True).click()
-            wait(lambda: ws.guide.wants_clicks, 10, "the guide to start")
+            page = guided_floppy_started(browser, ws, free_port, SIZE)
             s = st.session
-            page.get_by_text("step 1 of 8").first.wait_for(timeout=10000)
             world = true_world(st)  # where things truly are (the test knows; the page does not)
             cat = load_catalogue()
             eye = OperatorEye(world, cat, SEED)

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from screen import counted_clicks, screen_xy, serving, shots_dir
-from truth import remote_started, true_world
+from screen import counted_clicks, guided_floppy_started, screen_xy, serving, shots_dir
+from truth import true_world
 from waiting import wait
 
 from app.demo import floppy
@@ -31,14 +31,7 @@ def test_a_drag_along_an_edge_on_a_camera_screen_picks_that_edge(free_port, tmp_
     with serving(ws), playwright.sync_playwright() as p:
         browser = launch(p)
         try:
-            page = browser.new_page(viewport={"width": SIZE[0], "height": SIZE[1]})
-            page.goto(f"http://127.0.0.1:{free_port}/")
-            page.get_by_role("button", name="start", exact=True).wait_for(timeout=60000)
-            wait(lambda: st.held_frames(("ext_left", "ext_right")) is not None and remote_started(st), 60, "images")
-            wait(lambda: ws.server.get_clients(), 10, "the browser's connection")
-            page.get_by_role("button", name="start", exact=True).click()
-            wait(lambda: ws.guide.wants_clicks, 10, "the guide to start")
-            page.get_by_text("step 1 of 8").first.wait_for(timeout=10000)
+            page = guided_floppy_started(browser, ws, free_port, SIZE)
             s = st.session
             eye = OperatorEye(true_world(st), load_catalogue(), SEED, jitter_px=0.0)
             cam = next(iter(ws.server.get_clients().values())).camera
