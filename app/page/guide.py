@@ -102,7 +102,7 @@ class GuidePanel:
         )
 
     def _show(self, r: Reply) -> None:
-        self.said(("" if r.ok else "**refused**: ") + r.text)
+        self.said(("" if r.ok else "**choose**: " if r.alternatives else "**refused**: ") + r.text)
         self.refresh()
 
     def refresh(self) -> None:

@@ -189,10 +189,13 @@ def alternatives(s: Session, camera: str) -> tuple[list[Segment], list[Label]]:
         c = a.snapped
         if c.line is None:
             segs += _cross(c.uv, ALTERNATIVE_RGB, 5.0)
-        else:
-            d = np.array([-c.line[1], c.line[0]])
-            segs.append((c.uv - 18.0 * d, c.uv + 18.0 * d, ALTERNATIVE_RGB))
-        labels.append((c.uv + 18.0 * (d if c.line is not None else np.ones(2)) + [4.0, 4.0], f"alt {n}"))
+            labels.append((c.uv + [8.0, 8.0], f"alt {n}"))
+            continue
+        d = np.array([-c.line[1], c.line[0]])
+        segs.append((c.uv - 18.0 * d, c.uv + 18.0 * d, ALTERNATIVE_RGB))
+        # parallel edges a few pixels apart: their numbers at alternate ends, clear of each other
+        end = (1.0 if n % 2 else -1.0) * (24.0 + 6.0 * (n // 2)) * d
+        labels.append((c.uv + end, f"alt {n}"))
     return segs, labels
 
 

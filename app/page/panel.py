@@ -126,7 +126,7 @@ class SessionPanel:
                 self._said(f"error: {e}")
                 return
             r: Reply = f.result()
-            self._said(("" if r.ok else "**refused**: ") + r.text)
+            self._said(("" if r.ok else "**choose**: " if r.alternatives else "**refused**: ") + r.text)
 
         fut.add_done_callback(done)
 
