@@ -203,8 +203,10 @@ def _pick_left(
     r = guide.click(session, LEFT, *eye.click(st.label, LEFT, along), frame)
     ok, n = look(session, eye, st.label, LEFT, r)
     gestures = 1 + n
-    if not ok and (r.ok or r.alternatives) and floppy.pick_type(st) == "edge":
-        # another edge lit (or offered): a stroke along the one meant; a refusal is clicked elsewhere
+    lit = highlighted(r, LEFT) or (r.alternatives[0].snapped if r.alternatives else None)
+    if not ok and floppy.pick_type(st) == "edge" and eye.beside(st.label, LEFT, lit):
+        # the edge beside the one meant lit (or was offered): a stroke along the one meant; a refusal, or
+        # an edge lit somewhere else, is clicked again elsewhere
         u, v, to = _stroke(eye, st.label, LEFT, along)
         r = guide.click(session, LEFT, u, v, frame, to=to)
         ok, n = look(session, eye, st.label, LEFT, r)

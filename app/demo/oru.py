@@ -128,7 +128,10 @@ def pick(runner: ScriptedSession, eye: OperatorEye) -> tuple[int, str]:
             r = guide.click(s, CAMERA, *eye.click(label, CAMERA, along=t), frames.index)
             ok, more = look(s, eye, label, CAMERA, r)
             n += more
-            if not ok and (r.ok or r.alternatives):  # another edge lit or offered: undone, stroked along it
+            lit = (s.features[name].picks[CAMERA] if name in s.features else None) or (
+                r.alternatives[0].snapped if r.alternatives else None
+            )
+            if not ok and eye.beside(label, CAMERA, lit):  # the edge beside the one meant: stroked along it
                 if name in s.features:
                     s.undo()
                     n += 1

@@ -197,6 +197,19 @@ class OperatorEye:
         at = at + self.rng.uniform(-self.jitter, self.jitter, 2)
         return float(at[0]), float(at[1])
 
+    def beside(self, label: str, camera: str, snapped: Snapped | None, within_px: float = 8.0) -> bool:
+        """Whether a highlighted edge runs right beside the one meant (within 10 degrees of it and a few
+        pixels across): what a person puts right by stroking along the edge meant, where one lit
+        somewhere else is clicked again elsewhere."""
+        if snapped is None or snapped.line is None:
+            return False
+        uv = self._image(label, camera)
+        if len(uv) < 2:
+            return False
+        d = (uv[1] - uv[0]) / np.linalg.norm(uv[1] - uv[0])
+        turned = np.degrees(np.arcsin(min(1.0, abs(snapped.line[:2] @ d))))
+        return bool(turned <= 10.0 and abs(snapped.line[:2] @ uv.mean(axis=0) + snapped.line[2]) <= within_px)
+
     def sees(self, label: str, camera: str, snapped: Snapped, tolerance_px: float | None = None) -> bool:
         """Whether what the page highlights for a pick is the feature the operator meant (a person looks;
         a highlighted edge more than a few pixels off the one meant, or another corner, gets undone)."""
