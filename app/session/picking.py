@@ -258,9 +258,12 @@ def edge_alternatives(
             if abs(q[j]) < 12.0 or abs(q[j]) < abs(q[j - 1]) or abs(q[j]) < abs(q[j + 1]):
                 continue
             at = click + sign * (j - r) * n
-            got = snap_stroke(camera, grey, at - 10.0 * d, at + 10.0 * d)
-            if isinstance(got, Snapped) and abs(got.line[:2] @ click + got.line[2]) <= radius_px:
-                found.append(got)
+            # where its rows agree best, at the click or a little along either way: beside a vertex the
+            # window at the click runs past the edge's end, and a tracker there stands on the margin
+            tries = [snap_stroke(camera, grey, p - 10.0 * d, p + 10.0 * d) for p in (at, at - 8.0 * d, at + 8.0 * d)]
+            good = [g for g in tries if isinstance(g, Snapped) and abs(g.line[:2] @ click + g.line[2]) <= radius_px]
+            if good:
+                found.append(max(good, key=lambda g: g.quality["row_agreement"] - 0.01 * float(g is not good[0])))
     out: list[Snapped] = []
     for s in sorted(found, key=lambda s: abs(s.line[:2] @ click + s.line[2])):
         same = any(abs(o.line[:2] @ s.uv + o.line[2]) < 1.5 and _turn_deg(o.angle_deg, s.angle_deg) < 5.0 for o in out)
