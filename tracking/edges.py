@@ -52,6 +52,32 @@ def line_through(point: np.ndarray, direction: np.ndarray) -> np.ndarray:
     return np.array([a, b, -(a * point[0] + b * point[1])])
 
 
+class ClickGradients(NamedTuple):
+    """The image's gradients around a click: Sobel per pixel of a square patch, and each pixel's distance
+    from the click; patch pixel (i, j) is image pixel (u0 + j, v0 + i)."""
+
+    gx: np.ndarray
+    gy: np.ndarray
+    mag: np.ndarray
+    dist: np.ndarray
+    u0: int
+    v0: int
+
+
+def click_gradients(grey: np.ndarray, click: np.ndarray, radius_px: float) -> ClickGradients | None:
+    """The gradients within ``radius_px`` of a click (and a margin), or None too near the border."""
+    r = int(np.ceil(radius_px)) + 2
+    u0, v0 = int(np.rint(click[0])) - r, int(np.rint(click[1])) - r
+    h, w = grey.shape
+    if u0 < 1 or v0 < 1 or u0 + 2 * r + 2 > w or v0 + 2 * r + 2 > h:
+        return None
+    patch = grey[v0 - 1 : v0 + 2 * r + 2, u0 - 1 : u0 + 2 * r + 2]
+    gx = cv2.Sobel(patch, cv2.CV_32F, 1, 0, ksize=3)[1:-1, 1:-1] / 8
+    gy = cv2.Sobel(patch, cv2.CV_32F, 0, 1, ksize=3)[1:-1, 1:-1] / 8
+    vv, uu = np.mgrid[0 : 2 * r + 1, 0 : 2 * r + 1]
+    return ClickGradients(gx, gy, np.hypot(gx, gy), np.hypot(uu + u0 - click[0], vv + v0 - click[1]), u0, v0)
+
+
 class EdgeSegment:
     """A contrast edge tracked in an oriented window."""
 
@@ -118,17 +144,10 @@ class EdgeSegment:
         """Snap to the contrast edge nearest a click, whatever its direction (paper 3.1)."""
         grey = to_grey(image)
         click = np.asarray(click, float)
-        r = int(np.ceil(radius_px)) + 2
-        u0, v0 = int(np.rint(click[0])) - r, int(np.rint(click[1])) - r
-        h, w = grey.shape
-        if u0 < 1 or v0 < 1 or u0 + 2 * r + 2 > w or v0 + 2 * r + 2 > h:
+        g = click_gradients(grey, click, radius_px)
+        if g is None:
             return Verdict.reject(f"{self.name}: the click is too close to the image border")
-        patch = grey[v0 - 1 : v0 + 2 * r + 2, u0 - 1 : u0 + 2 * r + 2]
-        gx = cv2.Sobel(patch, cv2.CV_32F, 1, 0, ksize=3)[1:-1, 1:-1] / 8
-        gy = cv2.Sobel(patch, cv2.CV_32F, 0, 1, ksize=3)[1:-1, 1:-1] / 8
-        mag = np.hypot(gx, gy)
-        vv, uu = np.mgrid[0 : 2 * r + 1, 0 : 2 * r + 1]
-        dist = np.hypot(uu + u0 - click[0], vv + v0 - click[1])
+        gx, gy, mag, dist, u0, v0 = g
         # an edge step of C grey levels shows a peak gradient of about C / 2 per px under Sobel
         strong = (mag >= self.min_contrast / 2) & (dist <= radius_px)
         if not strong.any():

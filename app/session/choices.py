@@ -53,9 +53,7 @@ class Choices:
         self._choice = None
         if c.added is not None and c.added in self.features:  # what the pick made goes, with its roles
             self._undo = [u for u in self._undo if not (isinstance(u, AddedFeature) and u.name == c.added)]
-            self.features.pop(c.added)
-            for r in [r for r, n in self.roles.items() if n == c.added]:
-                del self.roles[r]
+            self._drop(c.added)
         alt = c.alternatives[number - 1].snapped
         if c.pending is not None:  # a match
             self._pending = c.pending

@@ -10,14 +10,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 
-import cv2
 import numpy as np
 
 from tracking.corners import Corner
 from tracking.edge_measure import measure_edges
-from tracking.edges import NARROW_SEARCH_PX, EdgeGeometry, EdgeSegment, EdgeState
+from tracking.edges import NARROW_SEARCH_PX, EdgeGeometry, EdgeSegment, EdgeState, click_gradients
 from tracking.ssd import SSDPattern
 from tracking.targets import TargetDetection, TargetDetector
+from tracking.window import to_grey
 
 PICK_TYPES: tuple[str, ...] = ("target", "corner", "edge", "pattern", "fixed")
 POINT_TYPES: tuple[str, ...] = ("target", "corner", "pattern", "fixed")
@@ -218,19 +218,14 @@ def edge_alternatives(
     """Every edge that fits a click, nearest first: parallel edges a few pixels apart, or edges of other
     directions through the click's reach (a vertex). Each is snapped as a stroke along it would be (its
     own narrow search where a neighbour stands beside it), so taking one picks that one."""
-    grey = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
+    grey = to_grey(image)
     click = np.asarray(click, float)
-    r = int(np.ceil(radius_px)) + 2
-    u0, v0 = int(np.rint(click[0])) - r, int(np.rint(click[1])) - r
-    h, w = grey.shape
-    if u0 < 1 or v0 < 1 or u0 + 2 * r + 2 > w or v0 + 2 * r + 2 > h:
+    g = click_gradients(grey, click, radius_px)
+    if g is None:
         return []
-    patch = grey[v0 - 1 : v0 + 2 * r + 2, u0 - 1 : u0 + 2 * r + 2].astype(np.float32)
-    gx = cv2.Sobel(patch, cv2.CV_32F, 1, 0, ksize=3)[1:-1, 1:-1] / 8
-    gy = cv2.Sobel(patch, cv2.CV_32F, 0, 1, ksize=3)[1:-1, 1:-1] / 8
-    mag = np.hypot(gx, gy)
-    vv, uu = np.mgrid[0 : 2 * r + 1, 0 : 2 * r + 1]
-    near = (np.hypot(uu + u0 - click[0], vv + v0 - click[1]) <= radius_px) & (mag >= 6.0)
+    r = int(np.ceil(radius_px)) + 2
+    gx, gy, mag = g.gx, g.gy, g.mag
+    near = (g.dist <= radius_px) & (mag >= 6.0)
     if not near.any():
         return []
     # the directions the strong gradients there run across (an edge runs at right angles to its gradient)

@@ -238,10 +238,14 @@ class Session(Picks, Labels, SpecBuilding):
         if users:
             self._undo.append(what)
             return Reply(False, f"{name} is used by {', '.join(users)}: undo those first")
+        self._drop(name)
+        return Reply(True, f"{name} undone")
+
+    def _drop(self, name: str) -> None:
+        """A feature gone from the operation, with the roles it filled."""
         self.features.pop(name)
         for r in [r for r, n in self.roles.items() if n == name]:
             del self.roles[r]
-        return Reply(True, f"{name} undone")
 
     def picked_on(self, dispatched_frame: int | None) -> int | None:
         """The frame an operation is being built on, unless it was dispatched from already: the remote
