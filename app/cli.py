@@ -115,6 +115,29 @@ def _other_args(sub) -> None:
     b.add_argument("--json", type=Path, default=None)
     b.add_argument("--seeds", type=int, default=10, help="servo: seeds at the default calibration error")
     b.add_argument("--minutes", type=float, default=30.0, help="soak (run only when named): how long")
+    _workers_args(b, "demos, servo, session: ")
+
+    c = sub.add_parser("campaign", help="a sweep of headless runs (TOML) to a table, a summary and a plot")
+    c.add_argument("campaign", type=Path)
+    c.add_argument("--out", type=Path, default=None, help="where the table, summary and plot go (default: the file's)")
+    _workers_args(c, "")
+
+
+def _workers_args(p: argparse.ArgumentParser, which: str) -> None:
+    from app.campaign.pool import cores
+
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=cores(),
+        help=f"{which}runs spread over N processes (default: the cores, here {cores()})",
+    )
+    p.add_argument(
+        "--ray",
+        default=None,
+        metavar="ADDRESS",
+        help=f"{which}runs as Ray tasks on the cluster at HOST:PORT, or 'local' to start one here (needs .[cluster])",
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -231,8 +254,35 @@ def _bench(p: argparse.ArgumentParser, args: argparse.Namespace) -> int | None:
         p.error("--seeds must be at least 1")
     if args.minutes <= 0:
         p.error("--minutes must be positive")
-    run_bench(list(args.sections), args.json, seeds=args.seeds, minutes=args.minutes)
+    if args.workers < 1:
+        p.error("--workers must be at least 1")
+    from app.campaign.pool import PoolError
+
+    try:
+        run_bench(
+            list(args.sections), args.json, seeds=args.seeds, minutes=args.minutes, workers=args.workers, ray=args.ray
+        )
+    except PoolError as e:
+        p.error(str(e))
     return None
+
+
+def _campaign(p: argparse.ArgumentParser, args: argparse.Namespace) -> int | None:
+    from app.campaign import load_campaign, run_campaign
+    from app.campaign.pool import PoolError, check_ray_address
+    from app.campaign.spec import CampaignError
+
+    if args.workers < 1:
+        p.error("--workers must be at least 1")
+    try:
+        campaign = load_campaign(args.campaign, args.out)
+        if args.ray:
+            check_ray_address(args.ray)
+        rows = run_campaign(campaign, args.workers, args.ray)
+    except (CampaignError, PoolError) as e:
+        print(f"teleservo campaign: {e}")
+        return 2
+    return 0 if all(r["status"] != "crashed" for r in rows) else 1
 
 
 COMMANDS = {
@@ -243,4 +293,5 @@ COMMANDS = {
     "replay": _replay,
     "cameras": _cameras,
     "bench": _bench,
+    "campaign": _campaign,
 }

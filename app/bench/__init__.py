@@ -9,6 +9,8 @@ import json
 from collections.abc import Callable
 from pathlib import Path
 
+from app.campaign.pool import Pool
+
 
 def _sim() -> tuple[dict, list[tuple[str, str, str]]]:
     from app.bench.rendering import bench_sim
@@ -22,10 +24,10 @@ def _tracking() -> tuple[dict, list[tuple[str, str, str]]]:
     return bench_tracking()
 
 
-def _servo(seeds: int = 10) -> tuple[dict, list[tuple[str, str, str]]]:
+def _servo(seeds: int = 10, pool: Pool | None = None) -> tuple[dict, list[tuple[str, str, str]]]:
     from app.bench.servo import bench_servo
 
-    return bench_servo(seeds=seeds, plot_path=Path(SERVO_PLOT), log=lambda _line: None)
+    return bench_servo(seeds=seeds, plot_path=Path(SERVO_PLOT), log=lambda _line: None, pool=pool)
 
 
 def _link() -> tuple[dict, list[tuple[str, str, str]]]:
@@ -34,10 +36,10 @@ def _link() -> tuple[dict, list[tuple[str, str, str]]]:
     return bench_link()
 
 
-def _session() -> tuple[dict, list[tuple[str, str, str]]]:
+def _session(pool: Pool | None = None) -> tuple[dict, list[tuple[str, str, str]]]:
     from app.bench.session import bench_session
 
-    return bench_session()
+    return bench_session(pool=pool)
 
 
 def _ui() -> tuple[dict, list[tuple[str, str, str]]]:
@@ -58,10 +60,10 @@ def _soak(minutes: float = 30.0) -> tuple[dict, list[tuple[str, str, str]]]:
     return bench_soak(minutes)
 
 
-def _demos(seeds: int | None = None) -> tuple[dict, list[tuple[str, str, str]]]:
+def _demos(pool: Pool | None = None) -> tuple[dict, list[tuple[str, str, str]]]:
     from app.bench.demos import SEEDS, bench_demos
 
-    return bench_demos(seeds or SEEDS)
+    return bench_demos(SEEDS, pool=pool)
 
 
 SERVO_PLOT = "bench_servo.png"
@@ -79,11 +81,24 @@ SECTIONS: dict[str, Callable[..., tuple[dict, list[tuple[str, str, str]]]]] = {
 ON_REQUEST = ("soak",)  # long: run only when named, never in the whole bench
 
 
-def run_bench(sections: list[str], json_path: Path | None, seeds: int = 10, minutes: float = 30.0) -> dict:
+POOLED = ("servo", "session", "demos")  # their runs are spread over --workers processes or --ray
+
+
+def run_bench(
+    sections: list[str],
+    json_path: Path | None,
+    seeds: int = 10,
+    minutes: float = 30.0,
+    workers: int = 1,
+    ray: str | None = None,
+) -> dict:
     results: dict = {}
+    pool = Pool(workers, ray)
     for name in sections or [s for s in SECTIONS if s not in ON_REQUEST]:
         if name == "servo":
-            values, rows = SECTIONS[name](seeds)
+            values, rows = SECTIONS[name](seeds, pool)
+        elif name in POOLED:
+            values, rows = SECTIONS[name](pool)
         elif name == "soak":
             values, rows = SECTIONS[name](minutes)
         else:

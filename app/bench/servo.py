@@ -17,11 +17,12 @@ from pathlib import Path
 
 import numpy as np
 
+from app.campaign.pool import Pool
 from servo.camera import Intrinsics, PinholeCamera, look_at
 from servo.control import PIRegulator
 from servo.tasks import Measurement, Rig, regulator_6dof
-from sim.experiment import Experiment, Trial
-from sim.hand_experiment import HAND_KINDS, HandExperiment, HandTrial
+from sim.experiment import Trial
+from sim.hand_experiment import HAND_KINDS, HandTrial
 
 KINDS = ("positioning", "alignment", "insertion")
 
@@ -129,43 +130,50 @@ def _other_rows(swapped: list[Trial], hand: list[HandTrial]) -> list[tuple[str, 
     return rows
 
 
-def _trials(seeds: int, magnitudes: tuple[float, ...], log) -> tuple[list[Trial], list[Trial], list[HandTrial]]:
-    """The fixture's tasks at each calibration-error magnitude, the alignment with the roles swapped,
-    and the palm cameras' tasks above the ORU."""
-    ex = Experiment()
-    trials: list[Trial] = []
+def servo_trial(job: tuple) -> Trial | HandTrial:
+    """One trial in this process's experiment: ("fixture", seed, kind, magnitude, hand) or
+    ("palm", seed, kind)."""
+    from app.campaign.runs import experiment
+
+    if job[0] == "fixture":
+        _, seed, kind, mag, hand = job
+        return experiment("home").trial(seed, kind, mag, hand=hand)
+    _, seed, kind = job
+    return experiment("hand").trial(seed, kind)
+
+
+def _trials(
+    seeds: int, magnitudes: tuple[float, ...], log, pool: Pool | None = None
+) -> tuple[list[Trial], list[Trial], list[HandTrial]]:
+    """The fixture's tasks at each calibration-error magnitude, the alignment with the roles swapped
+    (the hand holds the line, the fixture the points), and the palm cameras' tasks above the ORU (the
+    approach with one palm camera, 6 DOF, and the palm pair's positioning, 3 DOF, each onto a goal
+    taught by putting the hand there once). Each trial draws only from its own seed, so spread over
+    ``pool``'s workers they give the figures they give one after another."""
+    jobs: list[tuple] = []
     for mag in magnitudes:
         kinds = KINDS if mag == 1.0 else ("positioning",)
         for seed in range(seeds if mag == 1.0 else max(3, seeds // 3)):
-            for kind in kinds:
-                tr = ex.trial(seed, kind, mag)
-                trials.append(tr)
-                log(json.dumps(tr.__dict__))
-    # the same alignment with the roles swapped: the hand holds the line, the fixture the points
-    swapped = []
-    for seed in range(max(3, seeds // 5)):
-        tr = ex.trial(seed, "alignment", 1.0, hand="lines")
-        swapped.append(tr)
+            jobs += [("fixture", seed, kind, mag, "points") for kind in kinds]
+    n_main = len(jobs)
+    jobs += [("fixture", seed, "alignment", 1.0, "lines") for seed in range(max(3, seeds // 5))]
+    n_swapped = len(jobs) - n_main
+    jobs += [("palm", seed, kind) for seed in range(max(3, seeds // 5)) for kind in HAND_KINDS]
+    out = (pool or Pool()).map(servo_trial, jobs, desc="servo trials")
+    for tr in out:
         log(json.dumps(tr.__dict__))
-    ex.close()
-    # the cameras the hand carries, above the ORU: the approach (one palm camera, 6 DOF) and the
-    # palm pair's positioning (3 DOF), each onto a goal taught by putting the hand there once
-    hx = HandExperiment()
-    hand_trials: list[HandTrial] = []
-    for seed in range(max(3, seeds // 5)):
-        for kind in HAND_KINDS:
-            tr = hx.trial(seed, kind)
-            hand_trials.append(tr)
-            log(json.dumps(tr.__dict__))
-    hx.close()
-    return trials, swapped, hand_trials
+    return out[:n_main], out[n_main : n_main + n_swapped], out[n_main + n_swapped :]
 
 
 def bench_servo(
-    seeds: int = 10, magnitudes: tuple[float, ...] = (0.0, 1.0, 2.0), plot_path: Path | None = None, log=print
+    seeds: int = 10,
+    magnitudes: tuple[float, ...] = (0.0, 1.0, 2.0),
+    plot_path: Path | None = None,
+    log=print,
+    pool: Pool | None = None,
 ) -> tuple[dict, list[tuple[str, str, str]]]:
     t0 = time.time()
-    trials, swapped, hand_trials = _trials(seeds, magnitudes, log)
+    trials, swapped, hand_trials = _trials(seeds, magnitudes, log, pool)
     at1 = [t for t in trials if t.magnitude == 1.0]
     ok = [t for t in at1 if t.status == "converged"]
 

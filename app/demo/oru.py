@@ -166,12 +166,14 @@ def run_oru(
     jitter_s: float = 0.0,
     loss: float = 0.0,
     pace: bool = True,
+    world: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """The ORU grasp, headless: the report (JSON-ready data). ``jitter_s`` and ``loss`` impair the link
     each way; ``pace``: the operator takes a person's few seconds a click (the link's time runs on).
-    ``clicks`` counts every click and every move of the hand to a new start; ``hand_restarts`` those."""
+    ``clicks`` counts every click and every move of the hand to a new start; ``hand_restarts`` those.
+    ``world``: a script's ``[world]`` keys over the demo's own (calibration_scale, object_mm, ...)."""
     link = {"delay_s": delay_s, "jitter_s": jitter_s, "loss": loss}
-    script = Script(Path("<demo oru>"), {**ORU_WORLD, "seed": seed}, link, [])
+    script = Script(Path("<demo oru>"), {**ORU_WORLD, **(world or {}), "seed": seed}, link, [])
     runner = ScriptedSession(script, log)
     rng = np.random.default_rng(seed)
     out: dict[str, Any] = {"seed": seed, "held": False}

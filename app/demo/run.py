@@ -39,13 +39,15 @@ def run_floppy(
     jitter_s: float = 0.0,
     loss: float = 0.0,
     pace: bool = True,
+    world: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """The floppy insertion, headless: phase 1 to the mouth, then (confirmed) phase 2 into the slot; the
     report (as JSON-ready data). ``phase1`` "look-then-move" is the peer: the same picks triangulated once
     and the arm sent to the believed goal open loop. ``jitter_s`` and ``loss`` impair the link each way;
-    ``pace``: the operator takes a person's few seconds a click (the link's time runs on meanwhile)."""
+    ``pace``: the operator takes a person's few seconds a click (the link's time runs on meanwhile);
+    ``world``: a script's ``[world]`` keys over the demo's own (calibration_scale, object_mm, ...)."""
     link = {"delay_s": delay_s, "jitter_s": jitter_s, "loss": loss}
-    script = Script(Path("<demo floppy>"), {**FLOPPY_WORLD, "seed": seed}, link, [])
+    script = Script(Path("<demo floppy>"), {**FLOPPY_WORLD, **(world or {}), "seed": seed}, link, [])
     runner = ScriptedSession(script, log)
     try:
         eye = OperatorEye(runner.truth.world, runner.catalogue, seed, pace=runner.sites.run_for if pace else None)

@@ -119,7 +119,7 @@ _USE = {"label": str, "name": str}
 _OPERATOR = {"at_s": float, "for_s": float, "twist": list}
 
 
-class _Lines:
+class TomlLines:
     """Where keys are in the file, for error messages (tomllib gives values, not positions)."""
 
     def __init__(self, text: str) -> None:
@@ -161,7 +161,7 @@ def _typed(path: Path, line: int, key: str, value: Any, want: type) -> Any:
     return value
 
 
-def _table(path: Path, lines: _Lines, t: dict, schema: dict, start: int, where: str) -> dict:
+def _table(path: Path, lines: TomlLines, t: dict, schema: dict, start: int, where: str) -> dict:
     out = {}
     for k, v in t.items():
         line = lines.key(k, start)
@@ -183,7 +183,7 @@ def load_script(path: Path | str, catalogue: Catalogue) -> Script:
     except tomllib.TOMLDecodeError as e:
         m = re.search(r"line (\d+)", str(e))
         raise ScriptError(path, int(m.group(1)) if m else 0, "-", f"not valid TOML: {e}") from None
-    lines = _Lines(text)
+    lines = TomlLines(text)
     for k in raw:
         if k not in ("world", "link", "operation"):
             raise ScriptError(
@@ -282,7 +282,7 @@ class _At(NamedTuple):
     """Where in the script an operation's tables are: for the error that names file, line and key."""
 
     path: Path
-    lines: _Lines
+    lines: TomlLines
     op: dict
     start: int
     end: int
