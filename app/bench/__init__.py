@@ -54,6 +54,12 @@ def _faults() -> tuple[dict, list[tuple[str, str, str]]]:
     return bench_faults()
 
 
+def _parallel(pool: Pool | None = None) -> tuple[dict, list[tuple[str, str, str]]]:
+    from app.bench.parallel import bench_parallel
+
+    return bench_parallel(max(2, pool.workers) if pool else 2)
+
+
 def _soak(minutes: float = 30.0) -> tuple[dict, list[tuple[str, str, str]]]:
     from app.bench.soak import bench_soak
 
@@ -76,12 +82,13 @@ SECTIONS: dict[str, Callable[..., tuple[dict, list[tuple[str, str, str]]]]] = {
     "ui": _ui,
     "demos": _demos,
     "faults": _faults,
+    "parallel": _parallel,
     "soak": _soak,
 }
 ON_REQUEST = ("soak",)  # long: run only when named, never in the whole bench
 
 
-POOLED = ("servo", "session", "demos")  # their runs are spread over --workers processes or --ray
+POOLED = ("servo", "session", "demos", "parallel")  # their runs are spread over --workers processes or --ray
 
 
 def run_bench(

@@ -21,6 +21,7 @@ from __future__ import annotations
 import statistics
 from collections.abc import Callable
 
+from app.campaign.pool import Pool
 from app.demo.oru import GRASP_DEG, GRASP_MM, run_oru
 from app.demo.run import MOUTH_DEG, MOUTH_MM, run_floppy
 
@@ -98,12 +99,23 @@ def _summary(runs: list[dict], key: str) -> dict:
     }
 
 
-def bench_demos(seeds: int = SEEDS) -> tuple[dict, list[tuple[str, str, str]]]:
+def demo_run(job: tuple) -> dict:
+    """One headless demo run: ("floppy", seed, phase1) or ("oru", seed)."""
     quiet = lambda _line: None  # noqa: E731
+    if job[0] == "floppy":
+        return run_floppy(job[1], DELAY_S, log=quiet, phase1=job[2])
+    return run_oru(job[1], DELAY_S, log=quiet)
+
+
+def bench_demos(seeds: int = SEEDS, pool: Pool | None = None) -> tuple[dict, list[tuple[str, str, str]]]:
     held_out = range(HELD_OUT, HELD_OUT + seeds)
-    servo = [run_floppy(seed, DELAY_S, log=quiet) for seed in held_out]
-    peer = [run_floppy(seed, DELAY_S, log=quiet, phase1="look-then-move") for seed in held_out]
-    tuned = [run_floppy(seed, DELAY_S, log=quiet) for seed in range(1, seeds + 1)]
+    tuned_seeds = range(1, seeds + 1)
+    jobs = [("floppy", s, "servo") for s in held_out] + [("floppy", s, "look-then-move") for s in held_out]
+    jobs += [("floppy", s, "servo") for s in tuned_seeds]
+    jobs += [("oru", s) for s in held_out] + [("oru", s) for s in tuned_seeds]
+    out = (pool or Pool()).map(demo_run, jobs, desc="demo runs")  # every run of both demos, spread at once
+    n = len(held_out)
+    servo, peer, tuned = out[:n], out[n : 2 * n], out[2 * n : 3 * n]
     values = _summary(servo, "floppy") | _summary(peer, "floppy_look_then_move") | _summary(tuned, "floppy_tuned")
     clicks = [r["clicks"] for r in servo if r.get("clicks") is not None]
     values["floppy_clicks_median"] = statistics.median(clicks) if clicks else float("nan")
@@ -167,15 +179,14 @@ def bench_demos(seeds: int = SEEDS) -> tuple[dict, list[tuple[str, str, str]]]:
     ]
     rows += [(f"  seed {s} failed", "", reason[:90]) for s, reason in v["floppy_failures"].items()]
     rows += [(f"  tuned seed {s} failed", "", reason[:90]) for s, reason in v["floppy_tuned_failures"].items()]
-    oru_values, oru_rows = bench_oru(seeds)
+    oru_values, oru_rows = oru_figures(out[3 * n : 4 * n], out[4 * n :])
     return values | oru_values, rows + oru_rows
 
 
-def bench_oru(seeds: int = SEEDS) -> tuple[dict, list[tuple[str, str, str]]]:
-    """The ORU grasp over seeds: held after the lift, and the grasp at touchdown in the true world."""
-    quiet = lambda _line: None  # noqa: E731
-    runs = [run_oru(seed, DELAY_S, log=quiet) for seed in range(HELD_OUT, HELD_OUT + seeds)]
-    tuned = [run_oru(seed, DELAY_S, log=quiet) for seed in range(1, seeds + 1)]
+def oru_figures(runs: list[dict], tuned: list[dict]) -> tuple[dict, list[tuple[str, str, str]]]:
+    """The ORU grasp over seeds (held out, and tuned on): held after the lift, and the grasp at
+    touchdown in the true world."""
+    seeds = len(runs)
     held = [r for r in runs if r.get("held")]
     touched = [r for r in runs if r.get("grasp")]
     peers = [r for r in runs if r.get("look_then_move_grasp")]

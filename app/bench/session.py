@@ -24,6 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
+from app.campaign.pool import Pool
+from app.campaign.spec import session_scripts
 from app.session import FrameSet, Session
 from app.session.picking import snap
 from sim.calibration import CalibrationError, true_calibration
@@ -64,31 +66,51 @@ class EpipolarTally:
         n = sum(self.matchable.get(k, 0) for k in kinds)
         return sum(self.first.get(k, 0) for k in kinds) / n if n else float("nan")
 
+    def merge(self, other: EpipolarTally) -> None:
+        """Add another tally's counts (one seed's) to this one's."""
+        for name in ("picked", "matchable", "first", "refused", "alternative", "stroked"):
+            mine = getattr(self, name)
+            for k, n in getattr(other, name).items():
+                mine[k] = mine.get(k, 0) + n
+        self.pick_ms += other.pick_ms
+        self.misses += other.misses
+
 
 def epipolar_trials(
-    scenes: tuple[str, ...] = ("home", "floppy", "oru"), seeds: tuple[int, ...] = HELD_OUT, displaced: bool = True
+    scenes: tuple[str, ...] = ("home", "floppy", "oru"),
+    seeds: tuple[int, ...] = HELD_OUT,
+    displaced: bool = True,
+    pool: Pool | None = None,
 ) -> EpipolarTally:
     """Every seed's picks on each scene; ``displaced``: the scene's objects moved by its world errors
-    (False: as modelled, only the calibration drawn)."""
+    (False: as modelled, only the calibration drawn). Each scene and seed is one run of ``pool``."""
+    out = EpipolarTally()
+    jobs = [(scene, seed, displaced) for scene in scenes for seed in seeds]
+    for tally in (pool or Pool()).map(seed_tally, jobs, desc="session scenes"):
+        out.merge(tally)
+    return out
+
+
+def seed_tally(job: tuple[str, int, bool]) -> EpipolarTally:
+    """One scene and seed's picks: the scene built with its world errors (or none), its images rendered."""
+    scene, seed, displaced = job
     cat = load_catalogue()
     out = EpipolarTally()
-    for scene in scenes:
-        for seed in seeds:
-            mags = WorldErrorMagnitudes(*SCENE_ERRORS[scene]) if displaced else WorldErrorMagnitudes(0, 0, 0, 0)
-            world = World(error=WorldError.sample(seed, mags))
-            world.reset(scene)
-            renderer = Renderer(world.model)
-            cams = {c: mujoco_camera(world.model, world.data, c) for c in RIG}
-            believed = CalibrationError.sample(seed).believed(true_calibration(world.model))
-            site = SiteIO(world, renderer, believed)
-            frames = site.capture(RIG)
-            fs = FrameSet(frames[RIG[0]].index, 0.0, {c: frames[c].image for c in RIG}, site.encoders())
-            local = LocalModel(believed, scene)
-            try:
-                _trials(out, Session(believed, cat, local, scene), fs, cams, world, cat, f"{scene} seed {seed}")
-            finally:
-                local.close()
-                renderer.close()
+    mags = WorldErrorMagnitudes(*SCENE_ERRORS[scene]) if displaced else WorldErrorMagnitudes(0, 0, 0, 0)
+    world = World(error=WorldError.sample(seed, mags))
+    world.reset(scene)
+    renderer = Renderer(world.model)
+    cams = {c: mujoco_camera(world.model, world.data, c) for c in RIG}
+    believed = CalibrationError.sample(seed).believed(true_calibration(world.model))
+    site = SiteIO(world, renderer, believed)
+    frames = site.capture(RIG)
+    fs = FrameSet(frames[RIG[0]].index, 0.0, {c: frames[c].image for c in RIG}, site.encoders())
+    local = LocalModel(believed, scene)
+    try:
+        _trials(out, Session(believed, cat, local, scene), fs, cams, world, cat, f"{scene} seed {seed}")
+    finally:
+        local.close()
+        renderer.close()
     return out
 
 
@@ -171,8 +193,8 @@ def run_example(path: Path) -> tuple[int, float]:
     return code, time.perf_counter() - t
 
 
-def bench_session(examples: bool = True) -> tuple[dict, list[tuple[str, str, str]]]:
-    tally = epipolar_trials()
+def bench_session(examples: bool = True, pool: Pool | None = None) -> tuple[dict, list[tuple[str, str, str]]]:
+    tally = epipolar_trials(pool=pool)
     ms = statistics.median(tally.pick_ms)
     result = {
         "pick_to_feature_ms": ms,
@@ -217,7 +239,7 @@ def bench_session(examples: bool = True) -> tuple[dict, list[tuple[str, str, str
     ]
     if examples:
         walls = {}
-        for path in sorted(EXAMPLES.glob("*.toml")):
+        for path in session_scripts(EXAMPLES):
             code, wall = run_example(path)
             walls[path.stem] = {"exit": code, "wall_s": wall}
             rows.append((f"example {path.stem}", f"{wall:.0f} s", "as expected" if code == 0 else f"exit {code}"))

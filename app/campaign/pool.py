@@ -18,6 +18,8 @@ import multiprocessing
 import os
 import socket
 import sys
+import threading
+import time
 from collections import deque
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -149,10 +151,11 @@ def _on_processes(fn, items, workers: int, finish: Callable[[int, Any], None]) -
 
 
 def check_ray_address(address: str, timeout_s: float = RAY_CONNECT_S) -> None:
-    """Refuse, within ``timeout_s``, a cluster address ("HOST:PORT" or "ray://HOST:PORT") that does not
-    answer; "local" and "auto" are Ray's own to find."""
+    """Refuse, within ``timeout_s``, a cluster address ("HOST:PORT" or "ray://HOST:PORT") where no Ray
+    cluster answers; "local" and "auto" are Ray's own to find."""
     if address in ("local", "auto"):
         return
+    deadline = time.monotonic() + timeout_s
     hostport = address.removeprefix("ray://")
     host, _, port = hostport.rpartition(":")
     if not host or not port.isdigit():
@@ -161,6 +164,30 @@ def check_ray_address(address: str, timeout_s: float = RAY_CONNECT_S) -> None:
         socket.create_connection((host, int(port)), timeout=timeout_s).close()
     except OSError as e:
         raise PoolError(f"--ray {address}: the cluster does not answer ({e.strerror or e})") from None
+    if address.startswith("ray://"):
+        return  # a Ray client server: only ray.init speaks its protocol
+    # Something takes the connection: ask it for Ray's cluster id, as ray.init would. Ray's own retries
+    # go on for 20 to 40 s at a port that is not Ray's, so the question waits only until the deadline.
+    try:
+        from ray._raylet import GcsClient
+    except ImportError:  # another Ray's internals: ray.init will say
+        return
+    answer: list[BaseException | None] = []
+
+    def ask() -> None:
+        try:
+            GcsClient(address=hostport)
+            answer.append(None)
+        except Exception as e:  # Ray's RpcError, or its timeout
+            answer.append(e)
+
+    asking = threading.Thread(target=ask, daemon=True)  # left to Ray's own timeout if it does not return
+    asking.start()
+    asking.join(max(0.5, deadline - time.monotonic()))
+    if not answer:
+        raise PoolError(f"--ray {address}: no Ray cluster answers there within {timeout_s:g} s")
+    if answer[0] is not None:
+        raise PoolError(f"--ray {address}: what answers there is not a Ray cluster ({answer[0]})")
 
 
 def _on_ray(fn, items, address: str, workers: int, finish: Callable[[int, Any], None]) -> None:

@@ -12,8 +12,8 @@
     seeds = { first = 1, count = 10 }      # or a list: [1, 2, 3]
 
 A sweep may name session scripts instead of a scene and operations (``scripts = ["a.toml"]``, paths
-relative to the campaign file), and a link delay for the runs that go through the link (``delay_s``,
-the demos' and scripts'; default 3 s). Errors name the file, the line, the key and the reason.
+relative to the campaign file), and a link delay for the runs that go through the link (``delay_s``:
+the demos' default is 3 s, a script's its own ``[link]``). Errors name the file, the line, the key and the reason.
 """
 
 from __future__ import annotations
@@ -194,9 +194,24 @@ def _sweep(path: Path, lines: TomlLines, sweep: dict, n: int) -> list[Run]:
         raise CampaignError(path, line("delay_s"), f"{where}.delay_s", "must be >= 0 s")
     runs = []
     for (scene, op, script), scale, world, seed in itertools.product(items, scales, worlds, seeds):
-        through = scene is None or links(scene, op)
-        runs.append(Run(scene or _scene_of(script), op, scale, world, seed, script, delay if through else 0.0))
+        if scene is None:  # a script keeps its own link unless the sweep sets the delay
+            runs.append(Run(_scene_of(script), op, scale, world, seed, script, delay if "delay_s" in sweep else 0.0))
+        else:
+            runs.append(Run(scene, op, scale, world, seed, script, delay if links(scene, op) else 0.0))
     return runs
+
+
+def is_campaign(path: Path) -> bool:
+    """Whether a TOML file is a campaign (it has a [[sweep]]) rather than a session script."""
+    try:
+        return "sweep" in tomllib.loads(path.read_text())
+    except (OSError, tomllib.TOMLDecodeError):
+        return False
+
+
+def session_scripts(folder: Path) -> list[Path]:
+    """The session scripts in a folder (its TOML files that are not campaigns), by name."""
+    return [p for p in sorted(folder.glob("*.toml")) if not is_campaign(p)]
 
 
 def _scripts(path: Path, line: int, key: str, scripts: list) -> list[str]:

@@ -6,25 +6,27 @@ from pathlib import Path
 
 import pytest
 
+from app.campaign.spec import session_scripts
 from app.cli import main
 from app.session.run import PickFailedError, ScriptedSession
 from app.session.script import ScriptError, load_script
 from sim.catalogue import load_catalogue
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
+SCRIPTS = session_scripts(EXAMPLES)  # examples/campaign.toml is a campaign, not a session script
 KINDS = ("positioning", "alignment", "insertion", "approach", "manipulator-aligned approach")
 
 
 def test_there_is_an_example_for_every_operation_kind_and_one_picks_by_pixels():
     cat = load_catalogue()
-    scripts = [load_script(p, cat) for p in sorted(EXAMPLES.glob("*.toml"))]
+    scripts = [load_script(p, cat) for p in SCRIPTS]
     kinds = {op.kind for s in scripts for op in s.operations}
     assert set(KINDS) <= kinds
     assert any(p.at for s in scripts for op in s.operations for p in op.picks)
     assert any(p.to for s in scripts for op in s.operations for p in op.picks)  # and one strokes an edge
 
 
-@pytest.mark.parametrize("name", sorted(p.stem for p in EXAMPLES.glob("*.toml")))
+@pytest.mark.parametrize("name", [p.stem for p in SCRIPTS])
 def test_each_example_ends_as_it_expects(name, tmp_path):
     report = tmp_path / "report.json"
     plots = tmp_path / "plots"

@@ -48,6 +48,8 @@ MAY_TOUCH_TRUTH = {
     "app/bench/link.py",
     "app/bench/session.py",
     "app/session/truth.py",  # a scripted session's true world and the meters of its report
+    "app/campaign/spec.py",  # parses a sweep's world errors (the magnitudes the true world is built with)
+    "app/campaign/runs.py",  # sets a run's true world errors, as a bench does; its meters are the experiments'
 }
 
 
