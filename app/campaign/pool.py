@@ -28,9 +28,16 @@ from dataclasses import dataclass
 from typing import Any
 
 RAY_CONNECT_S = 8.0  # a Ray address that does not answer within this is refused (the issue's bound: 10 s)
-# One thread of each kind per worker: the workers are the parallelism, and two llvmpipe or BLAS pools
-# on two cores only contend. A serial run (workers=1) keeps the machine's defaults.
-WORKER_ENV = {"LP_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1"}
+# One thread per worker: the workers are the parallelism. llvmpipe renders in the calling thread at 0
+# (at 1 it still hands each frame to one more thread), OpenCV's and the BLAS's pools stay at one. A
+# serial run keeps the machine's defaults: there llvmpipe's threads use 1.5 of two cores.
+WORKER_ENV = {
+    "LP_NUM_THREADS": "0",
+    "OPENCV_FOR_THREADS_NUM": "1",
+    "OMP_NUM_THREADS": "1",
+    "OPENBLAS_NUM_THREADS": "1",
+    "NUMBA_NUM_THREADS": "1",
+}
 CRASHED = "its worker process ended abruptly twice, the second time with this run alone in it (killed, or crashed)"
 
 
@@ -103,7 +110,7 @@ def run_all(
             for i, item in enumerate(items):
                 finish(i, fn(item))
         else:
-            _on_processes(fn, items, workers, finish)
+            on_processes(fn, items, workers, finish)
     return results
 
 
@@ -119,7 +126,9 @@ def _worker_env(env: dict[str, str]) -> None:
     os.environ.setdefault("MUJOCO_GL", "egl")
 
 
-def _on_processes(fn, items, workers: int, finish: Callable[[int, Any], None]) -> None:
+def on_processes(fn, items, workers: int, finish: Callable[[int, Any], None]) -> None:
+    """``finish(i, fn(items[i]))`` for every item, over ``workers`` spawned processes (one: the runs one
+    after another, but in a worker's process and with its one thread)."""
     queue = deque(range(len(items)))
     while queue:
         suspects: list[int] = []
