@@ -1,6 +1,7 @@
 """The local predictive model: the ground station's own MuJoCo instance of the nominal world.
 
-It knows nothing of how the true world differs: objects stand where the nominal model puts them,
+It knows nothing of how the true world differs: objects stand where the nominal model puts them, its
+robot is the believed robot (the believed kinematics' joint zeros and link lengths, its heads' mounts)
 and its cameras stand where the believed calibration says they are (pose, focal length, principal
 point), so its images are what the ground expects the remote to see. It runs the same executor
 as the remote, on those images:
@@ -74,6 +75,27 @@ def drift_between(believed: Calibration, a: dict[str, float], b: dict[str, float
     return Drift(t, mm, deg)
 
 
+def place_believed_robot(model: mujoco.MjModel, believed: Calibration) -> None:
+    """Give the model's robot the believed kinematics: each joint's body placed on its parent where the
+    believed chain has it (its joint zero and link length errors, a head mount's error), so that the
+    model's forward kinematics at any joints is the believed one. Bodies without a joint keep their
+    place on their parent, as the believed chain keeps them."""
+    kin = believed.kinematics
+    pm = kin.model
+    data = mujoco.MjData(model)
+    q0 = kin.q({})
+    for jid in range(1, pm.njoints):  # pinocchio's joints come parents first
+        body = int(model.joint(pm.names[jid]).bodyid[0])
+        mujoco.mj_kinematics(model, data)  # at zero joints, with the bodies before this one placed
+        parent = int(model.body_parentid[body])
+        pp, Rp = data.xpos[parent], data.xmat[parent].reshape(3, 3)
+        pb, Rb = kin.frame_pose(q0, model.body(body).name, body=True)
+        model.body_pos[body] = Rp.T @ (pb - pp)
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, (Rp.T @ Rb).ravel())
+        model.body_quat[body] = quat
+
+
 def place_believed_cameras(model: mujoco.MjModel, believed: Calibration) -> dict[str, tuple[float, float]]:
     """Move the model's cameras to where ``believed`` puts them on their bodies; returns the principal
     point shifts (px) that rendering must add, since MuJoCo centres it."""
@@ -99,7 +121,8 @@ class LocalModel:
     def __init__(self, believed: Calibration, scenario: str = "home", uplink_delay_s: float = 0.0) -> None:
         self.believed = believed
         self.world = World()  # the nominal model: no world error
-        self.world.reset(scenario)
+        place_believed_robot(self.world.model, believed)
+        self.world.reset(scenario)  # the state again, on the believed robot
         shifts = place_believed_cameras(self.world.model, believed)
         # Without multisampling: half a frame's cost in software, the model's pair rendered each cycle
         # of every prediction beside the remote's own. Its targets are found within hundredths of a
