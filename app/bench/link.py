@@ -16,6 +16,7 @@ from __future__ import annotations
 import statistics
 import threading
 import time
+from dataclasses import replace
 
 import cv2
 import numpy as np
@@ -164,6 +165,12 @@ def bench_link() -> tuple[dict, list[tuple[str, str, str]]]:
     out["prediction_drift_mismatch_mm"], out["prediction_drift_mismatch_deg"], mismatch = _drift(
         ex, believed, q0, 0.010
     )
+    # the model's robot is the believed one: its joint zeros' errors end the prediction elsewhere; with
+    # them set aside (the cameras' errors alone), what is left is the prediction's own error
+    exact_robot = replace(CalibrationError.sample(0), joint_zero={}).believed(ex.truth)
+    out["prediction_drift_exact_joints_mm"], out["prediction_drift_exact_joints_deg"], _ = _drift(
+        ex, exact_robot, q0, 0.0
+    )
     out.update(_rate_accuracy(ex))
     out.update(_pairs(ex, believed, q0))
     ex.close()
@@ -273,7 +280,13 @@ def _link_rows(out: dict, match: str, mismatch: str) -> list[tuple[str, str, str
         (
             "prediction drift at completion",
             f"{out['prediction_drift_mm']:.2f} mm",
-            f"{out['prediction_drift_deg']:.2f} deg, world matching the model ({match}); goal <= 1 mm",
+            f"{out['prediction_drift_deg']:.2f} deg, world matching the model ({match}); the believed robot's "
+            "joint zeros 1 deg off",
+        ),
+        (
+            "  the joint zeros exact",
+            f"{out['prediction_drift_exact_joints_mm']:.2f} mm",
+            f"{out['prediction_drift_exact_joints_deg']:.2f} deg: the cameras' errors alone; goal <= 1 mm",
         ),
         (
             "  with the fixture 10 mm off",
