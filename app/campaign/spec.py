@@ -19,14 +19,13 @@ the demos' default is 3 s, a script's its own ``[link]``). Errors name the file,
 from __future__ import annotations
 
 import itertools
-import re
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from app.campaign.runs import DEFAULT, OPERATIONS, Run, links
-from app.session.script import TomlLines
+from app.session.script import TomlLines, read_toml
 from app.session.script_picks import ScriptError
 from sim.world_error import WorldErrorMagnitudes
 
@@ -72,16 +71,7 @@ def _lists(path: Path, lines: TomlLines, key: str, line: int, value: Any, want: 
 def load_campaign(path: Path | str, out: Path | None = None) -> Campaign:
     """Read and check a campaign; a CampaignError names the file, line, key and reason."""
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as e:
-        raise CampaignError(path, 0, "-", f"cannot read the campaign: {e.strerror}") from None
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        m = re.search(r"line (\d+)", str(e))
-        raise CampaignError(path, int(m.group(1)) if m else 0, "-", f"not valid TOML: {e}") from None
-    lines = TomlLines(text)
+    raw, lines = read_toml(path, "campaign", CampaignError)
     for k in raw:
         if k not in ("campaign", "sweep"):
             line = lines.table(k) if not isinstance(raw[k], list) else lines.header(k, 0)

@@ -171,19 +171,25 @@ def _table(path: Path, lines: TomlLines, t: dict, schema: dict, start: int, wher
     return out
 
 
-def load_script(path: Path | str, catalogue: Catalogue) -> Script:
-    """Read and check a script; a ScriptError names the file, line, key and reason."""
-    path = Path(path)
+def read_toml(path: Path, what: str, error: type[ScriptError] = ScriptError) -> tuple[dict, TomlLines]:
+    """A TOML file's tables and where its keys are; ``error`` (a ScriptError) names the file, the line
+    and the reason when it cannot be read or is not TOML."""
     try:
         text = path.read_text()
     except OSError as e:
-        raise ScriptError(path, 0, "-", f"cannot read the script: {e.strerror}") from None
+        raise error(path, 0, "-", f"cannot read the {what}: {e.strerror}") from None
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         m = re.search(r"line (\d+)", str(e))
-        raise ScriptError(path, int(m.group(1)) if m else 0, "-", f"not valid TOML: {e}") from None
-    lines = TomlLines(text)
+        raise error(path, int(m.group(1)) if m else 0, "-", f"not valid TOML: {e}") from None
+    return raw, TomlLines(text)
+
+
+def load_script(path: Path | str, catalogue: Catalogue) -> Script:
+    """Read and check a script; a ScriptError names the file, line, key and reason."""
+    path = Path(path)
+    raw, lines = read_toml(path, "script")
     for k in raw:
         if k not in ("world", "link", "operation"):
             raise ScriptError(
