@@ -136,7 +136,8 @@ def _preview(ex: Experiment, believed, q0: np.ndarray) -> dict:
 
 
 IMPAIRED = DirectionSettings(3.0, jitter_s=0.5, loss=0.2)  # each way: what a relay link can do
-PAIRS_S = 40.0  # link time watched per link
+PAIRS_S = 40.0  # link time watched on the clean link
+PAIRS_IMPAIRED_S = 200.0  # and on the lossy one: about 385 sets, so the loss's own draw is within 0.025
 
 
 def _pairs(ex: Experiment, believed, q0: np.ndarray) -> dict:
@@ -146,7 +147,7 @@ def _pairs(ex: Experiment, believed, q0: np.ndarray) -> dict:
         ex.reset(q0)
         ls = LinkedSites(ex.world, believed, link, renderer=ex.renderer, seed=3)
         ls.run_until(lambda ls=ls: ls.ground.pair(("ext_left", "ext_right")) is not None, 20.0)
-        w = ls.watch_pairs(("ext_left", "ext_right"), PAIRS_S)
+        w = ls.watch_pairs(("ext_left", "ext_right"), PAIRS_IMPAIRED_S if key else PAIRS_S)
         ls.close()
         out[f"pairs_per_s{key}"], out[f"pairs_sent_per_s{key}"] = w.pairs_per_s, w.sent_per_s
         out[f"pairs_kept{key}"] = w.pairs_per_s / w.sent_per_s
