@@ -7,6 +7,7 @@ spreads the runs over worker processes or a Ray cluster, ``table`` writes a row 
 
 from __future__ import annotations
 
+import math
 import subprocess
 from collections.abc import Callable
 from pathlib import Path
@@ -47,8 +48,7 @@ def run_campaign(
 ) -> list[dict]:
     """Every run of the campaign not yet in its table, then the summary and the plot: all the rows."""
     table = campaign.out / "runs.csv"
-    rows = read_rows(table)
-    done = {row_key(r) for r in rows}
+    done = {row_key(r) for r in read_rows(table)}
     todo = [r for r in campaign.runs if r.key() not in done]
     log(
         f"campaign {campaign.name}: {len(campaign.runs)} runs, {len(campaign.runs) - len(todo)} already in {table}, "
@@ -60,7 +60,6 @@ def run_campaign(
         row = crashed(todo[i], result.reason) if isinstance(result, Crashed) else result
         row["commit"] = code
         append_row(table, row)
-        rows.append(row)
 
     run_all(execute, todo, workers, ray=ray, on_result=record, desc=campaign.name, progress=progress)
     # the table in the campaign's order (seed order within each cell), whatever order the runs ended in;
@@ -77,7 +76,7 @@ def run_campaign(
             f"  {s['scene']:>6} {what:<24} x{s['calibration_scale']:<4g} {s['world_error']:<10} "
             f"{s['succeeded']:>3}/{s['runs']:<3} median {s['error_mm_median']:.3f} mm, p95 {s['error_mm_p95']:.3f}, "
             f"max {s['error_mm_max']:.3f}"
-            + (f"; look-then-move {s['peer_mm_median']:.2f} mm" if s["peer_mm_median"] == s["peer_mm_median"] else "")
+            + (f"; look-then-move {s['peer_mm_median']:.2f} mm" if math.isfinite(s["peer_mm_median"]) else "")
         )
     plot = plot_campaign(mine, campaign.out / "plot.png", campaign.name)
     log(f"table {table}, summary {campaign.out / 'summary.csv'}" + (f", plot {plot}" if plot else ""))
