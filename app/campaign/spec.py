@@ -55,7 +55,7 @@ class Campaign:
     runs: list[Run]
 
 
-def _lists(path: Path, lines: TomlLines, key: str, line: int, value: Any, want: type) -> list:
+def _lists(path: Path, key: str, line: int, value: Any, want: type) -> list:
     if not isinstance(value, list):
         raise CampaignError(path, line, key, f"must be a list, not {value!r}")
     if not value:
@@ -117,7 +117,7 @@ def _sweep(path: Path, lines: TomlLines, sweep: dict, n: int) -> list[Run]:
             raise CampaignError(
                 path, line("scripts"), f"{where}.scripts", "a sweep has scripts, or a scene and operations"
             )
-        items = [(None, "script", s) for s in _scripts(path, line("scripts"), f"{where}.scripts", scripts)]
+        items = [(scene, "script", p) for p, scene in _scripts(path, line("scripts"), f"{where}.scripts", scripts)]
     else:
         scene = sweep.get("scene")
         if scene not in OPERATIONS:
@@ -131,7 +131,7 @@ def _sweep(path: Path, lines: TomlLines, sweep: dict, n: int) -> list[Run]:
             raise CampaignError(
                 path, start, f"{where}.operations", f"missing; {scene} has {', '.join(OPERATIONS[scene])}"
             )
-        ops = _lists(path, lines, f"{where}.operations", line("operations"), sweep["operations"], str)
+        ops = _lists(path, f"{where}.operations", line("operations"), sweep["operations"], str)
         for op in ops:
             if op not in OPERATIONS[scene]:
                 raise CampaignError(
@@ -143,7 +143,6 @@ def _sweep(path: Path, lines: TomlLines, sweep: dict, n: int) -> list[Run]:
         items = [(scene, op, "") for op in ops]
     scales = _lists(
         path,
-        lines,
         f"{where}.calibration_scales",
         line("calibration_scales"),
         sweep.get("calibration_scales", [1.0]),
@@ -154,9 +153,7 @@ def _sweep(path: Path, lines: TomlLines, sweep: dict, n: int) -> list[Run]:
             raise CampaignError(
                 path, line("calibration_scales"), f"{where}.calibration_scales", f"{s:g} is not in [0, {MAX_SCALE:g}]"
             )
-    worlds = _lists(
-        path, lines, f"{where}.world_errors", line("world_errors"), sweep.get("world_errors", [DEFAULT]), str
-    )
+    worlds = _lists(path, f"{where}.world_errors", line("world_errors"), sweep.get("world_errors", [DEFAULT]), str)
     for w in worlds:
         if w == DEFAULT:
             continue
@@ -164,17 +161,17 @@ def _sweep(path: Path, lines: TomlLines, sweep: dict, n: int) -> list[Run]:
             WorldErrorMagnitudes.parse(w)
         except ValueError as e:
             raise CampaignError(path, line("world_errors"), f"{where}.world_errors", f"{e}, or {DEFAULT!r}") from None
-        fixed = [op for scene, op, _ in items if scene is not None and not links(scene, op)]
+        fixed = [(scene, op) for scene, op, _ in items if not links(scene, op)]
         if fixed:
             raise CampaignError(
                 path,
                 line("world_errors"),
                 f"{where}.world_errors",
-                f"{fixed[0]} in {items[0][0]} has its objects where the model has them: only {DEFAULT!r} (world "
+                f"{fixed[0][1]} in {fixed[0][0]} has its objects where the model has them: only {DEFAULT!r} (world "
                 "errors are for the demos and scripts)",
             )
     seeds = _seeds(path, line("seeds") if "seeds" in sweep else start, f"{where}.seeds", sweep.get("seeds"))
-    linked = any(scene is None or links(scene, op) for scene, op, _ in items)
+    linked = any(links(scene, op) for scene, op, _ in items)
     if "delay_s" in sweep and not linked:
         raise CampaignError(
             path, line("delay_s"), f"{where}.delay_s", "no operation of this sweep goes through the link"
@@ -184,8 +181,8 @@ def _sweep(path: Path, lines: TomlLines, sweep: dict, n: int) -> list[Run]:
         raise CampaignError(path, line("delay_s"), f"{where}.delay_s", "must be >= 0 s")
     runs = []
     for (scene, op, script), scale, world, seed in itertools.product(items, scales, worlds, seeds):
-        if scene is None:  # a script keeps its own link unless the sweep sets the delay
-            runs.append(Run(_scene_of(script), op, scale, world, seed, script, delay if "delay_s" in sweep else 0.0))
+        if op == "script":  # a script keeps its own link unless the sweep sets the delay
+            runs.append(Run(scene, op, scale, world, seed, script, delay if "delay_s" in sweep else 0.0))
         else:
             runs.append(Run(scene, op, scale, world, seed, script, delay if links(scene, op) else 0.0))
     return runs
@@ -204,7 +201,8 @@ def session_scripts(folder: Path) -> list[Path]:
     return [p for p in sorted(folder.glob("*.toml")) if not is_campaign(p)]
 
 
-def _scripts(path: Path, line: int, key: str, scripts: list) -> list[str]:
+def _scripts(path: Path, line: int, key: str, scripts: list) -> list[tuple[str, str]]:
+    """Each script's resolved path and scene, once it loads."""
     from app.session.script import load_script
     from sim.catalogue import load_catalogue
 
@@ -216,18 +214,11 @@ def _scripts(path: Path, line: int, key: str, scripts: list) -> list[str]:
             raise CampaignError(path, line, key, f"must hold paths, not {s!r}")
         p = (path.parent / s).resolve()
         try:
-            load_script(p, load_catalogue())
+            script = load_script(p, load_catalogue())
         except ScriptError as e:
             raise CampaignError(path, line, key, f"{s}: {e}") from None
-        out.append(str(p))
+        out.append((str(p), script.world.get("scene", "fixture")))
     return out
-
-
-def _scene_of(script: str) -> str:
-    from app.session.script import load_script
-    from sim.catalogue import load_catalogue
-
-    return load_script(Path(script), load_catalogue()).world.get("scene", "fixture")
 
 
 def _seeds(path: Path, line: int, key: str, seeds: Any) -> list[int]:
@@ -241,4 +232,4 @@ def _seeds(path: Path, line: int, key: str, seeds: Any) -> list[int]:
         if count < 1:
             raise CampaignError(path, line, key, f"count = {count}: the sweep would have no runs")
         return list(range(first, first + count))
-    return _lists(path, TomlLines(""), key, line, seeds, int)
+    return _lists(path, key, line, seeds, int)
