@@ -90,6 +90,15 @@ def _round(st, q0: dict[str, float]) -> str:
     return status
 
 
+def _second_half(series: list[tuple[float, dict[str, float]]]) -> dict[str, float]:
+    """Each process's memory growth (MB) over the second half of the run: what keeps growing once the
+    caches have filled, beside the whole run's growth."""
+    if len(series) < 4:
+        return {}
+    mid, end = series[len(series) // 2][1], series[-1][1]
+    return {n: end[n] - mid[n] for n in end}
+
+
 def bench_soak(minutes: float = 30.0) -> tuple[dict, list[tuple[str, str, str]]]:
     import os
 
@@ -105,6 +114,7 @@ def bench_soak(minutes: float = 30.0) -> tuple[dict, list[tuple[str, str, str]]]
     statuses: list[str] = []
     rates: list[float] = []
     first = last = None
+    series: list[tuple[float, dict[str, float]]] = []
     try:
         with page_open(f"http://127.0.0.1:{port}/") as browser:
             st = ws.station
@@ -124,8 +134,11 @@ def bench_soak(minutes: float = 30.0) -> tuple[dict, list[tuple[str, str, str]]]
             threading.Thread(target=sample_rates, daemon=True).start()
             while time.monotonic() - start < 60.0 * minutes:
                 statuses.append(_round(st, q0))
-                if first is None and time.monotonic() - start > WARM_UP_S:
+                elapsed = time.monotonic() - start
+                if first is None and elapsed > WARM_UP_S:
                     first = _sample(pids)
+                if elapsed > 60.0 * (len(series) + 1):  # each minute's memory, to tell growth from warm-up
+                    series.append((elapsed / 60.0, {n: s["rss_mb"] for n, s in _sample(pids).items()}))
             sampler_stop.set()
             last = _sample(pids)
             first = first or last
@@ -145,6 +158,8 @@ def bench_soak(minutes: float = 30.0) -> tuple[dict, list[tuple[str, str, str]]]
         "soak_loop_hz_median": med,
         "soak_loop_hz_p5": p5,
         "soak_remote_restarts": restarts,
+        "soak_rss_series": series,
+        "soak_growth_second_half": _second_half(series),
     }
     rows = [
         (
@@ -157,7 +172,8 @@ def bench_soak(minutes: float = 30.0) -> tuple[dict, list[tuple[str, str, str]]]
             (
                 f"  {name}: growth",
                 f"{g['rss_mb']:+.1f} MB",
-                f"threads {g['threads']:+.0f}, open files {g['files']:+.0f} (goal <= 50 MB, none accumulating)",
+                f"threads {g['threads']:+.0f}, open files {g['files']:+.0f}; second half "
+                f"{v['soak_growth_second_half'].get(name, float('nan')):+.1f} MB (goal <= 50 MB, none accumulating)",
             )
             for name, g in growth.items()
         ],
