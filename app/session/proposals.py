@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
+import cv2
 import numpy as np
 
 from app.session.model import segment_distance
@@ -50,7 +51,8 @@ def fundamental(P_first: np.ndarray, P_second: np.ndarray) -> np.ndarray:
 
 
 def fundamental_targets(first: list[TargetDetection], second: list[TargetDetection]) -> np.ndarray | str:
-    """F from the targets both images see; a sentence when there are too few."""
+    """F from the targets both images see; a sentence when there are too few, or when they cannot fix it
+    (all in one plane: a homography explains them, and a family of F with it)."""
     common = {d.target_id for d in first} & {d.target_id for d in second}
     if len(common) < 2:
         return (
@@ -58,9 +60,43 @@ def fundamental_targets(first: list[TargetDetection], second: list[TargetDetecti
             "8 or more corresponding points (2 targets give 10) - use the believed calibration"
         )
     try:
-        return fundamental_from_targets(first, second)
+        F = fundamental_from_targets(first, second)
     except ValueError as e:
         return str(e)
+    x1, x2 = _target_points(first, second)
+    H, _ = cv2.findHomography(x1, x2, 0)
+    if H is not None:
+        h = np.c_[x1, np.ones(len(x1))] @ H.T
+        if float(np.sqrt(np.mean(np.sum((h[:, :2] / h[:, 2:] - x2) ** 2, axis=1)))) < PLANAR_PX:
+            return (
+                f"the {len(common)} targets both images see lie in one plane, which leaves the fundamental "
+                "matrix undetermined - use the believed calibration"
+            )
+    if epipolar_rms_px(F, x1, x2) > TARGETS_RMS_PX:
+        return (
+            f"the fundamental matrix from the {len(common)} targets both images see leaves "
+            f"{epipolar_rms_px(F, x1, x2):.1f} px on them - use the believed calibration"
+        )
+    return F
+
+
+PLANAR_PX = 1.0  # a homography this close to all the targets' points: they lie in one plane
+TARGETS_RMS_PX = 1.0  # F from targets leaving more than this on them is not the geometry of the rig
+
+
+def _target_points(first: list[TargetDetection], second: list[TargetDetection]) -> tuple[np.ndarray, np.ndarray]:
+    a, b = {d.target_id: d for d in first}, {d.target_id: d for d in second}
+    common = sorted(set(a) & set(b))
+    x1 = np.concatenate([np.vstack([a[i].centre, a[i].corners]) for i in common])
+    x2 = np.concatenate([np.vstack([b[i].centre, b[i].corners]) for i in common])
+    return x1, x2
+
+
+def epipolar_rms_px(F: np.ndarray, x1: np.ndarray, x2: np.ndarray) -> float:
+    """Root mean square distance of the second points from their epipolar lines."""
+    lines = np.c_[x1, np.ones(len(x1))] @ F.T
+    d = np.abs(np.sum(lines[:, :2] * x2, axis=1) + lines[:, 2]) / np.hypot(lines[:, 0], lines[:, 1])
+    return float(np.sqrt(np.mean(d**2)))
 
 
 def propose(
@@ -113,7 +149,8 @@ def propose(
                 found.append(got)
     # fixed points have no appearance to match: the operator picks on the line
     if segment is not None and s.type != "target":
-        found = [c for c in found if segment_distance(c.uv, *segment) <= band_px]
+        # the segment comes from the believed cameras, whichever F drew the line: their error bounds it
+        found = [c for c in found if segment_distance(c.uv, *segment) <= BELIEVED_BAND_PX]
     found = _unique(found)[:limit]
     dist = [float(abs(line[:2] @ c.uv + line[2])) for c in found]
     note = ""

@@ -52,7 +52,7 @@ class ScriptOperation:
     register: dict[str, str] = field(default_factory=dict)
     operator: list[OperatorInput] = field(default_factory=list)
     operator_toward: str | None = None
-    epipolar: str = "believed"
+    epipolar: str = "auto"
     preview: bool = True
     dispatch: bool = True
     expect: str = "converged"
@@ -253,8 +253,10 @@ def _operation(path, lines, op, start, end, n, catalogue, registered, before=Non
     for k in ("epipolar", "preview", "dispatch", "expect", "reason_contains", "operator_toward"):
         if k in t:
             setattr(o, k, t[k])
-    if o.epipolar not in ("believed", "targets"):
-        raise ScriptError(path, lines.key("epipolar", start), f"{where}.epipolar", "is 'believed' or 'targets'")
+    if o.epipolar not in ("auto", "believed", "targets"):
+        raise ScriptError(
+            path, lines.key("epipolar", start), f"{where}.epipolar", "is 'auto', 'believed' or 'targets'"
+        )
     if o.expect not in STATUSES:
         raise ScriptError(path, lines.key("expect", start), f"{where}.expect", f"one of {', '.join(STATUSES)}")
     o.options = {k: t[k] for k in ("tolerance_px", "timeout_s", "settle_cycles", "settle_mean_px") if k in t}

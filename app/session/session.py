@@ -42,6 +42,8 @@ from servo.calibration import Calibration
 from sim.catalogue import Catalogue
 from tracking.targets import TargetDetection, TargetDetector
 
+EPIPOLAR_SOURCES = ("auto", "believed", "targets")
+
 __all__ = ["Check", "Feature", "FrameSet", "Offer", "Prompt", "Reply", "Session"]
 
 
@@ -58,7 +60,7 @@ class Session(Picks, Labels, SpecBuilding):
         self.model_goal_image: dict[str, tuple[float, float]] | None = None
         self.operation: Operation | None = None
         self.frames: FrameSet | None = None
-        self.epipolar = "believed"
+        self.epipolar = "auto"
         self._reset_operation()
 
     def _reset_operation(self) -> None:
@@ -86,7 +88,7 @@ class Session(Picks, Labels, SpecBuilding):
             out.append(Offer(op.kind, not why, why, op.summary))
         return out
 
-    def begin(self, kind: str, frames: FrameSet, epipolar: str = "believed") -> Reply:
+    def begin(self, kind: str, frames: FrameSet, epipolar: str = "auto") -> Reply:
         """Start building ``kind`` on the held frame set; what was being built is dropped."""
         op = OPERATIONS.get(kind)
         if op is None:
@@ -97,8 +99,12 @@ class Session(Picks, Labels, SpecBuilding):
         missing = [c for c in op.cameras if c not in frames.images]
         if missing:
             return Reply(False, f"no image from {', '.join(missing)} yet: wait for the first frames")
-        if epipolar not in ("believed", "targets"):
-            return Reply(False, f"epipolar geometry comes from 'believed' calibration or 'targets', not {epipolar!r}")
+        if epipolar not in EPIPOLAR_SOURCES:
+            return Reply(
+                False,
+                f"epipolar geometry comes from the 'believed' calibration, the 'targets' both cameras see, or "
+                f"'auto' (the targets when they fix it), not {epipolar!r}",
+            )
         self._reset_operation()
         self.operation, self.frames, self.epipolar = op, frames, epipolar
         if kind == "manipulator-aligned approach":

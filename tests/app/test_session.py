@@ -331,8 +331,9 @@ def test_a_guarded_insertion_follows_on_with_the_scenes_features_only(floppy):
     s = Session(floppy.believed, floppy.catalogue, floppy.local)
     r = s.follow_on("guarded insertion", floppy.frames)
     assert not r.ok and "nothing was built" in r.text
-    assert s.begin("positioning", floppy.frames).ok
-    for cam in RIG:  # the hand's point, anywhere: it must not be kept
+    # the believed calibration's wide band: the hand's point, anywhere (it must not be kept)
+    assert s.begin("positioning", floppy.frames, "believed").ok
+    for cam in RIG:
         assert s.pick(cam, 320.0, 200.0, type="fixed", name="P", frame=floppy.frames.index).ok
     assert s.pick_label("drive.slot.end_right", "Q").ok and s.roles == {"P": "P", "Q": "Q"}
     refused = s.follow_on("approach", floppy.frames)
@@ -344,3 +345,42 @@ def test_a_guarded_insertion_follows_on_with_the_scenes_features_only(floppy):
     assert set(s.features) == {"Q"} and q.type == "fixed" and q.label == "drive.slot.end_right"
     assert np.allclose(q.picks["ext_left"].uv, floppy.uv("drive.slot.end_right")[0], atol=1.0)
     assert s.roles == {"Q": "Q"} and "L" in s.prompt().text  # the axis is still to pick
+
+
+def _detections(cam, centres: np.ndarray, rng) -> list:
+    """Targets as the detector reports them: each centre and four corners 15 mm around it (in the
+    world's x-y), projected, with a few hundredths of a pixel of noise."""
+    from tracking.targets import TargetDetection
+
+    out = []
+    for i, c in enumerate(centres):
+        pts = np.vstack([c, c + 0.015 * np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]])])
+        uv = cam.project(pts) + rng.normal(0.0, 0.03, (5, 2))
+        out.append(TargetDetection(i, uv[0], uv[1:], 0.1))
+    return out
+
+
+def test_the_targets_give_the_epipolar_geometry_unless_they_lie_in_one_plane(floppy):
+    """'auto' takes F from the targets both cameras see when they fix it: then the true match lies
+    within a pixel of the line. Targets all in one plane leave F undetermined (a homography explains
+    them): refused with that reason, and 'auto' falls back on the believed calibration."""
+    from app.session.proposals import epipolar_rms_px, fundamental_targets
+
+    rng = np.random.default_rng(4)
+    c1, c2 = floppy.cams.values()
+    spread = rng.uniform([-0.25, -0.25, 0.05], [0.25, 0.2, 0.45], (5, 3))
+    F = fundamental_targets(_detections(c1, spread, rng), _detections(c2, spread, rng))
+    assert not isinstance(F, str), F
+    X = rng.uniform([-0.2, -0.2, 0.0], [0.2, 0.2, 0.4], (30, 3))
+    assert epipolar_rms_px(F, c1.project(X), c2.project(X)) < 1.0
+    flat = spread.copy()
+    flat[:, 2] = 0.1
+    why = fundamental_targets(_detections(c1, flat, rng), _detections(c2, flat, rng))
+    assert isinstance(why, str) and "lie in one plane" in why, why
+
+    s = floppy.session()
+    assert s.epipolar == "auto"
+    r = s.pick(RIG[0], *(floppy.uv("drive.slot.end_left")[0] + 1.0))
+    assert r.ok, r.text
+    assert r.proposal.source == "targets" and r.proposal.band_px <= 6.0
+    assert np.linalg.norm(r.proposal.best.uv - floppy.uv("drive.slot.end_left", RIG[1])[0]) < 1.0
