@@ -181,6 +181,46 @@ class EpipolarMatcher:
         peaks = (grad[1:-1] >= grad[:-2]) & (grad[1:-1] > grad[2:]) & (grad[1:-1] > min_contrast / 3)
         return pts[1:-1][peaks]
 
+    def crossings_by_profile(
+        self,
+        image1: np.ndarray,
+        image2: np.ndarray,
+        p: np.ndarray,
+        candidates: np.ndarray,
+        along: tuple[np.ndarray, np.ndarray],
+    ) -> Correspondence:
+        """Rank an edge's crossings of the epipolar line by the grey profile along the line around them.
+
+        Parallel edges a few pixels apart look alike in a square patch: each holds both. The profile
+        along the epipolar plane holds the order of everything the plane cuts on either side of the
+        edge (the next edges, the faces between them), and that order is the same in both images. The
+        profile in the first image runs ``along[0]`` from p; in the second ``along[1]`` from each
+        candidate, the two directions the same way along the plane. The second's is stretched by a
+        few factors (the plane cut at another slant), the best kept."""
+        g1, g2 = to_grey(image1), to_grey(image2)
+        p = np.asarray(p, float)
+        l = epipolar_line(self.F, p)
+        on_l = -l[2] * l[:2]  # a point of the line in the second image: its epipolar line in the first
+        l1 = self.F.T @ np.array([on_l[0], on_l[1], 1.0])  # runs through p, along the same plane
+        d1, d2 = np.array([-l1[1], l1[0]]) / np.hypot(l1[0], l1[1]), np.array([-l[1], l[0]])
+        d1 = d1 if d1 @ along[0] >= 0 else -d1
+        d2 = d2 if d2 @ along[1] >= 0 else -d2
+        t = np.arange(-PROFILE_REACH_PX, PROFILE_REACH_PX + 1.0)
+        ref = _profile(g1, p[None] + t[:, None] * d1)
+        out = []
+        for q in np.asarray(candidates, float).reshape(-1, 2):
+            dq = float(abs(q @ l[:2] + l[2]))
+            if dq > self.band:
+                continue
+            sims = [_profile_ncc(ref, _profile(g2, q[None] + k * t[:, None] * d2)) for k in PROFILE_STRETCH]
+            sims = [s for s in sims if s is not None]
+            if not sims:
+                continue
+            sim = max(sims)
+            out.append(Candidate(q, float(sim - 0.5 * dq / self.band), dq, float(sim)))
+        out.sort(key=lambda c: -c.score)
+        return Correspondence(l, out)
+
     def _rank(self, g1: np.ndarray, g2: np.ndarray, p: np.ndarray, pts: np.ndarray) -> Correspondence:
         l = epipolar_line(self.F, p)
         if len(pts) == 0:
@@ -198,6 +238,28 @@ class EpipolarMatcher:
             out.append(Candidate(q, float(sim - 0.5 * dq / self.band), float(dq), float(sim)))
         out.sort(key=lambda c: -c.score)
         return Correspondence(l, out)
+
+
+PROFILE_REACH_PX = 40.0  # each side of the edge: a few neighbouring edges and the faces between
+PROFILE_STRETCH = (0.8, 0.9, 1.0, 1.12, 1.25)
+
+
+def _profile(g: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """Grey levels at ``pts`` (bilinear); NaN where the run leaves the image."""
+    h, w = g.shape
+    xy = pts.astype(np.float32)
+    out = cv2.remap(g, xy[:, 0][None], xy[:, 1][None], cv2.INTER_LINEAR)[0].astype(float)
+    outside = (pts[:, 0] < 0) | (pts[:, 1] < 0) | (pts[:, 0] > w - 1) | (pts[:, 1] > h - 1)
+    out[outside] = np.nan
+    return out
+
+
+def _profile_ncc(a: np.ndarray, b: np.ndarray, min_samples: int = 30) -> float | None:
+    """Normalised cross-correlation of two profiles over the samples both have."""
+    both = np.isfinite(a) & np.isfinite(b)
+    if both.sum() < min_samples:
+        return None
+    return _ncc(a[both], b[both])
 
 
 def _patch(g: np.ndarray, p: np.ndarray, half: int) -> np.ndarray | None:

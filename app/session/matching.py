@@ -201,6 +201,7 @@ class Picks(Choices):
             det_first=self.detections(camera),
             det_second=self.detections(other),
             segment=self._depth_segment(camera, other, got.uv),
+            along=self._along_epipolar_plane(camera, other, got.uv),
         )
         prop = placed(self._model_first(got, prop), self.frames.images[other], got.type)
         self._pending = Pending(name, got, prop, named)
@@ -222,6 +223,18 @@ class Picks(Choices):
         ray = c1.backproject(np.asarray(uv, float)[None])[0]
         ends = np.array([c1.c + z / (ray @ c1.R[:, 2]) * ray for z in CELL_DEPTH_M])
         return c2.project(ends[:1])[0], c2.project(ends[1:])[0]
+
+    def _along_epipolar_plane(self, first: str, second: str, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """One way along the pick's epipolar plane in each image, the same way in both: a point at mid
+        depth on the pick's ray, moved along the baseline (which lies in the plane), as the believed
+        cameras see the move. Only its sense is used, which a few degrees of error do not change."""
+        cams = self._cameras()
+        c1, c2 = cams[first], cams[second]
+        ray = c1.backproject(np.asarray(uv, float)[None])[0]
+        X = c1.c + 0.8 / (ray @ c1.R[:, 2]) * ray
+        moved = X + 0.01 * (c2.c - c1.c) / np.linalg.norm(c2.c - c1.c)
+        d1, d2 = (c.project(np.array([moved]))[0] - c.project(np.array([X]))[0] for c in (c1, c2))
+        return d1, d2
 
     def _model_first(self, s: Snapped, prop: Proposal) -> Proposal:
         """When the model knows what was picked (a corner or an edge of a registered object), its

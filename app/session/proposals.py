@@ -24,6 +24,7 @@ BELIEVED_BAND_PX = (
 )
 TARGETS_BAND_PX = 6.0  # F from eight or more targets: a few pixels
 PATCH_PX = 25
+EDGE_TURN_DEG = 60.0
 
 
 @dataclass(frozen=True)
@@ -111,9 +112,12 @@ def propose(
     det_second: list[TargetDetection] | None = None,
     limit: int = 5,
     segment: tuple[np.ndarray, np.ndarray] | None = None,
+    along: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> Proposal:
     """Candidates in the second image for the feature ``s`` snapped in the first; with ``segment``
-    (where the pick's ray runs between the cell's nearest and farthest depths) only those beside it."""
+    (where the pick's ray runs between the cell's nearest and farthest depths) only those beside it.
+    With ``along`` (one way along the epipolar plane in each image), an edge's crossings are ranked by
+    the profile along the plane, not by a square patch."""
     matcher = EpipolarMatcher(F, band_px=band_px, patch=PATCH_PX)
     line = epipolar_line(F, s.uv)
     found: list[Snapped] = []
@@ -137,10 +141,14 @@ def propose(
     elif s.type == "edge":
         # the epipolar line of the edge's point crosses the matching edge at the matching point
         crossings = matcher.contour_crossings(image_second, s.uv)
-        corr = matcher.points(image_first, image_second, s.uv, crossings)
+        corr = (
+            matcher.crossings_by_profile(image_first, image_second, s.uv, crossings, along)
+            if along is not None
+            else matcher.points(image_first, image_second, s.uv, crossings)
+        )
         for c in corr.candidates:
             got = snap("edge", second, image_second, c.point, radius_px=3.0)
-            if isinstance(got, Snapped) and _turned_deg(got.angle_deg, s.angle_deg) < 30.0:
+            if isinstance(got, Snapped) and _turned_deg(got.angle_deg, s.angle_deg) < EDGE_TURN_DEG:
                 found.append(got)
     elif s.type == "pattern":
         for q in pattern_peaks(image_first, image_second, s.uv, line, band_px, PATCH_PX):

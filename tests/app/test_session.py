@@ -384,3 +384,14 @@ def test_the_targets_give_the_epipolar_geometry_unless_they_lie_in_one_plane(flo
     assert r.ok, r.text
     assert r.proposal.source == "targets" and r.proposal.band_px <= 6.0
     assert np.linalg.norm(r.proposal.best.uv - floppy.uv("drive.slot.end_left", RIG[1])[0]) < 1.0
+
+
+def test_edges_turned_40_degrees_between_the_cameras_are_matched_first():
+    """The ORU scene of held-out seed 104 sees the drive's top edges (its front, its back and the slot's
+    lip, parallel and a few pixels apart) 36-42 degrees turned in the right camera from the left. Their
+    matches were dropped as "turned too far" (30 degrees), and a square patch around a crossing could
+    not tell the three apart: each holds its neighbours. Ranked by the profile along the epipolar
+    plane, every edge's true match is proposed first."""
+    tally = epipolar_trials(scenes=("oru",), seeds=(104,), displaced=True)
+    assert tally.matchable.get("edge", 0) >= 4
+    assert tally.rate(("edge",)) == 1.0, tally.misses
