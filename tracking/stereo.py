@@ -123,9 +123,14 @@ class EpipolarMatcher:
 
         g1, g2 = to_grey(image1), to_grey(image2)
         p = np.asarray(p, float)
-        pts = cv2.goodFeaturesToTrack(g2, maxCorners=400, qualityLevel=0.01, minDistance=3, blockSize=5)
-        pts = np.empty((0, 2)) if pts is None else pts.reshape(-1, 2).astype(float)
         l = epipolar_line(self.F, p)
+        # looked for in the band only: over the whole image, a textured scene's (the targets') strongest
+        # corners fill any count before a plain box vertex beside the line gets in
+        h, w = g2.shape
+        vv, uu = np.mgrid[0:h, 0:w]
+        mask = (np.abs(uu * l[0] + vv * l[1] + l[2]) <= self.band + 4.0).astype(np.uint8)
+        pts = cv2.goodFeaturesToTrack(g2, maxCorners=400, qualityLevel=0.01, minDistance=3, blockSize=5, mask=mask)
+        pts = np.empty((0, 2)) if pts is None else pts.reshape(-1, 2).astype(float)
         near = pts[np.abs(pts @ l[:2] + l[2]) <= self.band + 4.0]
         refined: list[np.ndarray] = []
         for q in near:

@@ -24,7 +24,8 @@ BELIEVED_BAND_PX = (
 )
 TARGETS_BAND_PX = 6.0  # F from eight or more targets: a few pixels
 PATCH_PX = 25
-EDGE_TURN_DEG = 60.0
+EDGE_TURN_DEG = 60.0  # an edge's image can turn this much between the two cameras (the ORU scene's: 42)
+CORNER_SNAP_PX = 5.0
 
 
 @dataclass(frozen=True)
@@ -135,8 +136,10 @@ def propose(
     elif s.type == "corner":
         corr = matcher.corners(image_first, image_second, s.uv)
         for c in corr.candidates:
-            got = snap("corner", second, image_second, c.point, radius_px=3.0)
-            if isinstance(got, Snapped):
+            # the candidate is already the meet of its two edges, which can lie a few pixels from the
+            # corner response the snap starts from (a blunt vertex)
+            got = snap("corner", second, image_second, c.point, radius_px=CORNER_SNAP_PX)
+            if isinstance(got, Snapped) and np.linalg.norm(got.uv - c.point) <= 1.0:
                 found.append(got)
     elif s.type == "edge":
         # the epipolar line of the edge's point crosses the matching edge at the matching point
@@ -157,8 +160,11 @@ def propose(
                 found.append(got)
     # fixed points have no appearance to match: the operator picks on the line
     if segment is not None and s.type != "target":
-        # the segment comes from the believed cameras, whichever F drew the line: their error bounds it
-        found = [c for c in found if segment_distance(c.uv, *segment) <= BELIEVED_BAND_PX]
+        # the segment comes from the believed cameras, whichever F drew the line: their error bounds it.
+        # Across a line from the targets (a pixel off, where the segment may be 60 px off) only how far
+        # along the line it reaches counts
+        across = source == "believed calibration"
+        found = [c for c in found if _beside(c.uv, segment, line, across) <= BELIEVED_BAND_PX]
     found = _unique(found)[:limit]
     dist = [float(abs(line[:2] @ c.uv + line[2])) for c in found]
     note = ""
@@ -187,6 +193,17 @@ def epipolar_check(F: np.ndarray, first_uv: np.ndarray, second_uv: np.ndarray, b
             "error allows: it is probably not the same physical feature"
         )
     return ""
+
+
+def _beside(uv: np.ndarray, segment: tuple[np.ndarray, np.ndarray], line: np.ndarray, across: bool) -> float:
+    """How far ``uv`` lies from the depth segment; without ``across``, only along ``line``: beyond the
+    segment's ends as projected onto it."""
+    if across:
+        return segment_distance(uv, *segment)
+    d = np.array([-line[1], line[0]])
+    t = sorted(float(d @ e) for e in segment)
+    at = float(d @ uv)
+    return max(t[0] - at, at - t[1], 0.0)
 
 
 def _turned_deg(a: float | None, b: float | None) -> float:

@@ -395,3 +395,13 @@ def test_edges_turned_40_degrees_between_the_cameras_are_matched_first():
     tally = epipolar_trials(scenes=("oru",), seeds=(104,), displaced=True)
     assert tally.matchable.get("edge", 0) >= 4
     assert tally.rate(("edge",)) == 1.0, tally.misses
+
+
+def test_every_corner_s_match_is_proposed_first_on_held_out_scenes():
+    """Held-out seeds 101 and 105 of the floppy and ORU scenes. Two of the corners' true matches were
+    not offered at all: the ORU's far corner, whose meet of edges lies 3 px from its corner response
+    (a blunt vertex the snap's 3 px missed), and the slot's end, which the believed cameras' depth
+    segment put 65 px off a line the targets draw within a pixel."""
+    tally = epipolar_trials(scenes=("floppy", "oru"), seeds=(101, 105), displaced=True)
+    assert tally.matchable.get("corner", 0) >= 20
+    assert tally.rate(("corner",)) == 1.0, tally.misses
