@@ -57,17 +57,25 @@ def _normaliser(x: np.ndarray) -> np.ndarray:
     return np.array([[s, 0, -s * c[0]], [0, s, -s * c[1]], [0, 0, 1]])
 
 
-def fundamental_from_targets(left: list[TargetDetection], right: list[TargetDetection]) -> np.ndarray:
-    """Weak calibration from the scene: F from the centres and corners of targets seen in both images."""
+def target_correspondences(
+    left: list[TargetDetection], right: list[TargetDetection]
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """The centres and corners of the targets seen in both images, as point pairs, and how many targets."""
     a = {d.target_id: d for d in left}
     b = {d.target_id: d for d in right}
     common = sorted(set(a) & set(b))
-    if len(common) < 3:
-        raise ValueError(
-            f"only {len(common)} targets are seen by both cameras: at least 3 are needed for the fundamental matrix"
-        )
+    if not common:
+        return np.empty((0, 2)), np.empty((0, 2)), 0
     x1 = np.concatenate([np.vstack([a[i].centre, a[i].corners]) for i in common])
     x2 = np.concatenate([np.vstack([b[i].centre, b[i].corners]) for i in common])
+    return x1, x2, len(common)
+
+
+def fundamental_from_targets(left: list[TargetDetection], right: list[TargetDetection]) -> np.ndarray:
+    """Weak calibration from the scene: F from the centres and corners of targets seen in both images."""
+    x1, x2, n = target_correspondences(left, right)
+    if n < 3:
+        raise ValueError(f"only {n} targets are seen by both cameras: at least 3 are needed for the fundamental matrix")
     return eight_point(x1, x2)
 
 
@@ -127,8 +135,10 @@ class EpipolarMatcher:
         # looked for in the band only: over the whole image, a textured scene's (the targets') strongest
         # corners fill any count before a plain box vertex beside the line gets in
         h, w = g2.shape
-        vv, uu = np.mgrid[0:h, 0:w]
-        mask = (np.abs(uu * l[0] + vv * l[1] + l[2]) <= self.band + 4.0).astype(np.uint8)
+        mask = np.zeros((h, w), np.uint8)
+        foot, along = -l[2] * l[:2], np.array([-l[1], l[0]]) * 2 * (w + h)
+        ends = [tuple(round(x) for x in foot + k * along) for k in (-1, 1)]
+        cv2.line(mask, ends[0], ends[1], 1, thickness=int(2 * (self.band + 4.0)) + 1)
         pts = cv2.goodFeaturesToTrack(g2, maxCorners=400, qualityLevel=0.01, minDistance=3, blockSize=5, mask=mask)
         pts = np.empty((0, 2)) if pts is None else pts.reshape(-1, 2).astype(float)
         near = pts[np.abs(pts @ l[:2] + l[2]) <= self.band + 4.0]

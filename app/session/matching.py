@@ -57,16 +57,14 @@ class Picks(Choices):
     def _fundamental(self, first: str, second: str) -> tuple[np.ndarray, float, str] | str:
         key = (first, second)
         if key not in self._F:
-            F = (
-                fundamental_targets(self.detections(first), self.detections(second))
-                if self.epipolar in ("targets", "auto")
-                else "the believed calibration asked for"
-            )
-            if isinstance(F, str) and self.epipolar == "targets":
-                return F
-            if not isinstance(F, str):
+            F = None
+            if self.epipolar in ("targets", "auto"):
+                F = fundamental_targets(self.detections(first), self.detections(second))
+                if isinstance(F, str) and self.epipolar == "targets":
+                    return F
+            if F is not None and not isinstance(F, str):
                 self._F[key] = (F, TARGETS_BAND_PX, "targets")
-            else:  # "auto" falls back on the believed calibration when the targets cannot fix F
+            else:  # asked for, or "auto" where the targets cannot fix F
                 cams = self._cameras()
                 F = fundamental(cams[first].projection_matrix, cams[second].projection_matrix)
                 self._F[key] = (F, BELIEVED_BAND_PX, "believed calibration")

@@ -16,7 +16,13 @@ import numpy as np
 
 from app.session.model import segment_distance
 from app.session.picking import Snapped, snap
-from tracking.stereo import EpipolarMatcher, epipolar_line, fundamental_from_targets, pattern_peaks
+from tracking.stereo import (
+    EpipolarMatcher,
+    epipolar_line,
+    fundamental_from_targets,
+    pattern_peaks,
+    target_correspondences,
+)
 from tracking.targets import TargetDetection
 
 BELIEVED_BAND_PX = (
@@ -65,7 +71,7 @@ def fundamental_targets(first: list[TargetDetection], second: list[TargetDetecti
         F = fundamental_from_targets(first, second)
     except ValueError as e:
         return str(e)
-    x1, x2 = _target_points(first, second)
+    x1, x2, _ = target_correspondences(first, second)
     H, _ = cv2.findHomography(x1, x2, 0)
     if H is not None:
         h = np.c_[x1, np.ones(len(x1))] @ H.T
@@ -74,24 +80,18 @@ def fundamental_targets(first: list[TargetDetection], second: list[TargetDetecti
                 f"the {len(common)} targets both images see lie in one plane, which leaves the fundamental "
                 "matrix undetermined - use the believed calibration"
             )
-    if epipolar_rms_px(F, x1, x2) > TARGETS_RMS_PX:
+    left = epipolar_rms_px(F, x1, x2)
+    if left > TARGETS_RMS_PX:
         return (
-            f"the fundamental matrix from the {len(common)} targets both images see leaves "
-            f"{epipolar_rms_px(F, x1, x2):.1f} px on them - use the believed calibration"
+            f"the fundamental matrix from the {len(common)} targets both images see leaves {left:.1f} px on "
+            "them - use the believed calibration"
         )
     return F
 
 
 PLANAR_PX = 1.0  # a homography this close to all the targets' points: they lie in one plane
 TARGETS_RMS_PX = 1.0  # F from targets leaving more than this on them is not the geometry of the rig
-
-
-def _target_points(first: list[TargetDetection], second: list[TargetDetection]) -> tuple[np.ndarray, np.ndarray]:
-    a, b = {d.target_id: d for d in first}, {d.target_id: d for d in second}
-    common = sorted(set(a) & set(b))
-    x1 = np.concatenate([np.vstack([a[i].centre, a[i].corners]) for i in common])
-    x2 = np.concatenate([np.vstack([b[i].centre, b[i].corners]) for i in common])
-    return x1, x2
+EPIPOLAR_SOURCES = ("auto", "believed", "targets")  # "auto": the targets when they fix F, else the believed
 
 
 def epipolar_rms_px(F: np.ndarray, x1: np.ndarray, x2: np.ndarray) -> float:

@@ -17,6 +17,7 @@ from typing import Any, NamedTuple
 
 from app.session.constructions import INPUT_KINDS, OUTPUT_KIND
 from app.session.operations import OPERATIONS
+from app.session.proposals import EPIPOLAR_SOURCES
 from app.session.script_picks import ROLE_KIND, Pick, ScriptError, parse_pick, pick_kind
 from sim.catalogue import Catalogue
 
@@ -253,10 +254,8 @@ def _operation(path, lines, op, start, end, n, catalogue, registered, before=Non
     for k in ("epipolar", "preview", "dispatch", "expect", "reason_contains", "operator_toward"):
         if k in t:
             setattr(o, k, t[k])
-    if o.epipolar not in ("auto", "believed", "targets"):
-        raise ScriptError(
-            path, lines.key("epipolar", start), f"{where}.epipolar", "is 'auto', 'believed' or 'targets'"
-        )
+    if o.epipolar not in EPIPOLAR_SOURCES:
+        raise ScriptError(path, lines.key("epipolar", start), f"{where}.epipolar", "is 'auto', 'believed' or 'targets'")
     if o.expect not in STATUSES:
         raise ScriptError(path, lines.key("expect", start), f"{where}.expect", f"one of {', '.join(STATUSES)}")
     o.options = {k: t[k] for k in ("tolerance_px", "timeout_s", "settle_cycles", "settle_mean_px") if k in t}

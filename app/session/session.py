@@ -25,7 +25,7 @@ from app.session.matching import Picks
 from app.session.model import ModelImages, SceneModel
 from app.session.operations import HAND_AXIS_LABELS, OPERATIONS, RIGS, Operation, Slot
 from app.session.picking import Snapped
-from app.session.proposals import Proposal
+from app.session.proposals import EPIPOLAR_SOURCES, Proposal
 from app.session.types import (
     AddedFeature,
     AssignedRole,
@@ -41,8 +41,6 @@ from app.session.types import (
 from servo.calibration import Calibration
 from sim.catalogue import Catalogue
 from tracking.targets import TargetDetection, TargetDetector
-
-EPIPOLAR_SOURCES = ("auto", "believed", "targets")
 
 __all__ = ["Check", "Feature", "FrameSet", "Offer", "Prompt", "Reply", "Session"]
 
