@@ -72,6 +72,16 @@ class CornerPoint(_Picked):
 
     name: str
     at: tuple[tuple[str, float, float], ...]  # (camera, u, v)
+    # (camera, arm_deg, arm_deg, length_px, search_px, gap_px): in a camera where the pick said which two
+    # edges meet there (a vertex with a third edge, an arm beside a parallel edge), their directions away
+    # from the vertex and their windows; a camera not named here finds the corner's own two arms
+    arms: tuple[tuple[str, float, float, int, int, float], ...] = ()
+
+    def arms_in(self, camera: str) -> tuple[float, float, int, int, float] | None:
+        for c, *rest in self.arms:
+            if c == camera:
+                return tuple(rest)
+        return None
 
 
 @dataclass(frozen=True)

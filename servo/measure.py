@@ -37,7 +37,7 @@ from servo.outline import Face, outline_shifts
 from servo.regions import covered, regions_for
 from servo.site import TWIST_FRAME, Frame, Region, Site
 from servo.tasks import Measurement, Rig
-from tracking.corners import Corner
+from tracking.corners import ARM_MASK_PX, Corner
 from tracking.edges import NARROW_SEARCH_PX, EdgeGeometry, EdgeSegment
 from tracking.network import Value, construct, finite
 from tracking.ssd import SSDPattern
@@ -103,8 +103,13 @@ def initialise_picked(f, cam: str, image: np.ndarray, still: bool = False) -> tu
     click = f.click(cam)
     name = f"{f.name} in {cam}"
     if isinstance(f, CornerPoint):
-        t = Corner(name=name, far_arms=still)
-        return t, t.initialise(image, np.asarray(click[:2], float))
+        arms = f.arms_in(cam)
+        if arms is None:
+            t = Corner(name=name, far_arms=still)
+            return t, t.initialise(image, np.asarray(click[:2], float))
+        a0, a1, length, search, gap = arms  # the two edges the operator chose, in the windows that held them
+        t = Corner(EdgeGeometry(length, search, ARM_MASK_PX), gap_px=gap, name=name, far_arms=still)
+        return t, t.initialise(image, np.asarray(click[:2], float), arms=(np.radians(a0), np.radians(a1)))
     if isinstance(f, EdgeLine):
         search = min(f.search_px or EdgeGeometry.search, NARROW_SEARCH_PX if still else EdgeGeometry.search)
         geometry = EdgeGeometry(search=search) if search != EdgeGeometry.search else None

@@ -353,6 +353,11 @@ class OperationSpec:
                     raise ValueError(f"unknown feature type in {e}; known: {', '.join(_FEATURE_TYPES)}")
                 if kind in (PatternPoint, FixedPoint, CornerPoint):
                     e["at"] = tuple((str(c), float(u), float(v)) for c, u, v in e.get("at", ()))
+                if kind is CornerPoint:
+                    e["arms"] = tuple(
+                        (str(c), float(a0), float(a1), int(n), int(w), float(g))
+                        for c, a0, a1, n, w, g in e.get("arms", ())
+                    )
                 if kind is EdgeLine:
                     e["at"] = tuple((str(c), float(u), float(v), float(a)) for c, u, v, a in e.get("at", ()))
                     if e.get("search_px") is not None:

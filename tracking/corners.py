@@ -54,6 +54,16 @@ ARM_TURN_DEG = 15.0
 # true image (the drive's slot ends, five seeds, both cameras); through two windows 29 px apart on
 # the lip, +0.02 to +0.07, the same in every image.
 FAR_ARM_PX = 40.0
+# The arms' windows (length, search across, gap from the vertex, px): the first is a corner's own; the
+# others are tried in turn where a vertex's own are refused (``arm_pairs``): a narrower search keeps a
+# parallel edge 4-6 px beside an arm (a bevel, a slot's lip) out of reach; a wider gap keeps the other arm
+# out of a window's first rows where the corner response sits pixels inside the vertex (a wide opening);
+# a shorter window fits an arm that ends, or goes behind something, before 18 px from the vertex.
+ARM_WINDOWS = ((14, 6, 4), (14, 3, 4), (14, 6, 8), (14, 3, 8), (8, 6, 4), (8, 3, 4))
+ARM_MASK_PX = 5
+# the weakest corner response a pair of arms is looked for at, against the strongest within reach: a
+# vertex of faces of near grey levels beside a target's strong corners
+ARM_PAIR_QUALITY = 0.02
 
 
 class Corner:
@@ -72,7 +82,7 @@ class Corner:
         self.vertex_tol = vertex_tol_px
         # Short, narrow windows: a corner's arms are often short, and the arm direction is known well
         # enough at the click that a wide search would only find the vertex's third edge.
-        self.geometry = geometry or EdgeGeometry(length=14, search=6, mask=5)
+        self.geometry = geometry or EdgeGeometry(*ARM_WINDOWS[0][:2], mask=ARM_MASK_PX)
         self.gap = gap_px
         self.radius = click_radius_px
         self.min_opening = min_opening_deg
@@ -91,15 +101,21 @@ class Corner:
         self.far_arms = far_arms
         self.far: list[EdgeSegment | None] = [None, None]
         self.state: CornerState | None = None
+        self._given: tuple[float, float] | None = None  # the arms the operator chose, if they chose
 
     # -- initialisation -------------------------------------------------------------------------------
-    def initialise(self, image: np.ndarray, click: np.ndarray) -> Verdict:
+    def initialise(self, image: np.ndarray, click: np.ndarray, arms: tuple[float, float] | None = None) -> Verdict:
+        """Lock onto the corner nearest ``click``: its two strongest arms (and a third edge through the
+        vertex), or with ``arms`` (two directions away from the vertex, radians) those two edges only,
+        as the operator chose them where the vertex has more (``tracking.corners.arm_pairs``)."""
         grey = to_grey(image)
         self.far = [None, None]
         click = np.asarray(click, float)
-        candidate = self._snap(grey, click)
+        # with arms given, a weak response will do: those arms were found there (``arm_pairs``)
+        candidate = self._snap(grey, click, 0.1 if arms is None else ARM_PAIR_QUALITY)
         if candidate is None:
             return Verdict.reject(f"{self.name}: no corner within {self.radius:.0f} px of the click")
+        self._given = None if arms is None else (float(arms[0]), float(arms[1]))
         found = self._settle(grey, candidate)
         if isinstance(found, Verdict) and np.linalg.norm(candidate - click) >= 1.0:
             # The Harris point is whole-pixel and a little inside the corner; on an aliased image one
@@ -133,6 +149,8 @@ class Corner:
                 return found
             moved = float(np.linalg.norm(found.point - candidate))
             candidate = found.point
+            if self._given is not None:  # looked for again along the arms as they were found
+                self._given = found.arms
             if moved < 0.5:
                 return found
         return Verdict.reject(f"{self.name}: the edges near the click do not settle on one corner")
@@ -149,7 +167,7 @@ class Corner:
         return far if same_edge(arm.state, far.state) else None
 
     def _lock_arms(self, grey: np.ndarray, candidate: np.ndarray) -> CornerState | Verdict:
-        arms = self._arms(grey, candidate)
+        arms = self._given if self._given is not None else self.arm_directions(grey, candidate)
         if arms is None:
             return Verdict.reject(
                 f"{self.name}: fewer than two edges with contrast meet near the click: pick a corner of the object"
@@ -186,24 +204,28 @@ class Corner:
             state = self._compose([e.state for e in self.segments])
         return state
 
-    def _snap(self, grey: np.ndarray, click: np.ndarray) -> np.ndarray | None:
+    def _snap(self, grey: np.ndarray, click: np.ndarray, quality: float = 0.1) -> np.ndarray | None:
+        near = self.responses(grey, click, quality)
+        return near[0] if len(near) else None
+
+    def responses(self, grey: np.ndarray, click: np.ndarray, quality: float = 0.1) -> np.ndarray:
+        """The corner responses (Shi-Tomasi, at least ``quality`` of the strongest around) within the click
+        radius, nearest the click first, (n, 2)."""
         r = int(np.ceil(self.radius)) + 4
         x0, y0 = int(np.rint(click[0])) - r, int(np.rint(click[1])) - r
         h, w = grey.shape
         if x0 < 0 or y0 < 0 or x0 + 2 * r + 1 > w or y0 + 2 * r + 1 > h:
-            return None
+            return np.empty((0, 2))
         patch = grey[y0 : y0 + 2 * r + 1, x0 : x0 + 2 * r + 1]
-        pts = cv2.goodFeaturesToTrack(patch, maxCorners=8, qualityLevel=0.1, minDistance=2.5, blockSize=5)
+        pts = cv2.goodFeaturesToTrack(patch, maxCorners=8, qualityLevel=quality, minDistance=2.5, blockSize=5)
         if pts is None:
-            return None
+            return np.empty((0, 2))
         pts = pts.reshape(-1, 2) + np.array([x0, y0])
         dist = np.linalg.norm(pts - click, axis=1)
-        if dist.min() > self.radius:
-            return None
-        return pts[np.argmin(dist)]
+        return pts[np.argsort(dist)][np.sort(dist) <= self.radius]
 
-    def _arms(self, grey: np.ndarray, centre: np.ndarray) -> tuple[float, ...] | None:
-        """Directions of the (up to three) strongest edges radiating from a corner, strongest first.
+    def arm_directions(self, grey: np.ndarray, centre: np.ndarray, count: int = 3) -> tuple[float, ...] | None:
+        """Directions of the (up to ``count``) strongest edges radiating from a corner, strongest first.
 
         Every pixel of an annulus around the corner votes for its own direction from the corner with
         the part of its gradient perpendicular to that direction: pixels on an edge that runs out of
@@ -241,7 +263,7 @@ class Corner:
         for i in peaks[1:]:
             if all(np.degrees(abs(np.angle(np.exp(1j * (angle[i] - angle[j]))))) >= self.min_opening for j in chosen):
                 chosen.append(i)
-            if len(chosen) == 3:
+            if len(chosen) == count:
                 break
         if len(chosen) < 2:
             return None
@@ -365,3 +387,47 @@ class Corner:
         if not self.state.lost:
             self._reseed(self.state)
         return self.state
+
+
+def arm_pairs(image: np.ndarray, click: np.ndarray, radius_px: float = 12.0, name: str = "corner") -> list[Corner]:
+    """Every corner a click fits as a pair of its vertex's arms, nearest the click first: at each corner
+    response within reach (up to three), each pair of its up to four arm directions that opens between
+    20 and 160 degrees, locked by a ``Corner`` given those arms, with the first of ARM_WINDOWS that locks
+    any. A vertex with a third edge gives its three pairs (all on one point), two vertices close together
+    give each its own; the same corner found twice (within 1.5 px, arms within 10 degrees) is kept once."""
+    grey = to_grey(image)
+    click = np.asarray(click, float)
+    for length, search, gap in ARM_WINDOWS:
+        geometry = EdgeGeometry(length=length, search=search, mask=ARM_MASK_PX)
+        probe = Corner(geometry, gap_px=gap, click_radius_px=radius_px)
+        found: list[Corner] = []
+        for at in probe.responses(grey, click, ARM_PAIR_QUALITY)[:3]:
+            dirs = probe.arm_directions(grey, at, count=4) or ()
+            for i, a in enumerate(dirs):
+                for b in dirs[i + 1 :]:
+                    opening = float(np.degrees(abs(np.angle(np.exp(1j * (b - a))))))
+                    if not probe.min_opening <= opening <= 180.0 - probe.min_opening:
+                        continue
+                    c = Corner(geometry, gap_px=gap, click_radius_px=radius_px, name=name)
+                    if c.initialise(grey, at, arms=(a, b)) and np.linalg.norm(c.state.point - click) <= radius_px:
+                        found.append(c)
+        kept: list[Corner] = []
+        for c in sorted(found, key=lambda c: float(np.linalg.norm(c.state.point - click))):
+            if not any(_same_corner(c.state, k.state) for k in kept):
+                kept.append(c)
+        if kept:
+            return kept
+    return []
+
+
+def _same_corner(a: CornerState, b: CornerState) -> bool:
+    return float(np.linalg.norm(a.point - b.point)) <= 1.5 and _matched(a.arms, b.arms)
+
+
+def _matched(a: tuple[float, float], b: tuple[float, float]) -> bool:
+    """Whether the arms of two corners run the same ways (in either order), within 10 degrees."""
+
+    def d(x: float, y: float) -> float:
+        return float(np.degrees(abs(np.angle(np.exp(1j * (x - y))))))
+
+    return max(d(a[0], b[0]), d(a[1], b[1])) <= 10.0 or max(d(a[0], b[1]), d(a[1], b[0])) <= 10.0

@@ -115,10 +115,13 @@ class EpipolarMatcher:
     camera rotation the line can be 30 px off; with F from targets it is within a pixel or two.
     """
 
-    def __init__(self, F: np.ndarray, band_px: float = 40.0, patch: int = 25) -> None:
+    def __init__(self, F: np.ndarray, band_px: float = 40.0, patch: int = 25, line_px: float | None = None) -> None:
         self.F = F
         self.band = band_px
         self.half = patch // 2
+        # how far a true match lies from the line, when F is known that well (from targets: a pixel or
+        # two): a candidate beyond it loses against looks too, not only at a tie
+        self.line_px = line_px
 
     def corners(self, image1: np.ndarray, image2: np.ndarray, p: np.ndarray) -> Correspondence:
         """Candidates for a corner picked at p: where two contours meet on its epipolar line.
@@ -127,7 +130,7 @@ class EpipolarMatcher:
         candidate is where it really is, not where a corner detector's window put it) and kept when
         they still lie within the band.
         """
-        from tracking.corners import Corner  # a corner is the network of two edges
+        from tracking.corners import Corner, arm_pairs  # a corner is the network of two edges
 
         g1, g2 = to_grey(image1), to_grey(image2)
         p = np.asarray(p, float)
@@ -145,8 +148,11 @@ class EpipolarMatcher:
         refined: list[np.ndarray] = []
         for q in near:
             c = Corner(click_radius_px=4.0)
-            if c.initialise(g2, q) and not any(np.linalg.norm(c.state.point - r) < 1.0 for r in refined):
-                refined.append(c.state.point)
+            # a vertex its own arms refuse (a third edge, a neighbour beside an arm): its pairs of arms
+            found = [c.state.point] if c.initialise(g2, q) else [a.state.point for a in arm_pairs(g2, q, 4.0)]
+            for x in found:
+                if not any(np.linalg.norm(x - r) < 1.0 for r in refined):
+                    refined.append(x)
         return self._rank(g1, g2, p, np.array(refined).reshape(-1, 2))
 
     def points(self, image1: np.ndarray, image2: np.ndarray, p: np.ndarray, candidates: np.ndarray) -> Correspondence:
@@ -250,7 +256,8 @@ class EpipolarMatcher:
             if sim is None:
                 continue
             # looks count most; the epipolar distance breaks ties and keeps far ones down
-            out.append(Candidate(q, float(sim - 0.5 * dq / self.band), float(dq), float(sim)))
+            score = sim - 0.5 * dq / self.band - (0.0 if self.line_px is None else 0.5 * (dq / self.line_px) ** 2)
+            out.append(Candidate(q, float(score), float(dq), float(sim)))
         out.sort(key=lambda c: -c.score)
         return Correspondence(l, out)
 

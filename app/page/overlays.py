@@ -180,7 +180,7 @@ def proposal(s: Session, camera: str) -> tuple[list[Segment], list[Label]]:
 
 def alternatives(s: Session, camera: str) -> tuple[list[Segment], list[Label]]:
     """The features the last pick fitted besides (or instead of) the one taken, numbered as the session
-    offers them: each edge drawn along its line where it was found."""
+    offers them: each edge drawn along its line where it was found, each corner with its two arms."""
     if s.alternatives_camera != camera:
         return [], []
     segs: list[Segment] = []
@@ -189,6 +189,10 @@ def alternatives(s: Session, camera: str) -> tuple[list[Segment], list[Label]]:
         c = a.snapped
         if c.line is None:
             segs += _cross(c.uv, ALTERNATIVE_RGB, 5.0)
+            # a corner offered as a pair of its vertex's arms: the two arms drawn, so the pairs differ
+            for deg in (c.arms or ())[:2]:
+                d = np.array([np.cos(np.radians(deg)), np.sin(np.radians(deg))])
+                segs.append((c.uv + 3.0 * d, c.uv + 16.0 * d, ALTERNATIVE_RGB))
             labels.append((c.uv + [8.0, 8.0], f"alt {n}"))
             continue
         d = np.array([-c.line[1], c.line[0]])

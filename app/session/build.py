@@ -46,7 +46,10 @@ class SpecBuilding:
             return [TargetPoint(f.name, int(f.picks[a].target_id))]
         if f.type in ("corner", "pattern", "fixed"):
             at = tuple((c, float(f.picks[c].uv[0]), float(f.picks[c].uv[1])) for c in (a, b))
-            return [{"corner": CornerPoint, "pattern": PatternPoint, "fixed": FixedPoint}[f.type](f.name, at)]
+            if f.type == "corner":
+                arms = tuple((c, *f.picks[c].arms) for c in (a, b) if f.picks[c].arms is not None)
+                return [CornerPoint(f.name, at, arms)]
+            return [{"pattern": PatternPoint, "fixed": FixedPoint}[f.type](f.name, at)]
         if f.type == "edge":
             cams = [c for c in (a, b) if c in f.picks]  # a one-camera operation's edges have one pick
             at = tuple((c, float(f.picks[c].uv[0]), float(f.picks[c].uv[1]), float(f.picks[c].angle_deg)) for c in cams)

@@ -13,6 +13,7 @@ from app.session.picking import Alternative, Snapped
 from app.session.types import AddedFeature, Pending, Reply
 
 # a click this close to an offered edge's line, and this close along it to where it was offered, takes it
+# (an offered corner: a click this close to its point)
 TAKE_ACROSS_PX, TAKE_ALONG_PX = 2.5, 30.0
 
 
@@ -70,7 +71,9 @@ class Choices:
             return None
         for k, a in enumerate(c.alternatives, 1):
             s = a.snapped
-            if s.line is None:
+            if s.line is None:  # a corner offered: a click on its point
+                if np.linalg.norm(click - s.uv) <= TAKE_ACROSS_PX:
+                    return k
                 continue
             along = np.array([-s.line[1], s.line[0]]) @ (click - s.uv)
             if abs(s.line[:2] @ click + s.line[2]) <= TAKE_ACROSS_PX and abs(along) <= TAKE_ALONG_PX:
@@ -89,7 +92,7 @@ class Choices:
     ) -> Reply:
         """``reply`` with the alternatives the click had, kept for ``choose``: the snap taken first."""
         if snapped is not None:
-            rest = [a for a in alternatives if abs(snapped.line[:2] @ a.snapped.uv + snapped.line[2]) >= 1.5]
+            rest = [a for a in alternatives if not _same(snapped, a.snapped)]
             if not rest:
                 self._choice = None
                 return reply
@@ -98,9 +101,10 @@ class Choices:
         self._choice = Choice(camera, tuple(alternatives), name, named, pending, added)
         listed = "; ".join(f"{k}: {a.reason}" for k, a in enumerate(alternatives, 1))
         if snapped is None:
+            what = alternatives[0].snapped.type
             return Reply(
                 False,
-                f"{name}: {reply.text}; but {len(alternatives)} edge{'s' if len(alternatives) > 1 else ''} there "
+                f"{name}: {reply.text}; but {len(alternatives)} {what}{'s' if len(alternatives) > 1 else ''} there "
                 f"stand alone when tracked on their own, choose one ({listed})",
                 alternatives=tuple(alternatives),
             )
@@ -114,6 +118,13 @@ class Choices:
         )
 
 
+def _same(a: Snapped, b: Snapped) -> bool:
+    """Whether two snaps are one feature: an edge's line through the other's point, or one point."""
+    if a.line is not None:
+        return bool(abs(a.line[:2] @ b.uv + a.line[2]) < 1.5)
+    return bool(np.linalg.norm(a.uv - b.uv) < 1.5)
+
+
 def _first_reason(alternatives: list[Alternative], s: Snapped) -> str:
-    same = [a for a in alternatives if abs(s.line[:2] @ a.snapped.uv + s.line[2]) < 1.5]
+    same = [a for a in alternatives if _same(s, a.snapped)]
     return same[0].reason if same else s.describe()

@@ -14,6 +14,7 @@ from app.session.picking import (
     PICK_TYPES,
     STROKE_MIN_PX,
     Snapped,
+    corner_alternatives,
     edge_alternatives,
     snap,
     snap_stroke,
@@ -38,6 +39,11 @@ from tracking.targets import TargetDetection
 
 CELL_DEPTH_M = (0.25, 2.5)  # the nearest and farthest a feature of the cell lies from a camera
 AUTO_TYPES = {"point": ("target", "corner"), "line": ("edge",)}
+
+
+# a corner snapped this far from the click may be another vertex than the one meant: the pairs of arms
+# near the click are offered beside it
+CORNER_AWAY_PX = 3.0
 
 
 class Picks(Choices):
@@ -134,6 +140,8 @@ class Picks(Choices):
                 else snap(first, camera, image, click, detections=self.detections(camera))
             )
             alts = edge_alternatives(camera, image, click) if first == "edge" and stroke is None else []
+            if isinstance(got, str) and first == "corner":
+                alts = corner_alternatives(camera, image, click)
             if isinstance(got, str):
                 if alts:  # none stood alone at the click, but these do, each tracked on its own
                     return self._offer(Reply(False, got), camera, alts, p.name, p.named, p, None)
@@ -164,13 +172,18 @@ class Picks(Choices):
             reasons.append(got)
         named = name is not None or helper
         alts = edge_alternatives(camera, image, click) if "edge" in types and stroke is None else []
+        if not isinstance(got, Snapped) and not alts and "corner" in types and stroke is None:
+            alts = corner_alternatives(camera, image, click)  # two vertices close together: which one
         if not isinstance(got, Snapped):
             if alts:  # none stood alone at the click, but these do, each tracked on its own: the operator chooses
-                name = name or (self._helper_name("line") if helper else self._next_name("line"))
+                kind = alts[0].snapped.kind
+                name = name or (self._helper_name(kind) if helper else self._next_name(kind))
                 return self._offer(Reply(False, reasons[-1]), camera, alts, name, named, None, None)
             return Reply(False, "; ".join(dict.fromkeys(reasons)))
         name = name or (self._helper_name(got.kind) if helper else self._next_name(got.kind))
-        if got.type != "edge":
+        if got.type == "corner" and got.moved_px > CORNER_AWAY_PX:
+            alts = corner_alternatives(camera, image, click)  # the snap went to another vertex than the nearest?
+        elif got.type != "edge":
             alts = []
         return self._offer(self._after_snap(camera, got, name, named), camera, alts, name, named, None, got)
 
@@ -261,7 +274,17 @@ class Picks(Choices):
                 near = [got]
         if not near:
             return prop
-        best = min(near, key=off)
+        # judged by both: the model's projection, to within its own reach, and the epipolar line, to within
+        # about a pixel when F came from the targets (a sixth of the band from the believed calibration):
+        # beside a vertex, another corner nearer the model's guess lies a few pixels off a line from targets
+        line_px = 1.0 if prop.source == "targets" else prop.band_px / 6
+
+        def score(c: Snapped) -> float:
+            return (off(c) / pr.search_px) ** 2 + (float(abs(prop.line[:2] @ c.uv + prop.line[2])) / line_px) ** 2
+
+        # a candidate up to twice the model's reach away stays in the running: a displaced object (the
+        # ORU scene's 20 mm) can put the model's guess that far from the feature, beside another corner
+        best = min([c for c in cands if off(c) <= 2 * pr.search_px], key=score)
         cands = [best] + [c for c in cands if c is not best]
         dist = [float(abs(prop.line[:2] @ c.uv + prop.line[2])) for c in cands]
         note = f"ranked by the model: {found[0]} is expected {off(best):.1f} px from the first candidate"

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from tracking.corners import Corner
+from tracking.corners import ARM_WINDOWS, Corner, arm_pairs
 from tracking.edge_measure import measure_edges
 from tracking.edges import NARROW_SEARCH_PX, EdgeGeometry, EdgeSegment, EdgeState, click_gradients
 from tracking.ssd import SSDPattern
@@ -43,6 +43,9 @@ class Snapped:
     target_id: int | None = None
     quality: dict[str, float] = field(default_factory=dict)  # contrast, residual, texture ...
     search_px: int | None = None  # an edge's search across itself, when narrower than the tracker's default
+    # a corner's two arms (deg, away from the vertex) and their windows' length and search (px), when the
+    # pick had to say which edges meet there (a vertex with more, an arm beside a parallel edge)
+    arms: tuple[float, float, int, int, float] | None = None  # (deg, deg, length, search, gap)
 
     @property
     def moved_px(self) -> float:
@@ -89,18 +92,7 @@ def snap(
             quality={"residual_px": float(d.residual_px)},
         )
     if kind == "corner":
-        c = Corner(click_radius_px=radius_px, name=f"corner in {camera}")
-        v = c.initialise(image, click)
-        if not v:
-            return v.reason
-        s = c.state
-        return Snapped(
-            "corner",
-            camera,
-            s.point.copy(),
-            click,
-            quality={"opening_deg": s.opening_deg, "row_agreement": float(s.quality)},
-        )
+        return _snap_corner(camera, image, click, radius_px)
     if kind == "edge":
         return _snap_edge(camera, image, click, radius_px)
     if kind == "pattern":
@@ -112,6 +104,63 @@ def snap(
     if kind == "fixed":
         return Snapped("fixed", camera, click.copy(), click)
     return f"unknown feature type {kind!r}; known: {', '.join(PICK_TYPES)}"
+
+
+def _snap_corner(camera: str, image: np.ndarray, click: np.ndarray, radius_px: float) -> Snapped | str:
+    """The corner nearest the click. Where the tracker's own start refuses it, the pairs of the vertex's
+    arms are tried (``tracking.corners.arm_pairs``): taken when they all give one point (a vertex with a
+    third edge, an arm with a parallel edge beside it), the best-conditioned pair going to the remote;
+    when they give several points, a refusal that says so (the session offers them, ``corner_alternatives``)."""
+    c = Corner(click_radius_px=radius_px, name=f"corner in {camera}")
+    v = c.initialise(image, click)
+    if v:
+        return _corner_snapped(camera, c, click, chosen=False)
+    alts = corner_alternatives(camera, image, click, radius_px)
+    if alts and all(np.linalg.norm(a.snapped.uv - alts[0].snapped.uv) <= 1.5 for a in alts):
+        return max((a.snapped for a in alts), key=_conditioning)
+    if alts:
+        return f"{v.reason}; {len(alts)} corners fit the click"
+    return v.reason
+
+
+def _conditioning(s: Snapped) -> tuple[float, float]:
+    """A corner's pair of arms ranked: rows that agree, then an opening near a right angle."""
+    return round(s.quality["row_agreement"], 1), float(np.sin(np.radians(s.quality["opening_deg"])))
+
+
+def _corner_snapped(camera: str, c: Corner, click: np.ndarray, chosen: bool) -> Snapped:
+    s = c.state
+    g = c.geometry
+    arms = (float(np.degrees(s.arms[0])), float(np.degrees(s.arms[1])), g.length, g.search, c.gap)
+    return Snapped(
+        "corner",
+        camera,
+        s.point.copy(),
+        click,
+        quality={"opening_deg": s.opening_deg, "row_agreement": float(s.quality)},
+        arms=arms if chosen else None,
+    )
+
+
+def corner_alternatives(
+    camera: str, image: np.ndarray, click: np.ndarray, radius_px: float = SNAP_RADIUS_PX
+) -> list[Alternative]:
+    """Every corner that fits a click as a pair of its vertex's arms, nearest first, each with its reason."""
+    click = np.asarray(click, float)
+    out = []
+    for c in arm_pairs(image, click, radius_px, name=f"corner in {camera}"):
+        s = _corner_snapped(camera, c, click, chosen=True)
+        a0, a1, length, search, gap = s.arms
+        own = (length, search, gap) == ARM_WINDOWS[0]
+        note = "" if own else f", arms tracked in {length} px windows {gap:.0f} px out with a {search} px search"
+        out.append(
+            Alternative(
+                s,
+                f"a corner {np.linalg.norm(s.uv - click):.1f} px from the click, its edges running at "
+                f"{a0 % 360:.0f} and {a1 % 360:.0f} deg (opening {s.quality['opening_deg']:.0f}){note}",
+            )
+        )
+    return out
 
 
 def _snap_edge(camera: str, image: np.ndarray, click: np.ndarray, radius_px: float) -> Snapped | str:

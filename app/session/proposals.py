@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 
 from app.session.model import segment_distance
-from app.session.picking import Snapped, snap
+from app.session.picking import Snapped, corner_alternatives, snap
 from tracking.stereo import (
     EpipolarMatcher,
     epipolar_line,
@@ -29,6 +29,7 @@ BELIEVED_BAND_PX = (
     60.0  # the believed line is up to ~50 px off at the default calibration errors (3 deg, 30 mm a camera)
 )
 TARGETS_BAND_PX = 6.0  # F from eight or more targets: a few pixels
+TARGETS_LINE_PX = 1.5  # ... and a true match within about this of its line (ranked by it within the band)
 PATCH_PX = 25
 EDGE_TURN_DEG = 60.0  # an edge's image can turn this much between the two cameras (the ORU scene's: 42)
 CORNER_SNAP_PX = 5.0
@@ -119,7 +120,9 @@ def propose(
     (where the pick's ray runs between the cell's nearest and farthest depths) only those beside it.
     With ``along`` (one way along the epipolar plane in each image), an edge's crossings are ranked by
     the profile along the plane, not by a square patch."""
-    matcher = EpipolarMatcher(F, band_px=band_px, patch=PATCH_PX)
+    matcher = EpipolarMatcher(
+        F, band_px=band_px, patch=PATCH_PX, line_px=TARGETS_LINE_PX if source == "targets" else None
+    )
     line = epipolar_line(F, s.uv)
     found: list[Snapped] = []
     if s.type == "target":
@@ -139,8 +142,15 @@ def propose(
             # the candidate is already the meet of its two edges, which can lie a few pixels from the
             # corner response the snap starts from (a blunt vertex)
             got = snap("corner", second, image_second, c.point, radius_px=CORNER_SNAP_PX)
+            if isinstance(got, str):  # two vertices within reach: the one the candidate is
+                alts = corner_alternatives(second, image_second, c.point, radius_px=CORNER_SNAP_PX)
+                got = min((a.snapped for a in alts), key=lambda s: np.linalg.norm(s.uv - c.point), default=got)
             if isinstance(got, Snapped) and np.linalg.norm(got.uv - c.point) <= 1.0:
                 found.append(got)
+        # a vertex its own arms take in one image is taken so in the other (the same edges meet there):
+        # for such a pick, a candidate only a chosen pair of arms takes goes after those that stand alone.
+        # Not the other way: a pair chosen where a neighbour beside an arm is seen in one view only
+        found.sort(key=lambda c: s.arms is None and c.arms is not None)
     elif s.type == "edge":
         # the epipolar line of the edge's point crosses the matching edge at the matching point
         crossings = matcher.contour_crossings(image_second, s.uv)
