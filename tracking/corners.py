@@ -389,20 +389,27 @@ class Corner:
         return self.state
 
 
-def arm_pairs(image: np.ndarray, click: np.ndarray, radius_px: float = 12.0, name: str = "corner") -> list[Corner]:
+def arm_pairs(
+    image: np.ndarray, click: np.ndarray, radius_px: float = 12.0, name: str = "corner", responses: int = 3
+) -> list[Corner]:
     """Every corner a click fits as a pair of its vertex's arms, nearest the click first: at each corner
-    response within reach (up to three), each pair of its up to four arm directions that opens between
+    response within reach (up to ``responses``), each pair of its up to four arm directions that opens between
     20 and 160 degrees, locked by a ``Corner`` given those arms, with the first of ARM_WINDOWS that locks
     any. A vertex with a third edge gives its three pairs (all on one point), two vertices close together
     give each its own; the same corner found twice (within 1.5 px, arms within 10 degrees) is kept once."""
     grey = to_grey(image)
     click = np.asarray(click, float)
+    near = Corner(click_radius_px=radius_px).responses(grey, click, ARM_PAIR_QUALITY)[:responses]
+    voted: dict[tuple[int, float], tuple[float, ...]] = {}  # the vote depends on the ring's reach only
     for length, search, gap in ARM_WINDOWS:
         geometry = EdgeGeometry(length=length, search=search, mask=ARM_MASK_PX)
         probe = Corner(geometry, gap_px=gap, click_radius_px=radius_px)
         found: list[Corner] = []
-        for at in probe.responses(grey, click, ARM_PAIR_QUALITY)[:3]:
-            dirs = probe.arm_directions(grey, at, count=4) or ()
+        for k, at in enumerate(near):
+            key = (k, gap + length)
+            if key not in voted:
+                voted[key] = probe.arm_directions(grey, at, count=4) or ()
+            dirs = voted[key]
             for i, a in enumerate(dirs):
                 for b in dirs[i + 1 :]:
                     opening = float(np.degrees(abs(np.angle(np.exp(1j * (b - a))))))

@@ -108,6 +108,9 @@ class Correspondence:
         return ""
 
 
+PAIRED_CANDIDATES = 4  # refused corner points of the band tried as pairs of arms, most alike the pick first
+
+
 class EpipolarMatcher:
     """Finds the match of a picked point in the other image, ranked by epipolar distance and looks.
 
@@ -123,12 +126,13 @@ class EpipolarMatcher:
         # two): a candidate beyond it loses against looks too, not only at a tie
         self.line_px = line_px
 
-    def corners(self, image1: np.ndarray, image2: np.ndarray, p: np.ndarray) -> Correspondence:
+    def corners(self, image1: np.ndarray, image2: np.ndarray, p: np.ndarray, pairs: bool = False) -> Correspondence:
         """Candidates for a corner picked at p: where two contours meet on its epipolar line.
 
         Corner points of the second image near the line are re-measured as two-edge corners (so a
         candidate is where it really is, not where a corner detector's window put it) and kept when
-        they still lie within the band.
+        they still lie within the band. With ``pairs``, a point its own arms refuse is tried as pairs of
+        its arms (``tracking.corners.arm_pairs``), the PAIRED_CANDIDATES that look most like the pick.
         """
         from tracking.corners import Corner, arm_pairs  # a corner is the network of two edges
 
@@ -146,14 +150,26 @@ class EpipolarMatcher:
         pts = np.empty((0, 2)) if pts is None else pts.reshape(-1, 2).astype(float)
         near = pts[np.abs(pts @ l[:2] + l[2]) <= self.band + 4.0]
         refined: list[np.ndarray] = []
+        refused: list[np.ndarray] = []
         for q in near:
             c = Corner(click_radius_px=4.0)
-            # a vertex its own arms refuse (a third edge, a neighbour beside an arm): its pairs of arms
-            found = [c.state.point] if c.initialise(g2, q) else [a.state.point for a in arm_pairs(g2, q, 4.0)]
-            for x in found:
-                if not any(np.linalg.norm(x - r) < 1.0 for r in refined):
-                    refined.append(x)
-        return self._rank(g1, g2, p, np.array(refined).reshape(-1, 2))
+            if c.initialise(g2, q):
+                refined.append(c.state.point)
+            else:
+                refused.append(q)
+        if pairs and refused:
+            # a vertex its own arms refuse (a third edge, a neighbour beside an arm): its pairs of arms, at
+            # the points that look most like the pick (a pair costs a few ms, and the band holds dozens)
+            ref = _patch(g1, p, self.half)
+            sim = [_ncc(ref, _patch(g2, q, self.half)) for q in refused]
+            order = sorted(range(len(refused)), key=lambda i: -(sim[i] if sim[i] is not None else -2.0))
+            for i in order[:PAIRED_CANDIDATES]:
+                refined += [a.state.point for a in arm_pairs(g2, refused[i], 4.0, responses=1)]
+        kept: list[np.ndarray] = []
+        for x in refined:
+            if not any(np.linalg.norm(x - r) < 1.0 for r in kept):
+                kept.append(x)
+        return self._rank(g1, g2, p, np.array(kept).reshape(-1, 2))
 
     def points(self, image1: np.ndarray, image2: np.ndarray, p: np.ndarray, candidates: np.ndarray) -> Correspondence:
         """Rank given candidate points of the second image (contour crossings, say) by looks and line."""

@@ -137,7 +137,11 @@ def propose(
                 Snapped("target", second, d.centre.copy(), d.centre.copy(), target_id=d.target_id, quality=quality)
             )
     elif s.type == "corner":
-        corr = matcher.corners(image_first, image_second, s.uv)
+        # a pick by a pair of arms is matched among pairs too; one that stood alone only where nothing that
+        # stands alone is offered (most of the pick's cost)
+        corr = matcher.corners(image_first, image_second, s.uv, pairs=s.arms is not None)
+        if s.arms is None and not corr.candidates:
+            corr = matcher.corners(image_first, image_second, s.uv, pairs=True)
         for c in corr.candidates:
             # the candidate is already the meet of its two edges, which can lie a few pixels from the
             # corner response the snap starts from (a blunt vertex)

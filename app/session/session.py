@@ -103,8 +103,16 @@ class Session(Picks, Labels, SpecBuilding):
                 f"epipolar geometry comes from the 'believed' calibration, the 'targets' both cameras see, or "
                 f"'auto' (the targets when they fix it), not {epipolar!r}",
             )
+        # begun again on the same held frames (the same images), their targets and epipolar geometry stand
+        same = (
+            self.frames is not None
+            and self.frames.index == frames.index
+            and all(self.frames.images.get(c) is im for c, im in frames.images.items())
+        )
+        kept = (self._detections, self._F if epipolar == self.epipolar else {}) if same else ({}, {})
         self._reset_operation()
         self.operation, self.frames, self.epipolar = op, frames, epipolar
+        self._detections, self._F = kept
         if kind == "manipulator-aligned approach":
             for role, label in HAND_AXIS_LABELS.items():
                 got = self.pick_label(label, name=role, _record=False)

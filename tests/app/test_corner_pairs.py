@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from app.bench.session import SCENE_ERRORS, epipolar_trials
+from app.page import overlays
 from app.session import FrameSet, Session
 from servo.measure import initialise_picked
 from servo.operation import OperationSpec
@@ -67,6 +68,16 @@ def test_two_vertices_close_together_are_a_choice_and_the_remote_finds_the_one_t
     r = s.pick(RIG[0], *click, type="corner")
     assert not r.ok and len(r.alternatives) >= 2 and "choose one" in r.text, r.text
     assert all("corner" in a.reason and "deg" in a.reason for a in r.alternatives)
+    # the page draws each offered corner numbered, with its two arms, so pairs on one point differ
+    segs, labels = overlays.alternatives(s, RIG[0])
+    assert [t for _, t in labels] == [f"alt {n}" for n in range(1, len(r.alternatives) + 1)]
+    for a in r.alternatives:
+        for deg in a.snapped.arms[:2]:
+            d = np.array([np.cos(np.radians(deg)), np.sin(np.radians(deg))])
+            assert any(
+                np.allclose(p0, a.snapped.uv + 3.0 * d) and np.allclose(p1, a.snapped.uv + 16.0 * d)
+                for p0, p1, _ in segs
+            )
     assert "alternative 9 does not exist" in s.choose(9).text
     off = [float(np.linalg.norm(a.snapped.uv - left)) for a in r.alternatives]
     k = int(np.argmin(off))
