@@ -102,6 +102,8 @@ def held_measurement(s: Session) -> tuple[Measurement, Rig, dict[str, float]]:
                 m.points[f.name] = (pa, pb)
         else:
             m.lines[f.name] = (va.h, vb.h)
+            if f.type == "line-through":  # judged through its two points, as the remote's measure has it
+                m.through[f.name] = (f.of[0], f.of[1])
     joints = dict(s.frames.joints)
     cams = (s.believed.camera(a, joints), s.believed.camera(b, joints))
     kin = s.believed.kinematics

@@ -44,3 +44,34 @@ def test_the_guide_walks_the_steps_and_refuses_what_comes_too_early(runner):
     assert {"P", "R", "S", "L", "M"} <= set(s.features) and not [c for c in s.checks() if c.level == "refuse"]
     assert "**dispatch** phase 1" in g.prompt(s)
     assert FloppyGuide.options("built")["extra"]["via_mm"] == floppy.VIA_MM
+
+
+def test_the_check_judges_m_through_its_stand_off_points_as_the_remote_does():
+    """Held-out seed 115: M is the line through the two stand-off points, and the remote's measure judges
+    it through them. The session's check before dispatch took M as the meet of its back-projected planes
+    instead, which the believed calibration (10 % focal errors on this seed) put 120 mm from L, and
+    refused a task the remote would have servoed ("no pose satisfies this task"). Built from the same
+    clicks, the check now passes, and the stand-off points lie on L as the check sees them."""
+    import numpy as np
+
+    from app.session.checks import held_measurement
+    from servo.tasks import _point_line_distance
+
+    r = ScriptedSession(Script(Path("<test>"), {**FLOPPY_WORLD, "seed": 115}, {"delay_s": 0.5}, []), log=print)
+    try:
+        s, g = r.session, FloppyGuide()
+        frames = r.frames(RIGS["external"])
+        assert g.start(s, frames).ok
+        _, why = play_phase1(g, s, frames.index, OperatorEye(r.truth.world, r.catalogue, 115))
+        assert not why, why
+        assert not [c.text for c in s.checks() if c.level == "refuse"]
+        m, rig, _ = held_measurement(s)
+        assert m.through["M"] == tuple(s.features["M"].of[:2])
+        # M as the check takes it is the two stand-off points; from its back-projected planes it would
+        # run a decimetre away from them
+        A, B = rig.built_line_points(m, "M")
+        assert np.allclose(A, rig.point(m, m.through["M"][0])) and np.allclose(B, rig.point(m, m.through["M"][1]))
+        X, u = rig.line_points(m, "M")
+        assert min(_point_line_distance(p, X, u - X) for p in (A, B)) > 0.05
+    finally:
+        r.close()
