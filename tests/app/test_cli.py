@@ -1,6 +1,7 @@
 """The teleservo command: camera check images, bench JSON, and refusing bad arguments."""
 
 import json
+import re
 import threading
 
 import cv2
@@ -94,7 +95,11 @@ def test_the_workstation_commands_the_remote_over_the_link_and_shows_what_comes_
             ws.notes_md.content,
             st.link.notes,
         )
-        assert "link up" in ws.link_md.content and "downlink 0.3" in ws.link_md.content
+        # the downlink's delay as measured on its messages: never under the link's 0.3 s (what the station
+        # adds on a busy machine, 0.2 s on a slow day, is the page's to show, not this test's to bound)
+        shown = re.search(r"downlink (\d+\.\d+) s", ws.link_md.content)
+        assert "link up" in ws.link_md.content and shown is not None, ws.link_md.content
+        assert float(shown.group(1)) >= 0.3 - 0.005, ws.link_md.content
         # the remote's images arrived on the page's screens
         assert until(lambda: ws._shown.get("ext_left", ("", -1))[0] == "live", 30)
         assert ws.screens._images[0].image.mean() > 20
