@@ -46,7 +46,9 @@ def guided_floppy_started(browser, ws, port: int, size: tuple[int, int]):
     wait(lambda: ws.server.get_clients(), 10, "the browser's connection")
     page.get_by_role("button", name="start", exact=True).click()
     wait(lambda: ws.guide.wants_clicks, 10, "the guide to start")
-    page.get_by_text("step 1 of 8").first.wait_for(timeout=10000)
+    # the page draws the prompt once its images and panel are in: on a loaded machine (the suite's own
+    # servers winding down) that took over 10 s today; a test does not bound wall-clock time
+    page.get_by_text("step 1 of 8").first.wait_for(timeout=60000)
     return page
 
 
