@@ -43,9 +43,9 @@ def guided_floppy_started(browser, ws, port: int, size: tuple[int, int]):
     page.goto(f"http://127.0.0.1:{port}/")
     page.get_by_role("button", name="start", exact=True).wait_for(timeout=60000)
     wait(lambda: st.held_frames(("ext_left", "ext_right")) is not None and remote_started(st), 60, "images")
-    wait(lambda: ws.server.get_clients(), 10, "the browser's connection")
+    wait(lambda: ws.server.get_clients(), 60, "the browser's connection")
     page.get_by_role("button", name="start", exact=True).click()
-    wait(lambda: ws.guide.wants_clicks, 10, "the guide to start")
+    wait(lambda: ws.guide.wants_clicks, 60, "the guide to start")
     # the page draws the prompt once its images and panel are in: on a loaded machine (the suite's own
     # servers winding down) that took over 10 s today; a test does not bound wall-clock time
     page.get_by_text("step 1 of 8").first.wait_for(timeout=60000)
@@ -69,7 +69,7 @@ def click_screen(page, ws, camera, k: int, uv, size: tuple[int, int], clicks: li
     xy = screen_xy(ws, camera, k, uv, size)
     page.mouse.click(*xy)
     try:
-        wait(lambda: len(clicks) > n, 30, "the click to reach the session")
+        wait(lambda: len(clicks) > n, 60, "the click to reach the session")
     except AssertionError as e:
         page.screenshot(path=str(shots / "click-lost.png"))
         raise AssertionError(

@@ -47,21 +47,21 @@ def test_a_new_operator_is_guided_through_the_floppy_insertion(free_port, tmp_pa
             # step 1 by mouse: the disk's side edge in the left image, its match proposed in the right
             sb = floppy.STEPS[0]
             click_screen(page, ws, cam, 0, eye.click(sb.label, "ext_left", sb.along), SIZE, clicks, shots)
-            wait(lambda: s.pending is not None, 10, "the proposal")
-            page.get_by_text("now the same feature in the right image").first.wait_for(timeout=10000)
+            wait(lambda: s.pending is not None, 60, "the proposal")
+            page.get_by_text("now the same feature in the right image").first.wait_for(timeout=60000)
             page.screenshot(path=str(shots / "floppy-1-step.png"))
             st.call(lambda: s.undo()).result(10)  # the simulated operator redoes it, looking as it goes
             n_clicks, why = st.call(lambda: play_phase1(ws.guide.guide, s, s.frames.index, eye)).result(120)
             assert not why, why
             assert len(clicks) == 1 and n_clicks <= 15
             st.call(lambda: (ws.guide.refresh(), ws.panel.refresh())).result(30)  # as a button's answer does
-            page.get_by_text("phase 1: the disk goes to the slot's mouth").first.wait_for(timeout=10000)
-            wait(lambda: "ready" in ws.panel.checks.content, 20, "the checks")
+            page.get_by_text("phase 1: the disk goes to the slot's mouth").first.wait_for(timeout=60000)
+            wait(lambda: "ready" in ws.panel.checks.content, 60, "the checks")
             page.screenshot(path=str(shots / "floppy-2-built.png"))
             # the operator reads the checks for a minute, several times the remote's ring of frames: the
             # frame the picks are on is kept there while the operation is built
             picked_on = s.frames.index
-            wait(lambda: (st.link.telemetry or {}).get("held_frame") == picked_on, 20, "the remote to keep the frame")
+            wait(lambda: (st.link.telemetry or {}).get("held_frame") == picked_on, 60, "the remote to keep the frame")
             time.sleep(60.0)
             assert st.link.telemetry["held_frame"] == picked_on
 

@@ -40,7 +40,7 @@ def test_a_new_operator_is_guided_through_the_oru_grasp(free_port, tmp_path):
             button = page.get_by_role("button", name="hand above the ORU (the model's)", exact=True)
             button.wait_for(timeout=60000)
             wait(lambda: st.link.telemetry is not None and remote_started(st), 60, "telemetry")
-            wait(lambda: ws.server.get_clients(), 10, "the browser's connection")
+            wait(lambda: ws.server.get_clients(), 60, "the browser's connection")
             q = oru.start_joints(st.local, st.believed.kinematics, st.link.telemetry["joints"])
             button.click()
 
@@ -57,15 +57,15 @@ def test_a_new_operator_is_guided_through_the_oru_grasp(free_port, tmp_path):
                 if until(lambda: ws.oru_guide.wants_clicks, 10):
                     break
             assert ws.oru_guide.wants_clicks, "the guide did not start on six presses"
-            page.get_by_text("step 1 of 4").first.wait_for(timeout=10000)
+            page.get_by_text("step 1 of 4").first.wait_for(timeout=60000)
             s = st.session
             world = true_world(st)  # where things truly are (the test knows; the page does not)
             eye = OperatorEye(world, load_catalogue(), SEED, jitter_px=1.0)
             cam = next(iter(ws.server.get_clients().values())).camera
             _, label, _, places = oru.STEPS[0]
             click_screen(page, ws, cam, 0, eye.click(label, oru.CAMERA, places[0]), SIZE, clicks, shots)
-            wait(lambda: "h" in s.features, 10, "the horizon picked")
-            page.get_by_text("step 2 of 4").first.wait_for(timeout=10000)
+            wait(lambda: "h" in s.features, 60, "the horizon picked")
+            page.get_by_text("step 2 of 4").first.wait_for(timeout=60000)
             page.screenshot(path=str(shots / "oru-1-step.png"))
 
             def the_rest() -> str:
@@ -79,13 +79,13 @@ def test_a_new_operator_is_guided_through_the_oru_grasp(free_port, tmp_path):
 
             assert st.call(the_rest).result(60) == ""
             page.get_by_role("button", name="build P2 and P1", exact=True).click()
-            wait(lambda: ws.oru_guide.guide.stage == "built", 20, "P2 and P1")
-            page.get_by_text("vision holds l1 on H").first.wait_for(timeout=10000)
+            wait(lambda: ws.oru_guide.guide.stage == "built", 60, "P2 and P1")
+            page.get_by_text("vision holds l1 on H").first.wait_for(timeout=60000)
             page.screenshot(path=str(shots / "oru-2-built.png"))
 
             oru0 = oru_pose(world)
             page.get_by_role("button", name="dispatch the grasp", exact=True).click()
-            wait(lambda: ws.oru_guide.guide.stage == "grasping", 20, "the grasp to go up")
+            wait(lambda: ws.oru_guide.guide.stage == "grasping", 60, "the grasp to go up")
             approach = page.get_by_role("button", name="approach (hold)", exact=True)
             approach.hover()
             page.mouse.down()  # an operator holding the approach input down until the grasp ends
@@ -100,7 +100,7 @@ def test_a_new_operator_is_guided_through_the_oru_grasp(free_port, tmp_path):
             result = next(d.result for d in st.link.operations.values() if d.result)
             # the whole result on a failure: its phases, cycles and error history say where it went wrong
             assert result["kind"] == "grasp" and result["status"] == "converged", str(result)
-            page.get_by_text("the grasp converged: the ORU is in the hand").first.wait_for(timeout=10000)
+            page.get_by_text("the grasp converged: the ORU is in the hand").first.wait_for(timeout=60000)
             time.sleep(1.0)
             lifted = 1000 * (oru_pose(world)[0][2] - oru0[0][2])
             assert lifted > 40.0, lifted  # the ORU itself came up with the hand, and stays up

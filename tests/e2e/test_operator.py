@@ -55,10 +55,10 @@ def test_an_operator_builds_and_dispatches_a_positioning_with_mouse_clicks(stati
             page.goto(f"http://127.0.0.1:{free_port_module}/")
             page.get_by_text("begin on the images now").wait_for(timeout=60000)
             wait(lambda: ws.station.held_frames(("ext_left", "ext_right")) is not None, 60, "the first images")
-            wait(lambda: ws.server.get_clients(), 10, "the browser's connection")
+            wait(lambda: ws.server.get_clients(), 60, "the browser's connection")
             page.get_by_text("begin on the images now").click()
             s = ws.station.session
-            wait(lambda: s.operation is not None, 10, "the operation to begin")
+            wait(lambda: s.operation is not None, 60, "the operation to begin")
             client = next(iter(ws.server.get_clients().values()))
             cam = client.camera
 
@@ -82,28 +82,28 @@ def test_an_operator_builds_and_dispatches_a_positioning_with_mouse_clicks(stati
 
             # P: near (not on) the plate's target; its match proposed in the right image
             click(0, true["ext_left"].project(P[None])[0] + [3.0, -2.0])
-            wait(lambda: s.pending is not None, 10, "the proposal")
+            wait(lambda: s.pending is not None, 60, "the proposal")
             page.screenshot(path=str(shots / "2-proposal.png"))
             page.get_by_text("accept the candidate").click()
-            wait(lambda: "P" in s.roles, 10, "P to be picked")
+            wait(lambda: "P" in s.roles, 60, "P to be picked")
 
             # a click off every feature: refused with the reason, nothing lost
             blank = np.array([600.0, 40.0])
             click(0, blank)
-            wait(lambda: "refused" in ws.panel.answer.content, 10, "the refusal")
+            wait(lambda: "refused" in ws.panel.answer.content, 60, "the refusal")
             assert "no target within 12 px" in ws.panel.answer.content and list(s.roles) == ["P"]
-            page.get_by_text("no target within 12 px").first.wait_for(timeout=10000)
+            page.get_by_text("no target within 12 px").first.wait_for(timeout=60000)
             page.screenshot(path=str(shots / "3-refused.png"))
 
             # Q: a fixed point in free space (where the fixture's lines cross), clicked in both images
             page.get_by_label("pick as").click()
             page.get_by_role("option", name="fixed", exact=True).click()
-            wait(lambda: ws.panel.pick_as.value == "fixed", 10, "pick as fixed")
+            wait(lambda: ws.panel.pick_as.value == "fixed", 60, "pick as fixed")
             click(0, true["ext_left"].project(Q[None])[0])
-            wait(lambda: s.pending is not None, 10, "Q awaiting its match")
+            wait(lambda: s.pending is not None, 60, "Q awaiting its match")
             click(1, true["ext_right"].project(Q[None])[0])
-            wait(lambda: "Q" in s.roles, 10, "Q to be picked")
-            wait(lambda: "ready" in ws.panel.checks.content, 10, "the checks")
+            wait(lambda: "Q" in s.roles, 60, "Q to be picked")
+            wait(lambda: "ready" in ws.panel.checks.content, 60, "the checks")
 
             page.get_by_text("preview on the local model").click()
             wait(lambda: ws.panel.answer.content.startswith("preview:"), 120, "the preview")
@@ -112,8 +112,8 @@ def test_an_operator_builds_and_dispatches_a_positioning_with_mouse_clicks(stati
             wait(lambda: any(d.result for d in ws.station.link.operations.values()), 120, "the remote's result")
             result = next(d.result for d in ws.station.link.operations.values() if d.result)
             assert result["status"] == "converged", result
-            wait(lambda: "converged" in ws.operation_md.content, 10, "the result on the page")
-            page.get_by_text("converged").first.wait_for(timeout=10000)
+            wait(lambda: "converged" in ws.operation_md.content, 60, "the result on the page")
+            page.get_by_text("converged").first.wait_for(timeout=60000)
             page.screenshot(path=str(shots / "4-converged.png"))
             # and the true world agrees: P within a few millimetres of the clicked point in space
             P_now = feature_world(world, cat["target.10"])[0][0]
@@ -130,11 +130,20 @@ def _a_second_browser_watches(browser, ws, port: int, shots) -> None:
     holder = ws.lease.holder
     other = browser.new_context(viewport={"width": SIZE[0], "height": SIZE[1]}).new_page()
     other.goto(f"http://127.0.0.1:{port}/")
-    other.get_by_text(f"browser #{holder} holds the lease").wait_for(timeout=60000)
-    wait(lambda: len(ws.server.get_clients()) == 2, 30, "the second browser")
+    wait(lambda: len(ws.server.get_clients()) == 2, 60, "the second browser")
+    said = f"browser #{holder} holds the lease"
+    assert said in ws.lease_md.content, ws.lease_md.content
+    try:
+        # a second page's first draw, with the first one's screens and scene live beside it in software
+        # WebGL, took over 60 s once in a whole suite on a loaded machine; a test does not bound wall time
+        other.get_by_text(said).wait_for(timeout=180000)
+    except Exception as e:
+        other.screenshot(path=str(shots / "5-watching-not-drawn.png"))
+        shown = other.inner_text("body")[:800]
+        raise AssertionError(f"the second page never showed {said!r}; it shows: {shown!r}") from e
     second = next(c for c in ws.server.get_clients().values() if c.client_id != holder)
     n = len(s.features)
     other.mouse.click(*screen_xy(ws, second.camera, 0, (320.0, 240.0), SIZE))
-    wait(lambda: "holds the control lease" in ws.panel.answer.content, 10, "the refusal of the watcher")
+    wait(lambda: "holds the control lease" in ws.panel.answer.content, 60, "the refusal of the watcher")
     assert len(s.features) == n and ws.lease.holder == holder
     other.screenshot(path=str(shots / "5-watching.png"))

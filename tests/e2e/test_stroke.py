@@ -46,8 +46,8 @@ def test_a_drag_along_an_edge_on_a_camera_screen_picks_that_edge(free_port, tmp_
                 page.mouse.move(a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]))
                 page.wait_for_timeout(40)
             page.mouse.up()
-            wait(lambda: clicks and clicks[-1].to is not None, 20, "the stroke to reach the session")
-            wait(lambda: s.pending_pick is not None, 20, "the stroke's pick")
+            wait(lambda: clicks and clicks[-1].to is not None, 60, "the stroke to reach the session")
+            wait(lambda: s.pending_pick is not None, 60, "the stroke's pick")
             page.screenshot(path=str(shots / "stroke-sb.png"))
             got = s.pending_pick
             assert got.type == "edge" and eye.sees(sb.label, LEFT, got), got.describe()
