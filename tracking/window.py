@@ -9,6 +9,8 @@ with sub-pixel accuracy.
 from __future__ import annotations
 
 import math
+import threading
+from collections import OrderedDict
 from typing import NamedTuple
 
 import cv2
@@ -17,10 +19,44 @@ import numpy as np
 
 
 def to_grey(image: np.ndarray) -> np.ndarray:
-    """Grey levels as float32, from a grey or an RGB image."""
+    """Grey levels as float32, from a grey or an RGB image. A held image (``held``) is converted once:
+    a pick snaps and matches on the same two images through a few hundred windows."""
     if image.ndim == 3:
+        if _is_held(image):
+            with _GREY_LOCK:
+                hit = _GREY.get(id(image))
+                if hit is not None and hit[0] is image:
+                    _GREY.move_to_end(id(image))
+                    return hit[1]
+            grey = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY).astype(np.float32)
+            grey.flags.writeable = False
+            with _GREY_LOCK:
+                _GREY[id(image)] = (image, grey)  # the image kept with it: its id is not reused meanwhile
+                while len(_GREY) > _GREY_KEPT:
+                    _GREY.popitem(last=False)
+            return grey
         image = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
     return image.astype(np.float32, copy=False)
+
+
+def held(image: np.ndarray) -> np.ndarray:
+    """``image`` as a held image: read-only and owning its pixels (a copy where it is not), so that
+    nothing changes it while its grey levels are kept."""
+    if _is_held(image):
+        return image
+    image = np.array(image, copy=True)
+    image.flags.writeable = False
+    return image
+
+
+def _is_held(image: np.ndarray) -> bool:
+    # its own pixels, read-only: a view or a buffer's array (a renderer's, reused) could change under it
+    return image.base is None and not image.flags.writeable
+
+
+_GREY: OrderedDict[int, tuple[np.ndarray, np.ndarray]] = OrderedDict()
+_GREY_KEPT = 8  # the held pairs of a session and of a preview's model, with room
+_GREY_LOCK = threading.Lock()
 
 
 class Window(NamedTuple):

@@ -12,6 +12,7 @@ import numpy as np
 from app.session.picking import Alternative, Snapped
 from app.session.proposals import Proposal
 from tracking.network import Value
+from tracking.window import held
 
 if TYPE_CHECKING:
     from sim.link.ground import RemoteImage
@@ -33,6 +34,10 @@ class FrameSet:
     time: float
     images: Mapping[str, np.ndarray]
     joints: Mapping[str, float]
+
+    def __post_init__(self) -> None:
+        # held: nothing changes them while the picks are made, and their grey levels are converted once
+        object.__setattr__(self, "images", {c: held(i) for c, i in self.images.items()})
 
     @classmethod
     def came_down(cls, pair: Sequence[RemoteImage] | None, rig: tuple[str, str]) -> FrameSet | None:

@@ -7,7 +7,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tracking.window import Window, inside_image, sample_windows
+from tracking.window import Window, held, inside_image, sample_windows, to_grey
 
 
 def _texture(seed: int = 0) -> np.ndarray:
@@ -69,3 +69,24 @@ def test_a_window_at_nan_samples_nan_and_reads_nothing() -> None:
     out = sample_windows(grey, [Window(np.array([np.nan, 30.0]), 0.0, 7, 5), Window(np.array([40.0, 30.0]), 0.0, 7, 5)])
     assert np.isnan(out[0]).all()
     assert np.isfinite(out[1]).all()
+
+
+def test_a_held_image_is_grey_once_and_a_live_one_as_it_is_now():
+    """A held image (read-only, its own pixels) gives OpenCV's grey levels, converted once and kept read-only;
+    an image that can change, or a view that can change under it, is converted as it is at each call."""
+    rng = np.random.default_rng(3)
+    live = rng.integers(0, 256, (48, 64, 3), dtype=np.uint8)
+    image = held(live)
+    assert image is not live and not image.flags.writeable and held(image) is image
+    g = to_grey(image)
+    assert np.array_equal(g, cv2.cvtColor(live, cv2.COLOR_RGB2GRAY).astype(np.float32))
+    assert to_grey(image) is g and not g.flags.writeable
+    live[:] = 0  # the held copy is not the live image
+    assert np.array_equal(to_grey(image), g)
+    assert not to_grey(live).any()
+    live[0, 0] = 255
+    assert to_grey(live)[0, 0] > 0  # a live image's change is seen
+    view = live[:, :]
+    view.flags.writeable = False  # read-only, but its base can change under it
+    live[1, 1] = 255
+    assert to_grey(view)[1, 1] > 0 and to_grey(view) is not to_grey(view)
