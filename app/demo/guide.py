@@ -143,11 +143,11 @@ def look(session: Session, eye: OperatorEye, label: str, camera: str, r: Reply) 
 
 def play_phase1(guide: FloppyGuide, session: Session, frame: int, eye: OperatorEye) -> tuple[int, str]:
     """The guide's steps done as an operator does them, and the constructions built: click, look at what
-    the page highlights, take the alternative meant or stroke along the edge when it is another, accept
-    the proposed match or click it, undo and click again when nothing else puts it right. Returns the
-    gestures it took on the images (every click, stroke, alternative taken and undo; accepting the
-    proposed match is the proposal's button, not counted) and why it gave up (empty when phase 1 is
-    built)."""
+    the page highlights, take the alternative meant or stroke along the edge when it is another; look at
+    the proposed matches and accept the one meant, or click it when none is; undo and click again when
+    nothing else puts it right. Returns the gestures it took on the images (every click, stroke,
+    alternative taken, candidate chosen by its number and undo; accepting the first proposed match is the
+    proposal's button, not counted) and why it gave up (empty when phase 1 is built)."""
     gestures = 0
     for st in floppy.STEPS:
         why = ""
@@ -158,15 +158,21 @@ def play_phase1(guide: FloppyGuide, session: Session, frame: int, eye: OperatorE
             if why:
                 continue
             if not st.both:
-                done = session.accept(0)  # the proposal's button (as before: a click on the images is counted)
-                if done.ok and eye.sees(st.label, RIGHT, session.features[st.name].picks[RIGHT]):
-                    break
-                if done.ok:  # the proposal taken was another feature: undone, and picked by hand
-                    session.undo()
-                    why, n = _pick_left(guide, session, frame, eye, st, along)
-                    gestures += 1 + n
-                    if why:
-                        continue
+                # the proposal's candidates, drawn numbered in the right image, looked at before accepting:
+                # the first taken with the proposal's button, another chosen by its number (a gesture)
+                k = _proposed(session, eye, st.label)
+                if k is not None:
+                    done = session.accept(k)
+                    gestures += int(k > 0)
+                    if done.ok and eye.sees(st.label, RIGHT, session.features[st.name].picks[RIGHT]):
+                        break
+                    if done.ok:  # taken, yet not the feature meant after all: undone, picked by hand
+                        session.undo()
+                        why, n = _pick_left(guide, session, frame, eye, st, along)
+                        gestures += 1 + n
+                        if why:
+                            continue
+                # none of them is the one meant: it is clicked in the right image
             r = guide.click(session, RIGHT, *eye.click(st.label, RIGHT, along), frame)
             ok, n = look(session, eye, st.label, RIGHT, r)
             gestures += 1 + n
@@ -185,6 +191,15 @@ def play_phase1(guide: FloppyGuide, session: Session, frame: int, eye: OperatorE
             return gestures, why
     built = guide.build(session)
     return gestures, "" if built.ok else built.text
+
+
+def _proposed(session: Session, eye: OperatorEye, label: str) -> int | None:
+    """The number of the proposed candidate that is the feature meant, as a person sees the candidates
+    drawn; None when none is."""
+    prop = session.pending
+    if prop is None:
+        return None
+    return next((k for k, c in enumerate(prop.candidates) if eye.sees(label, prop.camera, c)), None)
 
 
 def _stroke(eye: OperatorEye, label: str, camera: str, along: float) -> tuple[float, float, tuple[float, float]]:

@@ -75,3 +75,34 @@ def test_the_check_judges_m_through_its_stand_off_points_as_the_remote_does():
         assert min(_point_line_distance(p, X, u - X) for p in (A, B)) > 0.05
     finally:
         r.close()
+
+
+def test_the_operator_takes_the_proposed_match_meant_by_its_number(monkeypatch):
+    """Held-out seed 108: the drive's front-left edge (e1) is proposed in the right image, but not first.
+    The simulated operator looks at the numbered candidates as the page draws them and takes the one meant
+    (one gesture), where accepting the first and undoing cost three and took the run past 15 gestures."""
+    from app.demo import guide as guide_module
+
+    r = ScriptedSession(Script(Path("<test>"), {**FLOPPY_WORLD, "seed": 108}, {"delay_s": 0.5}, []), log=print)
+    try:
+        s, g = r.session, FloppyGuide()
+        eye = OperatorEye(r.truth.world, r.catalogue, 108)
+        frames = r.frames(RIGS["external"])
+        assert g.start(s, frames).ok
+        taken: dict[str, int | None] = {}
+        proposed = guide_module._proposed
+
+        def seen(session, eye_, label):
+            k = proposed(session, eye_, label)
+            taken[label] = k
+            return k
+
+        monkeypatch.setattr(guide_module, "_proposed", seen)
+        clicks, why = play_phase1(g, s, frames.index, eye)
+        assert not why, why
+        e1 = next(st for st in floppy.STEPS if st.name == "e1")
+        assert taken[e1.label] is not None and taken[e1.label] > 0  # not the first candidate, yet offered
+        assert eye.sees(e1.label, RIGHT, s.features["e1"].picks[RIGHT])
+        assert clicks == floppy.clicks() + 1 <= 15  # the one gesture of choosing it
+    finally:
+        r.close()
