@@ -119,27 +119,36 @@ def test_an_operator_builds_and_dispatches_a_positioning_with_mouse_clicks(stati
             P_now = feature_world(world, cat["target.10"])[0][0]
             assert np.linalg.norm(P_now - Q) < 0.005
 
-            _a_second_browser_watches(browser, ws, free_port_module, shots)
+            _a_second_browser_watches(p, ws, free_port_module, shots)
         finally:
             browser.close()
 
 
-def _a_second_browser_watches(browser, ws, port: int, shots) -> None:
+def _a_second_browser_watches(p, ws, port: int, shots) -> None:
     """A second browser sees who holds the lease, and its clicks command nothing."""
+    # a browser of its own, as a second operator's would be: a second page in the first one's browser
+    # shares its one software-GL process, and was once not drawn at all within 60 s beside the first
+    other_browser = launch(p)
+    try:
+        _watch(other_browser.new_page(viewport={"width": SIZE[0], "height": SIZE[1]}), ws, port, shots)
+    finally:
+        other_browser.close()
+
+
+def _watch(other, ws, port: int, shots) -> None:
     s = ws.station.session
     holder = ws.lease.holder
-    other = browser.new_context(viewport={"width": SIZE[0], "height": SIZE[1]}).new_page()
     other.goto(f"http://127.0.0.1:{port}/")
     wait(lambda: len(ws.server.get_clients()) == 2, 60, "the second browser")
     said = f"browser #{holder} holds the lease"
     assert said in ws.lease_md.content, ws.lease_md.content
     try:
-        # a second page's first draw, with the first one's screens and scene live beside it in software
-        # WebGL, took over 60 s once in a whole suite on a loaded machine; a test does not bound wall time
+        # its own browser draws the page in 3-4 s here (9-23 s as a second page of the first browser);
+        # a test does not bound wall time, only how long to wait for what must come
         other.get_by_text(said).wait_for(timeout=180000)
     except Exception as e:
-        other.screenshot(path=str(shots / "5-watching-not-drawn.png"))
-        shown = other.inner_text("body")[:800]
+        shown = other.inner_text("body", timeout=30000)[:800]  # the page's words, even where it draws nothing
+        other.screenshot(path=str(shots / "5-watching-not-drawn.png"), timeout=60000)
         raise AssertionError(f"the second page never showed {said!r}; it shows: {shown!r}") from e
     second = next(c for c in ws.server.get_clients().values() if c.client_id != holder)
     n = len(s.features)
