@@ -46,9 +46,10 @@ class FrameSet:
         if pair is None:
             return None
         first = pair[0]
-        return cls(
-            first.frame, first.sim_time_s, {c: i.decode() for c, i in zip(rig, pair, strict=True)}, first.joints or {}
-        )
+        images = {c: i.decode() for c, i in zip(rig, pair, strict=True)}
+        for image in images.values():
+            image.flags.writeable = False  # decoded for this set alone: held as it is, not copied again
+        return cls(first.frame, first.sim_time_s, images, first.joints or {})
 
 
 @dataclass
