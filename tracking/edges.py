@@ -25,6 +25,9 @@ from tracking.window import Window, inside_image, sample_into, to_grey, window_g
 # A narrower search across an edge: enough for a scene edge a fixed rig never sees move, and clear of a
 # neighbouring edge 7 px or more away that the default search would call ambiguous.
 NARROW_SEARCH_PX = 6
+# A capture by a stronger edge: a rise in contrast over this in one frame (and past twice the contrast
+# it was picked at)
+JUMP_IN_ONE_FRAME = 1.5
 
 
 class EdgeState(NamedTuple):
@@ -258,8 +261,12 @@ class EdgeSegment:
             return f"{self.name}: lost: contrast fell from {self.reference_contrast:.0f} to {c:.0f} grey levels"
         if inliers < 0.5:
             return f"{self.name}: lost: only {inliers:.0%} of rows see the edge"
-        if c > 2.0 * self.reference_contrast:
-            return f"{self.name}: lost: contrast jumped from {self.reference_contrast:.0f} to {c:.0f} (another edge)"
+        # Another edge in the search captures the rows in one frame; the edge itself, moving over a
+        # darker background (the disk's lead edge over the slot), brightens over several: 112 to 224
+        # in 12 frames, never 1.2x in one. Only a rise both large and sudden is a capture.
+        last = self.reference_contrast if self.state is None else abs(self.state.contrast)
+        if c > 2.0 * self.reference_contrast and c > JUMP_IN_ONE_FRAME * last:
+            return f"{self.name}: lost: contrast jumped from {last:.0f} to {c:.0f} in one frame (another edge)"
         if border > 0.3:
             return f"{self.name}: lost: the edge moved beyond the +-{self.geometry.search} px search"
         return ""

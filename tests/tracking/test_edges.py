@@ -65,6 +65,31 @@ def test_occlusion_is_reported_as_loss_not_a_wrong_lock():
     assert s.lost and "contrast fell" in s.reason
 
 
+def test_an_edge_brightening_over_a_darkening_background_is_held():
+    # the disk's lead edge passing over the slot: the same edge, its contrast doubling over frames
+    # (112 to 224 in 12 frames on a held-out floppy seed, where the old check called it another edge)
+    e = EdgeSegment()
+    v = 60.0
+    img = convex_image([[(np.array([0, v]), 0.0)]], values=[230], background=120)
+    assert e.initialise(img, np.array([80.0, v]), 0.0)
+    first = e.reference_contrast
+    for bg in np.linspace(112, 0, 15):
+        v += 0.5
+        s = e.track(convex_image([[(np.array([0, v]), 0.0)]], values=[230], background=float(bg)))
+        assert not s.lost, s.reason
+        assert abs(s.point[1] - v) < 0.05
+    assert abs(s.contrast) > 2.0 * first
+
+
+def test_a_stronger_edge_taking_the_rows_in_one_frame_is_a_capture():
+    e = EdgeSegment()
+    assert e.initialise(convex_image([[(np.array([0, 60.0]), 0.0)]], values=[120]), np.array([80.0, 60.0]), 0.0)
+    # a step of 130 grey levels appears 4 px beside the tracked one of 60, same polarity
+    img = convex_image([[(np.array([0, 60.0]), 0.0)], [(np.array([0, 56.0]), 0.0)]], values=[120, 250])
+    s = e.track(img)
+    assert s.lost and "contrast jumped from 60 to" in s.reason and "in one frame" in s.reason
+
+
 def test_a_broken_edge_still_tracks():
     p = np.array([80.0, 60.0])
     a = np.radians(95.0)
