@@ -321,7 +321,10 @@ class StereoMeasure:
                     self.occlusion.seen(key, s.centre)
                     values[key] = point(s.centre)
             elif s.lost:
-                return f"{f.name}: {s.reason}" if isinstance(f, PatternPoint) else f"{f.name} in {cam}: {s.reason}"
+                if isinstance(f, PatternPoint):
+                    return f"{f.name}: {s.reason}"
+                named = f"{f.name} in {cam}"  # the tracker's own name (initialise_picked) heads its reason
+                return s.reason if s.reason.startswith(named) else f"{named}: {s.reason}"
             elif isinstance(f, EdgeLine):
                 line = self.far.line(key, s, image, cycle)
                 values[key] = Value("line", line + [0.0, 0.0, self._shifts.get(key, 0.0)])

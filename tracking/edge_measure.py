@@ -56,6 +56,7 @@ class EdgeMeasurement:
     inliers: np.ndarray  # (n,) fraction of rows kept
     residual: np.ndarray  # (n,) RMS row residual, px
     at_border: np.ndarray  # (n,) fraction of inlier rows whose peak sits at the end of the search
+    along: np.ndarray  # (n,) mean place of the rows kept along the edge, px from the window's centre row
     response: np.ndarray  # (n, rows, offsets) signed mask response
 
 
@@ -76,7 +77,7 @@ def measure_samples(samples: np.ndarray, geometry: EdgeGeometry, polarity: np.nd
     if kernel is None:
         kernel = _KERNELS[geometry] = geometry.kernel()
     n, L = len(samples), geometry.length
-    out = np.empty((6, n))
+    out = np.empty((7, n))
     response = np.empty((n, L, 2 * geometry.search + 1), np.float32)
     _measure(
         np.ascontiguousarray(samples, np.float32),
@@ -158,8 +159,8 @@ def _measure(samples, kernel, N, polarity, out, response):
 
     The line: rows with weak peaks go first (a broken edge), then, three times over, rows farther
     from the fit than 2.5 RMS (at least 0.2 px). ``out`` rows: offset, slope, contrast (signed,
-    over the rows kept), fraction of rows kept, their RMS residual, and the fraction of them whose
-    peak sits at the end of the search.
+    over the rows kept), fraction of rows kept, their RMS residual, the fraction of them whose
+    peak sits at the end of the search, and their mean place along the edge.
     """
     n, L, _ = samples.shape
     x = np.empty(L)
@@ -184,13 +185,14 @@ def _measure(samples, kernel, N, polarity, out, response):
         for r in range(L):
             keep[r] = strength[r] > 0.35 * total_strength / L
         a, b = _robust_line(x, keep, r2, y0, eps)
-        nk, ss, contrast, at_border = 0, 0.0, 0.0, 0
+        nk, ss, contrast, at_border, along = 0, 0.0, 0.0, 0, 0.0
         for r in range(L):
             if keep[r]:
                 nk += 1
                 ss += r2[r]
                 contrast += peak[r]
                 at_border += border[r]
+                along += r - y0
         d = max(nk, 1)
         out[0, i] = a
         out[1, i] = b
@@ -198,3 +200,4 @@ def _measure(samples, kernel, N, polarity, out, response):
         out[3, i] = nk / L
         out[4, i] = math.sqrt(ss / d)
         out[5, i] = at_border / d
+        out[6, i] = along / d

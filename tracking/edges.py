@@ -28,6 +28,10 @@ NARROW_SEARCH_PX = 6
 # A capture by a stronger edge: a rise in contrast over this in one frame (and past twice the contrast
 # it was picked at)
 JUMP_IN_ONE_FRAME = 1.5
+# Rows that still see the edge where the rest no longer do (its background there matches it: the disk's
+# side over the drive's face of the same grey): at least this share is still the edge, and the window
+# slides along it to the part seen. Under it the edge is lost.
+PART_ROWS = 0.3
 
 
 class EdgeState(NamedTuple):
@@ -259,7 +263,7 @@ class EdgeSegment:
         c = contrast * self.polarity
         if c < 0.5 * self.reference_contrast:
             return f"{self.name}: lost: contrast fell from {self.reference_contrast:.0f} to {c:.0f} grey levels"
-        if inliers < 0.5:
+        if inliers < PART_ROWS:
             return f"{self.name}: lost: only {inliers:.0%} of rows see the edge"
         # Another edge in the search captures the rows in one frame; the edge itself, moving over a
         # darker background (the disk's lead edge over the slot), brightens over several: 112 to 224
@@ -279,11 +283,15 @@ def _update_all(edges: list[EdgeSegment], geo: np.ndarray, size: np.ndarray, m: 
     measured, ``size`` (n, 2) each window's image width and height."""
     ca, sa = np.cos(geo[:, 2]), np.sin(geo[:, 2])
     phi = geo[:, 2] - np.arctan(m.slope)
+    # where under half the rows see the edge, the window slides along the fitted line to the rows
+    # that do (down the window's y axis, (-sin, cos)); elsewhere it keeps its place along the edge
+    slide = np.where(m.inliers < 0.5, m.along, 0.0)
+    across = m.offset + m.slope * slide
     # rows: the new centre (u, v), then the edge's normalised line; the normal is the window's
     # x axis turned back: (-cos phi, -sin phi)
     g = np.empty((len(edges), 5))
-    g[:, 0] = geo[:, 0] + m.offset * ca
-    g[:, 1] = geo[:, 1] + m.offset * sa
+    g[:, 0] = geo[:, 0] + across * ca - slide * sa
+    g[:, 1] = geo[:, 1] + across * sa + slide * ca
     g[:, 2], g[:, 3] = -np.cos(phi), -np.sin(phi)
     g[:, 4] = -(g[:, 2] * g[:, 0] + g[:, 3] * g[:, 1])
     w0 = edges[0].window

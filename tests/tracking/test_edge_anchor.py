@@ -43,9 +43,11 @@ def test_anchored_edges_follow_their_corner_along_themselves():
     assert len(errors) == 30 and all(e is not None and e < 0.1 for e in errors)
 
 
-def test_without_the_anchor_a_window_runs_off_the_end_of_its_edge():
+def test_without_the_anchor_a_window_leaving_its_edge_slides_back_onto_the_part_it_sees():
+    # the rectangle slides 60 px along the top edge, farther than its window's 24 px from the corner:
+    # where under half of a window's rows still see its edge, it slides along it to them
     errors = _run(anchored=False)
-    assert errors[-1] is None or errors[-1] > 1.0
+    assert len(errors) == 30 and all(e is not None and e < 0.1 for e in errors)
 
 
 def test_an_edge_between_two_corners_keeps_its_fraction_as_the_object_grows():

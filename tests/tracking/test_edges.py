@@ -90,6 +90,30 @@ def test_a_stronger_edge_taking_the_rows_in_one_frame_is_a_capture():
     assert s.lost and "contrast jumped from 60 to" in s.reason and "in one frame" in s.reason
 
 
+def test_an_edge_seen_along_part_of_its_window_is_held_and_the_window_slides_to_it():
+    # the disk's side edge over the drive's face of its own grey: only some rows still see it
+    def image(v: float, seen_from_u: float) -> np.ndarray:
+        img = half_plane(np.array([0.0, v]), 0.0).copy()
+        img[: int(v) + 1, : int(seen_from_u)] = 60  # the bright side as dark as the background there
+        return img
+
+    e = EdgeSegment()
+    v = 60.0
+    assert e.initialise(half_plane(np.array([0.0, v]), 0.0), np.array([80.0, v]), 0.0)
+    u0 = e.window.centre[0]
+    for _ in range(4):  # the window's 20 rows run along u from 70 to 89: 8 of them see the edge
+        v += 1.0
+        s = e.track(image(v, 82))
+        assert not s.lost, s.reason
+        assert abs(s.point[1] - v) < 0.05 and abs(np.sin(s.angle)) < 0.01
+    assert e.window.centre[0] > u0 + 5  # moved onto the part seen
+    assert s.quality >= 0.7  # where 14 of its rows see the edge, and there it stays
+    e2 = EdgeSegment()
+    assert e2.initialise(half_plane(np.array([0.0, 60.0]), 0.0), np.array([80.0, 60.0]), 0.0)
+    s = e2.track(image(60.0, 86))  # 5 rows of 20
+    assert s.lost and "only 25% of rows see the edge" in s.reason
+
+
 def test_a_broken_edge_still_tracks():
     p = np.array([80.0, 60.0])
     a = np.radians(95.0)
