@@ -32,6 +32,7 @@ JUMP_IN_ONE_FRAME = 1.5
 # side over the drive's face of the same grey): at least this share is still the edge, and the window
 # slides along it to the part seen. Under it the edge is lost.
 PART_ROWS = 0.3
+SLIDE_UNDER = 0.5  # the share of rows under which the window slides (at or over it, it keeps its place)
 
 
 class EdgeState(NamedTuple):
@@ -283,9 +284,9 @@ def _update_all(edges: list[EdgeSegment], geo: np.ndarray, size: np.ndarray, m: 
     measured, ``size`` (n, 2) each window's image width and height."""
     ca, sa = np.cos(geo[:, 2]), np.sin(geo[:, 2])
     phi = geo[:, 2] - np.arctan(m.slope)
-    # where under half the rows see the edge, the window slides along the fitted line to the rows
-    # that do (down the window's y axis, (-sin, cos)); elsewhere it keeps its place along the edge
-    slide = np.where(m.inliers < 0.5, m.along, 0.0)
+    # where under SLIDE_UNDER of the rows see the edge, the window slides along the fitted line to the
+    # rows that do (down the window's y axis, (-sin, cos)); elsewhere it keeps its place along the edge
+    slide = np.where(m.inliers < SLIDE_UNDER, m.along, 0.0)
     across = m.offset + m.slope * slide
     # rows: the new centre (u, v), then the edge's normalised line; the normal is the window's
     # x axis turned back: (-cos phi, -sin phi)
